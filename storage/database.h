@@ -1,0 +1,200 @@
+// calib's durable store: robots, sessions, sample batches and API tokens in
+// one SQLite file.
+//
+// Design:
+//  * WAL mode, synchronous=FULL: a commit that returned is on disk.
+//  * One writer thread owns the only write connection. Every mutation is a
+//    closure queued to it; the writer coalesces whatever is queued (bounded by
+//    Options::max_coalesced_*) into one transaction, with a SAVEPOINT per
+//    closure so a failing closure rolls back only itself. Callers get a future
+//    that resolves after the transaction is durably committed.
+//  * Readers use a small pool of separate read-only connections, so reads
+//    never wait behind the writer (WAL snapshots).
+//  * The schema is versioned (PRAGMA user_version); migrations run at Open().
+//  * Samples are stored as one BLOB per batch (the serialized column-layout
+//    batch), never a row per marker or frame.
+//
+// The store knows nothing of protobuf: robot and session bodies, batch
+// payloads and batch summaries are opaque bytes owned by the server.
+//
+// Example:
+//   auto db = calib::storage::Database::Open({.path = "/var/lib/calib/calib.db"});
+//   if (!db.ok()) return db.status();
+//   auto robot = (*db)->CreateRobot({.id = "hand-1", .body = bytes}).get();
+#ifndef CALIB_STORAGE_DATABASE_H_
+#define CALIB_STORAGE_DATABASE_H_
+
+#include <cstdint>
+#include <functional>
+#include <future>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+
+namespace calib::storage {
+
+struct Options {
+  // Path of the SQLite file; created (with its directory's WAL/SHM files) if
+  // missing. Must be non-empty.
+  std::string path;
+  // Read-only connections in the reader pool (>= 1).
+  int reader_connections = 4;
+  // Most closures coalesced into one write transaction (>= 1).
+  int max_coalesced_writes = 64;
+  // Stop coalescing once the queued payload bytes reach this (>= 1).
+  int64_t max_coalesced_bytes = 64 << 20;
+  // How long a connection waits on a lock before SQLITE_BUSY (>= 0 ms).
+  int busy_timeout_ms = 10000;
+
+  // OK, or INVALID_ARGUMENT naming the field, its value and the rule.
+  absl::Status Validate() const;
+};
+
+struct RobotRow {
+  std::string id;           // "hand-1" (the {robot} of robots/{robot})
+  std::string request_id;   // idempotency key of the create, may be empty
+  std::string body;         // serialized calib.v1.Robot, opaque here
+  int64_t create_time_us = 0;  // set by CreateRobot
+};
+
+enum class SessionState : int { kOpen = 1, kSealed = 2 };
+
+struct SessionRow {
+  std::string robot_id;
+  std::string id;
+  std::string request_id;
+  std::string body;  // serialized calib.v1.Session (kind, fingertips, ...)
+  SessionState state = SessionState::kOpen;
+  int64_t create_time_us = 0;  // set by CreateSession
+  int64_t seal_time_us = 0;    // set by SealSession
+};
+
+// One sequence-numbered batch of samples as stored.
+struct BatchRow {
+  std::string robot_id;
+  std::string session_id;
+  int64_t seq = 0;
+  std::string payload;   // serialized batch, opaque here
+  std::string summary;   // small per-batch stats record, opaque here
+  uint64_t content_hash = 0;  // of the payload: tells a duplicate from a clash
+  int64_t mocap_frames = 0;
+  int64_t sensor_samples = 0;
+  // Timestamps of the first/last frame of each stream; ignored when the
+  // stream's count is 0.
+  double mocap_first_s = 0, mocap_last_s = 0;
+  double sensor_first_s = 0, sensor_last_s = 0;
+};
+
+struct AppendResult {
+  bool duplicate = false;  // seq was already stored with the same hash
+  int64_t seq = 0;
+  // Session totals after this batch.
+  int64_t mocap_frames = 0;
+  int64_t sensor_samples = 0;
+};
+
+struct UploadStatusRow {
+  int64_t next_seq = 0;  // = number of stored batches (seqs have no gaps)
+  int64_t batches = 0;
+  int64_t mocap_frames = 0;
+  int64_t sensor_samples = 0;
+  int64_t stored_bytes = 0;
+  double last_mocap_s = 0;   // 0 when no mocap frame is stored
+  double last_sensor_s = 0;  // 0 when no sensor sample is stored
+  SessionState state = SessionState::kOpen;
+};
+
+enum class Role : int { kAdmin = 1, kRobot = 2, kReader = 3 };
+
+struct TokenRow {
+  std::string id;          // short public id, e.g. "tok-3f9a1c"
+  std::string hash;        // hex SHA-256 of the secret; the secret is never stored
+  Role role = Role::kReader;
+  std::string robot_id;    // for Role::kRobot: the only robot it may touch
+  std::string label;       // free text
+  int64_t create_time_us = 0;
+};
+
+class Database {
+ public:
+  // Opens (creating if needed) the database, applies migrations and starts the
+  // writer thread. INVALID_ARGUMENT for bad options; UNAVAILABLE/INTERNAL with
+  // the path and SQLite's message when the file cannot be opened or migrated.
+  static absl::StatusOr<std::unique_ptr<Database>> Open(const Options& options);
+
+  // Drains the write queue (every queued closure is committed or failed),
+  // then stops the writer and closes all connections.
+  ~Database();
+
+  Database(const Database&) = delete;
+  Database& operator=(const Database&) = delete;
+
+  // --- Robots ---------------------------------------------------------------
+  // ALREADY_EXISTS if the id is taken, unless the stored row has the same
+  // non-empty request_id: then the stored row is returned (idempotent retry).
+  std::future<absl::StatusOr<RobotRow>> CreateRobot(RobotRow row);
+  // NOT_FOUND naming the robot when absent.
+  absl::StatusOr<RobotRow> GetRobot(const std::string& id);
+  // Robots with id > after_id in id order, at most `limit`.
+  absl::StatusOr<std::vector<RobotRow>> ListRobots(const std::string& after_id, int limit);
+  // NOT_FOUND when absent; FAILED_PRECONDITION when it has sessions and !force;
+  // with force, its sessions and batches go too.
+  std::future<absl::Status> DeleteRobot(const std::string& id, bool force);
+
+  // --- Sessions -------------------------------------------------------------
+  // NOT_FOUND if the robot is absent; ALREADY_EXISTS / idempotent retry as for
+  // robots (request_id is scoped to the robot).
+  std::future<absl::StatusOr<SessionRow>> CreateSession(SessionRow row);
+  absl::StatusOr<SessionRow> GetSession(const std::string& robot_id, const std::string& id);
+  absl::StatusOr<std::vector<SessionRow>> ListSessions(const std::string& robot_id,
+                                                       const std::string& after_id, int limit);
+  // Seals an OPEN session (sealing a sealed one is a no-op returning it).
+  // Ordered with uploads: batches queued before the seal are committed first.
+  std::future<absl::StatusOr<SessionRow>> SealSession(const std::string& robot_id,
+                                                      const std::string& id);
+  std::future<absl::Status> DeleteSession(const std::string& robot_id, const std::string& id);
+
+  // --- Samples --------------------------------------------------------------
+  // Queues a batch. The writer, inside the transaction, checks in this order:
+  //  * session exists (NOT_FOUND) and is OPEN (FAILED_PRECONDITION "sealed");
+  //  * seq already stored: same content_hash -> duplicate, nothing written;
+  //    different -> ALREADY_EXISTS naming the seq;
+  //  * seq != next_seq -> FAILED_PRECONDITION naming the expected seq;
+  //  * a stream's first timestamp earlier than that stream's last stored one
+  //    -> INVALID_ARGUMENT naming the batch, stream and both timestamps.
+  // A rejected batch stores nothing. The future resolves after the commit.
+  std::future<absl::StatusOr<AppendResult>> AppendBatch(BatchRow batch);
+  absl::StatusOr<UploadStatusRow> GetUploadStatus(const std::string& robot_id,
+                                                  const std::string& session_id);
+  // Calls `visit` for each batch with seq >= start_seq, in seq order, until it
+  // returns false. Reads in a single snapshot.
+  absl::Status ReadBatches(const std::string& robot_id, const std::string& session_id,
+                           int64_t start_seq, const std::function<bool(BatchRow&)>& visit);
+  // Every stored batch's summary, in seq order (the server aggregates stats).
+  absl::StatusOr<std::vector<std::string>> BatchSummaries(const std::string& robot_id,
+                                                          const std::string& session_id);
+
+  // --- Tokens ---------------------------------------------------------------
+  std::future<absl::Status> CreateToken(TokenRow row);
+  // nullopt when no token has that hash.
+  absl::StatusOr<std::optional<TokenRow>> FindTokenByHash(const std::string& hash);
+  absl::StatusOr<std::vector<TokenRow>> ListTokens();
+  // NOT_FOUND when absent.
+  std::future<absl::Status> RevokeToken(const std::string& id);
+
+  // Blocks until everything queued so far is committed (tests, shutdown).
+  void Flush();
+
+ private:
+  class Impl;
+  explicit Database(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace calib::storage
+
+#endif  // CALIB_STORAGE_DATABASE_H_
