@@ -1,1 +1,18 @@
-# filled in by the calib work
+# calib_engine: the calibration engine. No gRPC, SQLite or server code here;
+# everything in it can run and be tested on in-memory data.
+
+# tinyxml2 (MuJoCo's own XML parser) for inspecting MJCF before MuJoCo loads it.
+find_package(tinyxml2 CONFIG REQUIRED GLOBAL)
+
+add_library(calib_engine STATIC
+  model.cc)
+target_link_libraries(calib_engine PUBLIC
+  mujoco::mujoco
+  tinyxml2::tinyxml2
+  absl::flat_hash_map
+  absl::function_ref
+  absl::status
+  absl::statusor
+  absl::strings)
+
+calib_test(model_test DEPS calib_engine)

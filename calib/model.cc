@@ -1,0 +1,327 @@
+#include "calib/model.h"
+
+#include <cassert>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <mutex>
+#include <sstream>
+#include <stdexcept>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "tinyxml2.h"
+
+namespace calib {
+namespace {
+
+// Debian's Abseil is built without std::string_view aliasing, so
+// absl::string_view is its own type; this library's API takes std::string_view.
+absl::string_view ToAbsl(std::string_view s) { return absl::string_view(s.data(), s.size()); }
+
+// The file name the in-memory document gets inside the VFS; MuJoCo never
+// shows it in messages we return (we prefix source_name instead).
+constexpr char kVfsFileName[] = "calib_model.xml";
+
+// MuJoCo's error buffer; its messages are a few lines long.
+constexpr int kErrorBufferSize = 4096;
+
+// Thrown by the installed mju_user_error handler and caught at every entry
+// point of this file; never escapes the library.
+class MujocoError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+[[noreturn]] void ThrowMujocoError(const char* msg) {
+  throw MujocoError(msg != nullptr ? msg : "(no message)");
+}
+
+void LogMujocoWarning(const char* msg) {
+  std::fprintf(stderr, "calib: MuJoCo warning: %s\n", msg != nullptr ? msg : "(no message)");
+}
+
+// MuJoCo messages span several lines ("...\n\nElement 'joint', line 12");
+// a Status message reads better on one.
+std::string OneLine(std::string_view text) {
+  std::vector<absl::string_view> words =
+      absl::StrSplit(ToAbsl(text), absl::ByAnyChar(" \t\r\n"), absl::SkipEmpty());
+  return absl::StrJoin(words, " ");
+}
+
+// mjVFS holds fixed arrays (~2 MB), so it lives on the heap; the destructor
+// frees the file buffers MuJoCo allocated.
+class ScopedVfs {
+ public:
+  ScopedVfs() : vfs_(std::make_unique<mjVFS>()) { mj_defaultVFS(vfs_.get()); }
+  ~ScopedVfs() { mj_deleteVFS(vfs_.get()); }
+  ScopedVfs(const ScopedVfs&) = delete;
+  ScopedVfs& operator=(const ScopedVfs&) = delete;
+
+  // Adds `contents` as file `name`; false if the VFS refused it.
+  bool AddFile(const char* name, std::string_view contents) {
+    // One spare byte keeps the buffer NUL-terminated whatever the parser does.
+    const int size = static_cast<int>(contents.size()) + 1;
+    if (mj_makeEmptyFileVFS(vfs_.get(), name, size) != 0) return false;
+    const int index = mj_findFileVFS(vfs_.get(), name);
+    if (index < 0) return false;
+    char* buffer = static_cast<char*>(vfs_->filedata[index]);
+    std::memcpy(buffer, contents.data(), contents.size());
+    buffer[contents.size()] = '\0';
+    return true;
+  }
+
+  const mjVFS* get() const { return vfs_.get(); }
+
+ private:
+  std::unique_ptr<mjVFS> vfs_;
+};
+
+// Loads through mj_loadXML and turns both its error buffer and any
+// mju_error into a Status. `vfs` may be null (read `filename` from disk).
+absl::StatusOr<std::pair<MjModelPtr, std::string>> LoadXml(const char* filename, const mjVFS* vfs,
+                                                           std::string_view source_name) {
+  // MuJoCo 2.2 keeps the last parsed model in a process-wide slot (for
+  // mj_saveLastXML); serialise our loads rather than rely on its locking.
+  static std::mutex load_mutex;
+  std::lock_guard<std::mutex> lock(load_mutex);
+
+  char error[kErrorBufferSize] = "";
+  MjModelPtr model;
+  try {
+    model.reset(mj_loadXML(filename, vfs, error, sizeof(error)));
+  } catch (const MujocoError& e) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        ToAbsl(source_name), ": MuJoCo error while loading MJCF: ", OneLine(e.what())));
+  }
+  if (model == nullptr) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        ToAbsl(source_name),
+        ": MJCF rejected by MuJoCo: ", error[0] != '\0' ? OneLine(error) : "(no message)"));
+  }
+  // A model that compiled with a non-empty buffer carries compiler warnings.
+  std::string warning = OneLine(error);
+  if (!warning.empty()) {
+    std::fprintf(stderr, "calib: %s: MuJoCo warning while loading: %s\n",
+                 std::string(source_name).c_str(), warning.c_str());
+  }
+  return std::make_pair(std::move(model), std::move(warning));
+}
+
+// An MJCF given as a string must be self-contained: MuJoCo would otherwise
+// read any path named in a file attribute (include, mesh, texture, hfield,
+// skin) from this machine's disk. Syntax errors are left for MuJoCo to report.
+absl::Status CheckSelfContained(std::string_view xml, std::string_view source_name) {
+  tinyxml2::XMLDocument doc;
+  if (doc.Parse(xml.data(), xml.size()) != tinyxml2::XML_SUCCESS) return absl::OkStatus();
+  std::vector<const tinyxml2::XMLElement*> pending = {doc.RootElement()};
+  while (!pending.empty()) {
+    const tinyxml2::XMLElement* element = pending.back();
+    pending.pop_back();
+    if (element == nullptr) continue;
+    for (const tinyxml2::XMLAttribute* a = element->FirstAttribute(); a != nullptr; a = a->Next()) {
+      if (absl::StartsWith(a->Name(), "file")) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            ToAbsl(source_name), ": <", element->Name(), "> at line ", element->GetLineNum(),
+            " refers to a file (", a->Name(), "=\"", a->Value(),
+            "\"); an MJCF given as a document must be self-contained (use primitive geoms, "
+            "not meshes or includes)"));
+      }
+    }
+    for (const tinyxml2::XMLElement* child = element->FirstChildElement(); child != nullptr;
+         child = child->NextSiblingElement()) {
+      pending.push_back(child);
+    }
+  }
+  return absl::OkStatus();
+}
+
+// Indexes the names of `count` objects of `type`; unnamed ones are skipped.
+absl::flat_hash_map<std::string, int> IndexNames(const mjModel& model, mjtObj type, int count) {
+  absl::flat_hash_map<std::string, int> index;
+  index.reserve(count);
+  for (int id = 0; id < count; ++id) {
+    const char* name = mj_id2name(&model, type, id);
+    if (name != nullptr && name[0] != '\0') index.emplace(name, id);
+  }
+  return index;
+}
+
+std::optional<int> Lookup(const absl::flat_hash_map<std::string, int>& index,
+                          std::string_view name) {
+  auto it = index.find(ToAbsl(name));
+  if (it == index.end()) return std::nullopt;
+  return it->second;
+}
+
+std::string_view NameOf(const mjModel& model, mjtObj type, int id) {
+  const char* name = mj_id2name(&model, type, id);
+  return name != nullptr ? std::string_view(name) : std::string_view();
+}
+
+bool IsPlainName(std::string_view name) {
+  if (name.empty() || name.front() == '-') return false;
+  for (char c : name) {
+    if (!absl::ascii_isalnum(static_cast<unsigned char>(c)) && c != '_' && c != '-') return false;
+  }
+  return true;
+}
+
+// A regular file we can open for reading (directories do not count).
+bool FileExists(const std::string& path) {
+  std::error_code error;
+  return std::filesystem::is_regular_file(path, error) && std::ifstream(path).good();
+}
+
+}  // namespace
+
+void InstallMujocoHandlers() {
+  // A function-local static initialises exactly once, even under concurrent
+  // first calls; the assignments happen before any caller proceeds.
+  static const bool installed = [] {
+    mju_user_error = ThrowMujocoError;
+    mju_user_warning = LogMujocoWarning;
+    return true;
+  }();
+  (void)installed;
+}
+
+absl::Status GuardMujoco(std::string_view what, absl::FunctionRef<void()> fn) {
+  InstallMujocoHandlers();
+  try {
+    fn();
+  } catch (const MujocoError& e) {
+    return absl::InternalError(absl::StrCat(ToAbsl(what), ": MuJoCo error: ", OneLine(e.what())));
+  }
+  return absl::OkStatus();
+}
+
+Model::Model(MjModelPtr model, std::string source_name, std::string load_warning)
+    : model_(std::move(model)),
+      source_name_(std::move(source_name)),
+      load_warning_(std::move(load_warning)),
+      joint_ids_(IndexNames(*model_, mjOBJ_JOINT, model_->njnt)),
+      body_ids_(IndexNames(*model_, mjOBJ_BODY, model_->nbody)),
+      site_ids_(IndexNames(*model_, mjOBJ_SITE, model_->nsite)) {}
+
+absl::StatusOr<Model> Model::FromXmlString(std::string_view xml, std::string_view source_name) {
+  InstallMujocoHandlers();
+  // The parser stops at a NUL; refuse instead of silently compiling a prefix.
+  if (xml.find('\0') != std::string_view::npos) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(ToAbsl(source_name), ": MJCF contains a NUL byte at offset ", xml.find('\0')));
+  }
+  if (xml.size() >= static_cast<size_t>(INT32_MAX)) {
+    return absl::InvalidArgumentError(absl::StrCat(ToAbsl(source_name), ": MJCF is too large"));
+  }
+  if (absl::Status s = CheckSelfContained(xml, source_name); !s.ok()) return s;
+  ScopedVfs vfs;
+  if (!vfs.AddFile(kVfsFileName, xml)) {
+    return absl::InternalError(
+        absl::StrCat(ToAbsl(source_name), ": cannot add MJCF to a MuJoCo VFS"));
+  }
+  auto loaded = LoadXml(kVfsFileName, vfs.get(), source_name);
+  if (!loaded.ok()) return loaded.status();
+  return Model(std::move(loaded->first), std::string(source_name), std::move(loaded->second));
+}
+
+absl::StatusOr<Model> Model::FromFile(const std::string& path) {
+  InstallMujocoHandlers();
+  // MuJoCo's message for a missing file is vague; check readability first.
+  if (!FileExists(path)) {
+    return absl::NotFoundError(absl::StrCat(path, ": cannot open MJCF file"));
+  }
+  auto loaded = LoadXml(path.c_str(), nullptr, path);
+  if (!loaded.ok()) return loaded.status();
+  return Model(std::move(loaded->first), path, std::move(loaded->second));
+}
+
+std::optional<int> Model::JointId(std::string_view name) const { return Lookup(joint_ids_, name); }
+std::optional<int> Model::BodyId(std::string_view name) const { return Lookup(body_ids_, name); }
+std::optional<int> Model::SiteId(std::string_view name) const { return Lookup(site_ids_, name); }
+
+std::string_view Model::JointName(int joint_id) const {
+  assert(joint_id >= 0 && joint_id < model_->njnt);
+  return NameOf(*model_, mjOBJ_JOINT, joint_id);
+}
+std::string_view Model::BodyName(int body_id) const {
+  assert(body_id >= 0 && body_id < model_->nbody);
+  return NameOf(*model_, mjOBJ_BODY, body_id);
+}
+std::string_view Model::SiteName(int site_id) const {
+  assert(site_id >= 0 && site_id < model_->nsite);
+  return NameOf(*model_, mjOBJ_SITE, site_id);
+}
+
+JointType Model::GetJointType(int joint_id) const {
+  assert(joint_id >= 0 && joint_id < model_->njnt);
+  return static_cast<JointType>(model_->jnt_type[joint_id]);
+}
+
+JointRange Model::GetJointRange(int joint_id) const {
+  assert(joint_id >= 0 && joint_id < model_->njnt);
+  if (!model_->jnt_limited[joint_id]) return JointRange{};
+  return JointRange{.limited = true,
+                    .lower = model_->jnt_range[2 * joint_id],
+                    .upper = model_->jnt_range[2 * joint_id + 1]};
+}
+
+int Model::JointBodyId(int joint_id) const {
+  assert(joint_id >= 0 && joint_id < model_->njnt);
+  return model_->jnt_bodyid[joint_id];
+}
+
+int Model::JointQposAddress(int joint_id) const {
+  assert(joint_id >= 0 && joint_id < model_->njnt);
+  return model_->jnt_qposadr[joint_id];
+}
+
+absl::StatusOr<MjDataPtr> Model::MakeData() const {
+  MjDataPtr data;
+  absl::Status status = GuardMujoco(absl::StrCat(source_name_, ": mj_makeData"),
+                                    [&] { data.reset(mj_makeData(model_.get())); });
+  if (!status.ok()) return status;
+  if (data == nullptr) {
+    return absl::InternalError(absl::StrCat(source_name_, ": mj_makeData returned null"));
+  }
+  return data;
+}
+
+absl::StatusOr<BuiltinModelPaths> FindBuiltinModel(std::string_view models_dir,
+                                                   std::string_view name) {
+  if (!IsPlainName(name)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("built-in model name \"", ToAbsl(name),
+                     "\" is not a plain name ([A-Za-z0-9_-]+, not starting with '-')"));
+  }
+  BuiltinModelPaths paths;
+  paths.dir =
+      models_dir.empty() ? std::string(name) : absl::StrCat(ToAbsl(models_dir), "/", ToAbsl(name));
+  paths.mjcf_path = absl::StrCat(paths.dir, "/hand.xml");
+  paths.config_path = absl::StrCat(paths.dir, "/robot.json");
+  for (const std::string* path : {&paths.mjcf_path, &paths.config_path}) {
+    if (!FileExists(*path)) {
+      return absl::NotFoundError(
+          absl::StrCat("built-in model \"", ToAbsl(name), "\": cannot open ", *path));
+    }
+  }
+  return paths;
+}
+
+absl::StatusOr<std::string> ReadFileToString(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open file"));
+  std::ostringstream contents;
+  contents << in.rdbuf();
+  if (in.bad()) return absl::InternalError(absl::StrCat(path, ": read error"));
+  return contents.str();
+}
+
+}  // namespace calib
