@@ -6,13 +6,15 @@ set(CALIB_PROTOS
   calib/v1/session.proto
   calib/v1/calib_service.proto
   grpc_health/v1/health.proto)
+# Server-internal records: C++ only.
+set(CALIB_INTERNAL_PROTOS calib/internal/batch_summary.proto)
 set(GEN_DIR ${CMAKE_BINARY_DIR}/gen)
 set(PY_DIR ${CMAKE_BINARY_DIR}/python)
 file(MAKE_DIRECTORY ${GEN_DIR} ${PY_DIR})
 
 set(PROTO_SRCS)
 set(PY_OUTS)
-foreach(proto ${CALIB_PROTOS})
+foreach(proto ${CALIB_PROTOS} ${CALIB_INTERNAL_PROTOS})
   get_filename_component(dir ${proto} DIRECTORY)
   get_filename_component(stem ${proto} NAME_WE)
   set(outs
@@ -28,6 +30,10 @@ foreach(proto ${CALIB_PROTOS})
     DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${proto}
     COMMENT "protoc (C++) ${proto}")
   list(APPEND PROTO_SRCS ${GEN_DIR}/${dir}/${stem}.pb.cc ${GEN_DIR}/${dir}/${stem}.grpc.pb.cc)
+endforeach()
+foreach(proto ${CALIB_PROTOS})
+  get_filename_component(dir ${proto} DIRECTORY)
+  get_filename_component(stem ${proto} NAME_WE)
   list(APPEND PY_OUTS ${PY_DIR}/${dir}/${stem}_pb2.py ${PY_DIR}/${dir}/${stem}_pb2_grpc.py)
 endforeach()
 

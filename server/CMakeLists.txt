@@ -1,1 +1,25 @@
-# filled in by the server work
+# calibd: gRPC services, auth, validation at the edge.
+add_library(calib_server STATIC
+  auth.cc
+  calib_service.cc
+  core_budget.cc
+  resource_names.cc
+  robot_validation.cc
+  sample_batches.cc
+  sample_service.cc
+  server.cc)
+target_link_libraries(calib_server PUBLIC
+  calib_proto calib_engine calib_storage
+  gRPC::grpc++ gRPC::grpc++_reflection protobuf::libprotobuf
+  absl::status absl::statusor absl::strings absl::str_format absl::time absl::flat_hash_map
+  absl::flat_hash_set OpenSSL::Crypto Threads::Threads)
+
+add_executable(calibd calibd.cc)
+target_compile_definitions(calibd PRIVATE CALIB_DEFAULT_MODELS_DIR="${CALIB_MODELS_DIR}")
+target_link_libraries(calibd PRIVATE calib_server)
+
+calib_test(auth_test DEPS calib_server)
+calib_test(core_budget_test DEPS calib_server)
+calib_test(resource_names_test DEPS calib_server)
+calib_test(sample_batches_test DEPS calib_server)
+calib_test(robot_validation_test DEPS calib_server)

@@ -1,1 +1,17 @@
-# filled in by the tests work
+# Integration tests: the real calibd on loopback with a real SQLite file,
+# driven through the generated stubs.
+add_library(calib_test_support STATIC calibd_process.cc test_data.cc)
+target_link_libraries(calib_test_support PUBLIC calib_proto gRPC::grpc++ protobuf::libprotobuf
+  absl::strings GTest::gtest Threads::Threads)
+
+foreach(t api_test upload_test lifecycle_test auth_matrix_test)
+  calib_test(${t} DEPS calib_test_support LABELS integration)
+endforeach()
+
+# The Python client test against a real calibd (generated stubs in build/python).
+add_test(NAME python_data_plane_test
+  COMMAND ${Python3_EXECUTABLE} -m unittest -v tests.python.test_data_plane
+  WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+set_tests_properties(python_data_plane_test PROPERTIES
+  ENVIRONMENT "CALIBD=$<TARGET_FILE:calibd>;CALIB_MODELS_DIR=${CALIB_MODELS_DIR};CALIB_PYTHON_STUBS=${CMAKE_BINARY_DIR}/python"
+  LABELS integration TIMEOUT 300)

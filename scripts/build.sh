@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Installs the packages (if missing) and builds calib into build/.
+# Used by demo.sh, test.sh, .ci/run and docker/Dockerfile: one build command.
+#   scripts/build.sh            # Release build in build/
+#   BUILD_DIR=/tmp/b scripts/build.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/install-deps.sh
+BUILD_DIR=${BUILD_DIR:-build}
+JOBS=${JOBS:-2}
+cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=${BUILD_TYPE:-Release} >/dev/null
+cmake --build "$BUILD_DIR" -j"$JOBS"

@@ -1,0 +1,379 @@
+// Robots and sessions. Uploads and reads are in sample_service.cc.
+#include "server/calib_service.h"
+
+#include <google/protobuf/util/json_util.h>
+#include <google/protobuf/util/time_util.h>
+
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "calib/model.h"
+#include "server/resource_names.h"
+#include "server/robot_validation.h"
+#include "server/status_convert.h"
+
+namespace calib::server {
+namespace {
+
+using google::protobuf::util::TimeUtil;
+
+google::protobuf::Timestamp FromMicros(int64_t us) { return TimeUtil::MicrosecondsToTimestamp(us); }
+
+absl::Status CheckRequestId(const std::string& request_id) {
+  if (request_id.size() > 128) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "request_id has %d characters; must have at most 128", request_id.size()));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status ServiceOptions::Validate() const {
+  if (models_dir.empty()) return absl::InvalidArgumentError("models_dir is empty");
+  if (limits.max_batch_bytes < 1024) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "max_batch_bytes is %d; must be >= 1024", limits.max_batch_bytes));
+  }
+  if (upload_window < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("upload_window is %d; must be >= 1", upload_window));
+  }
+  return absl::OkStatus();
+}
+
+CalibServiceImpl::CalibServiceImpl(storage::Database* db, ServiceOptions options)
+    : db_(db), options_(std::move(options)), auth_(db) {}
+
+absl::StatusOr<Principal> CalibServiceImpl::Authenticate(
+    const grpc::ServerContext* context) const {
+  return auth_.Authenticate(context->client_metadata());
+}
+
+// --- Robots -----------------------------------------------------------------
+
+absl::Status CalibServiceImpl::ResolveAndValidateModel(v1::Robot& robot) const {
+  absl::StatusOr<Model> model = absl::InvalidArgumentError("robot: no model");
+  switch (robot.model_case()) {
+    case v1::Robot::kBuiltinModel: {
+      absl::StatusOr<BuiltinModelPaths> paths =
+          FindBuiltinModel(options_.models_dir, robot.builtin_model());
+      if (!paths.ok()) {
+        return absl::InvalidArgumentError(absl::StrFormat(
+            "robot.builtin_model: %s", std::string(paths.status().message())));
+      }
+      model = Model::FromFile(paths->mjcf_path);
+      // An empty config means "the built-in robot as shipped".
+      if (robot.config().ByteSizeLong() == 0) {
+        absl::StatusOr<std::string> json = ReadFileToString(paths->config_path);
+        if (!json.ok()) return absl::InternalError(json.status().message());
+        auto parsed = google::protobuf::util::JsonStringToMessage(*json, robot.mutable_config());
+        if (!parsed.ok()) {
+          return absl::InternalError(absl::StrFormat("%s: %s", paths->config_path,
+                                                     std::string(parsed.message())));
+        }
+      }
+      break;
+    }
+    case v1::Robot::kMjcf:
+      if (robot.mjcf().empty()) return absl::InvalidArgumentError("robot.mjcf is empty");
+      model = Model::FromXmlString(robot.mjcf(), "robot.mjcf");
+      break;
+    case v1::Robot::MODEL_NOT_SET:
+      return absl::InvalidArgumentError(
+          "robot.model: set builtin_model (e.g. \"shadow_hand\") or mjcf");
+  }
+  if (!model.ok()) return model.status();
+  if (absl::Status s = ValidateRobotConfig(robot.config(), *model); !s.ok()) return s;
+  const mjModel& mj = model->mj();
+  robot.mutable_model_summary()->set_joints(mj.njnt);
+  robot.mutable_model_summary()->set_bodies(mj.nbody);
+  robot.mutable_model_summary()->set_sites(mj.nsite);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<v1::Robot> CalibServiceImpl::DoCreateRobot(const Principal& who,
+                                                          const v1::CreateRobotRequest& request) {
+  if (absl::Status s = Authorize(who, Action::kManageRobots, ""); !s.ok()) return s;
+  if (absl::Status s = CheckRequestId(request.request_id()); !s.ok()) return s;
+  std::string robot_id = request.robot_id();
+  if (robot_id.empty()) {
+    robot_id = GenerateId("robot");
+  } else if (absl::Status s = ValidateId(robot_id, "robot_id"); !s.ok()) {
+    return s;
+  }
+  if (!request.has_robot()) return absl::InvalidArgumentError("robot: missing");
+  if (request.robot().display_name().size() > 256) {
+    return absl::InvalidArgumentError("robot.display_name: longer than 256 characters");
+  }
+
+  v1::Robot robot = request.robot();
+  robot.clear_name();
+  robot.clear_create_time();
+  robot.clear_model_summary();
+  if (absl::Status s = ResolveAndValidateModel(robot); !s.ok()) return s;
+
+  storage::RobotRow row{.id = robot_id, .request_id = request.request_id(),
+                        .body = robot.SerializeAsString()};
+  absl::StatusOr<storage::RobotRow> stored = db_->CreateRobot(std::move(row)).get();
+  if (!stored.ok()) return stored.status();
+  return LoadRobot(stored->id);
+}
+
+absl::StatusOr<v1::Robot> CalibServiceImpl::LoadRobot(const std::string& robot_id) const {
+  absl::StatusOr<storage::RobotRow> row = db_->GetRobot(robot_id);
+  if (!row.ok()) return row.status();
+  v1::Robot robot;
+  if (!robot.ParseFromString(row->body)) {
+    return absl::DataLossError(absl::StrFormat("robots/%s: stored record is corrupt", robot_id));
+  }
+  robot.set_name(RobotName(row->id));
+  *robot.mutable_create_time() = FromMicros(row->create_time_us);
+  return robot;
+}
+
+grpc::Status CalibServiceImpl::CreateRobot(grpc::ServerContext* context,
+                                           const v1::CreateRobotRequest* request,
+                                           v1::Robot* response) {
+  absl::StatusOr<Principal> who = Authenticate(context);
+  if (!who.ok()) return ToGrpcStatus(who.status());
+  absl::StatusOr<v1::Robot> robot = DoCreateRobot(*who, *request);
+  if (!robot.ok()) return ToGrpcStatus(robot.status());
+  *response = std::move(*robot);
+  return grpc::Status::OK;
+}
+
+grpc::Status CalibServiceImpl::GetRobot(grpc::ServerContext* context,
+                                        const v1::GetRobotRequest* request, v1::Robot* response) {
+  absl::StatusOr<Principal> who = Authenticate(context);
+  if (!who.ok()) return ToGrpcStatus(who.status());
+  absl::StatusOr<std::string> robot_id = ParseRobotName(request->name(), "name");
+  if (!robot_id.ok()) return ToGrpcStatus(robot_id.status());
+  if (absl::Status s = Authorize(*who, Action::kReadRobot, *robot_id); !s.ok()) {
+    return ToGrpcStatus(s);
+  }
+  absl::StatusOr<v1::Robot> robot = LoadRobot(*robot_id);
+  if (!robot.ok()) return ToGrpcStatus(robot.status());
+  *response = std::move(*robot);
+  return grpc::Status::OK;
+}
+
+grpc::Status CalibServiceImpl::ListRobots(grpc::ServerContext* context,
+                                          const v1::ListRobotsRequest* request,
+                                          v1::ListRobotsResponse* response) {
+  absl::StatusOr<Principal> who = Authenticate(context);
+  if (!who.ok()) return ToGrpcStatus(who.status());
+  absl::StatusOr<int> page_size = NormalizePageSize(request->page_size());
+  if (!page_size.ok()) return ToGrpcStatus(page_size.status());
+  absl::StatusOr<std::string> after = DecodePageToken(request->page_token());
+  if (!after.ok()) return ToGrpcStatus(after.status());
+
+  // A robot token sees only its own robot.
+  if (who->role == storage::Role::kRobot) {
+    if (after->empty()) {
+      absl::StatusOr<v1::Robot> robot = LoadRobot(who->robot_id);
+      if (robot.ok()) *response->add_robots() = std::move(*robot);
+    }
+    return grpc::Status::OK;
+  }
+  // Fetch one extra row to know whether another page follows.
+  absl::StatusOr<std::vector<storage::RobotRow>> rows = db_->ListRobots(*after, *page_size + 1);
+  if (!rows.ok()) return ToGrpcStatus(rows.status());
+  for (int i = 0; i < static_cast<int>(rows->size()) && i < *page_size; ++i) {
+    absl::StatusOr<v1::Robot> robot = LoadRobot((*rows)[i].id);
+    if (!robot.ok()) return ToGrpcStatus(robot.status());
+    *response->add_robots() = std::move(*robot);
+  }
+  if (static_cast<int>(rows->size()) > *page_size) {
+    response->set_next_page_token(EncodePageToken((*rows)[*page_size - 1].id));
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status CalibServiceImpl::DeleteRobot(grpc::ServerContext* context,
+                                           const v1::DeleteRobotRequest* request,
+                                           google::protobuf::Empty*) {
+  absl::StatusOr<Principal> who = Authenticate(context);
+  if (!who.ok()) return ToGrpcStatus(who.status());
+  if (absl::Status s = Authorize(*who, Action::kManageRobots, ""); !s.ok()) return ToGrpcStatus(s);
+  absl::StatusOr<std::string> robot_id = ParseRobotName(request->name(), "name");
+  if (!robot_id.ok()) return ToGrpcStatus(robot_id.status());
+  return ToGrpcStatus(db_->DeleteRobot(*robot_id, request->force()).get());
+}
+
+// --- Sessions ---------------------------------------------------------------
+
+absl::StatusOr<v1::Session> CalibServiceImpl::ToSession(const storage::SessionRow& row,
+                                                        const v1::RobotConfig& config) const {
+  v1::Session session;
+  if (!session.ParseFromString(row.body)) {
+    return absl::DataLossError(absl::StrFormat("%s: stored record is corrupt",
+                                               SessionResourceName(row.robot_id, row.id)));
+  }
+  session.set_name(SessionResourceName(row.robot_id, row.id));
+  session.set_state(row.state == storage::SessionState::kSealed ? v1::Session::SEALED
+                                                                : v1::Session::OPEN);
+  *session.mutable_create_time() = FromMicros(row.create_time_us);
+  if (row.seal_time_us > 0) *session.mutable_seal_time() = FromMicros(row.seal_time_us);
+  absl::StatusOr<std::vector<std::string>> summaries = db_->BatchSummaries(row.robot_id, row.id);
+  if (!summaries.ok()) return summaries.status();
+  *session.mutable_stats() = AggregateStats(config, *summaries);
+  return session;
+}
+
+absl::StatusOr<v1::Session> CalibServiceImpl::DoCreateSession(
+    const Principal& who, const v1::CreateSessionRequest& request) {
+  absl::StatusOr<std::string> robot_id = ParseRobotName(request.parent(), "parent");
+  if (!robot_id.ok()) return robot_id.status();
+  if (absl::Status s = Authorize(who, Action::kWriteSession, *robot_id); !s.ok()) return s;
+  if (absl::Status s = CheckRequestId(request.request_id()); !s.ok()) return s;
+  std::string session_id = request.session_id();
+  if (session_id.empty()) {
+    session_id = GenerateId("session");
+  } else if (absl::Status s = ValidateId(session_id, "session_id"); !s.ok()) {
+    return s;
+  }
+  absl::StatusOr<v1::Robot> robot = LoadRobot(*robot_id);
+  if (!robot.ok()) return robot.status();
+
+  // Kind and loop-closure fingertips must fit the robot.
+  const v1::Session& in = request.session();
+  if (in.kind() == v1::Session::KIND_UNSPECIFIED) {
+    return absl::InvalidArgumentError("session.kind: missing; use TRACKING or LOOP_CLOSURE");
+  }
+  if (in.kind() == v1::Session::TRACKING && in.loop_fingertips_size() > 0) {
+    return absl::InvalidArgumentError(
+        "session.loop_fingertips: only LOOP_CLOSURE sessions name fingertips");
+  }
+  if (in.kind() == v1::Session::LOOP_CLOSURE) {
+    if (in.loop_fingertips_size() != 2 || in.loop_fingertips(0) == in.loop_fingertips(1)) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "session.loop_fingertips: a LOOP_CLOSURE session needs two different fingertips; got "
+          "[%s]",
+          absl::StrJoin(in.loop_fingertips(), ", ")));
+    }
+    for (int i = 0; i < 2; ++i) {
+      bool known = false;
+      std::vector<std::string> names;
+      for (const auto& tip : robot->config().fingertips()) {
+        known |= tip.name() == in.loop_fingertips(i);
+        names.push_back(tip.name());
+      }
+      if (!known) {
+        return absl::InvalidArgumentError(absl::StrFormat(
+            "session.loop_fingertips[%d]: \"%s\" is not a fingertip of %s (has: %s)", i,
+            in.loop_fingertips(i), robot->name(), absl::StrJoin(names, ", ")));
+      }
+    }
+  }
+  if (in.description().size() > 4096) {
+    return absl::InvalidArgumentError("session.description: longer than 4096 characters");
+  }
+
+  v1::Session body;
+  body.set_kind(in.kind());
+  *body.mutable_loop_fingertips() = in.loop_fingertips();
+  body.set_description(in.description());
+  storage::SessionRow row{.robot_id = *robot_id, .id = session_id,
+                          .request_id = request.request_id(), .body = body.SerializeAsString()};
+  absl::StatusOr<storage::SessionRow> stored = db_->CreateSession(std::move(row)).get();
+  if (!stored.ok()) return stored.status();
+  return ToSession(*stored, robot->config());
+}
+
+grpc::Status CalibServiceImpl::CreateSession(grpc::ServerContext* context,
+                                             const v1::CreateSessionRequest* request,
+                                             v1::Session* response) {
+  absl::StatusOr<Principal> who = Authenticate(context);
+  if (!who.ok()) return ToGrpcStatus(who.status());
+  absl::StatusOr<v1::Session> session = DoCreateSession(*who, *request);
+  if (!session.ok()) return ToGrpcStatus(session.status());
+  *response = std::move(*session);
+  return grpc::Status::OK;
+}
+
+grpc::Status CalibServiceImpl::GetSession(grpc::ServerContext* context,
+                                          const v1::GetSessionRequest* request,
+                                          v1::Session* response) {
+  absl::StatusOr<Principal> who = Authenticate(context);
+  if (!who.ok()) return ToGrpcStatus(who.status());
+  absl::StatusOr<SessionName> name = ParseSessionName(request->name(), "name");
+  if (!name.ok()) return ToGrpcStatus(name.status());
+  if (absl::Status s = Authorize(*who, Action::kReadRobot, name->robot_id); !s.ok()) {
+    return ToGrpcStatus(s);
+  }
+  absl::StatusOr<v1::Robot> robot = LoadRobot(name->robot_id);
+  if (!robot.ok()) return ToGrpcStatus(robot.status());
+  absl::StatusOr<storage::SessionRow> row = db_->GetSession(name->robot_id, name->session_id);
+  if (!row.ok()) return ToGrpcStatus(row.status());
+  absl::StatusOr<v1::Session> session = ToSession(*row, robot->config());
+  if (!session.ok()) return ToGrpcStatus(session.status());
+  *response = std::move(*session);
+  return grpc::Status::OK;
+}
+
+grpc::Status CalibServiceImpl::ListSessions(grpc::ServerContext* context,
+                                            const v1::ListSessionsRequest* request,
+                                            v1::ListSessionsResponse* response) {
+  absl::StatusOr<Principal> who = Authenticate(context);
+  if (!who.ok()) return ToGrpcStatus(who.status());
+  absl::StatusOr<std::string> robot_id = ParseRobotName(request->parent(), "parent");
+  if (!robot_id.ok()) return ToGrpcStatus(robot_id.status());
+  if (absl::Status s = Authorize(*who, Action::kReadRobot, *robot_id); !s.ok()) {
+    return ToGrpcStatus(s);
+  }
+  absl::StatusOr<int> page_size = NormalizePageSize(request->page_size());
+  if (!page_size.ok()) return ToGrpcStatus(page_size.status());
+  absl::StatusOr<std::string> after = DecodePageToken(request->page_token());
+  if (!after.ok()) return ToGrpcStatus(after.status());
+  absl::StatusOr<v1::Robot> robot = LoadRobot(*robot_id);
+  if (!robot.ok()) return ToGrpcStatus(robot.status());
+
+  absl::StatusOr<std::vector<storage::SessionRow>> rows =
+      db_->ListSessions(*robot_id, *after, *page_size + 1);
+  if (!rows.ok()) return ToGrpcStatus(rows.status());
+  for (int i = 0; i < static_cast<int>(rows->size()) && i < *page_size; ++i) {
+    absl::StatusOr<v1::Session> session = ToSession((*rows)[i], robot->config());
+    if (!session.ok()) return ToGrpcStatus(session.status());
+    *response->add_sessions() = std::move(*session);
+  }
+  if (static_cast<int>(rows->size()) > *page_size) {
+    response->set_next_page_token(EncodePageToken((*rows)[*page_size - 1].id));
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status CalibServiceImpl::SealSession(grpc::ServerContext* context,
+                                           const v1::SealSessionRequest* request,
+                                           v1::Session* response) {
+  absl::StatusOr<Principal> who = Authenticate(context);
+  if (!who.ok()) return ToGrpcStatus(who.status());
+  absl::StatusOr<SessionName> name = ParseSessionName(request->name(), "name");
+  if (!name.ok()) return ToGrpcStatus(name.status());
+  if (absl::Status s = Authorize(*who, Action::kWriteSession, name->robot_id); !s.ok()) {
+    return ToGrpcStatus(s);
+  }
+  absl::StatusOr<v1::Robot> robot = LoadRobot(name->robot_id);
+  if (!robot.ok()) return ToGrpcStatus(robot.status());
+  absl::StatusOr<storage::SessionRow> row =
+      db_->SealSession(name->robot_id, name->session_id).get();
+  if (!row.ok()) return ToGrpcStatus(row.status());
+  absl::StatusOr<v1::Session> session = ToSession(*row, robot->config());
+  if (!session.ok()) return ToGrpcStatus(session.status());
+  *response = std::move(*session);
+  return grpc::Status::OK;
+}
+
+grpc::Status CalibServiceImpl::DeleteSession(grpc::ServerContext* context,
+                                             const v1::DeleteSessionRequest* request,
+                                             google::protobuf::Empty*) {
+  absl::StatusOr<Principal> who = Authenticate(context);
+  if (!who.ok()) return ToGrpcStatus(who.status());
+  absl::StatusOr<SessionName> name = ParseSessionName(request->name(), "name");
+  if (!name.ok()) return ToGrpcStatus(name.status());
+  if (absl::Status s = Authorize(*who, Action::kDeleteSession, name->robot_id); !s.ok()) {
+    return ToGrpcStatus(s);
+  }
+  return ToGrpcStatus(db_->DeleteSession(name->robot_id, name->session_id).get());
+}
+
+}  // namespace calib::server

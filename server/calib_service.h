@@ -1,0 +1,107 @@
+// calib.v1.CalibService: robots, sessions and their samples over gRPC.
+//
+// The service only moves data between the wire, the engine's validators and
+// storage: every request is authenticated, authorised and validated before it
+// touches storage, and every absl::Status is converted to a grpc::Status here
+// and nowhere else. Handlers never throw.
+//
+// Uploads (UploadSamples) pipeline batches: each checked batch is queued to
+// the storage writer at once, and acks go back in order as commits complete,
+// with at most `upload_window` batches in flight per stream (backpressure).
+// After BeginShutdown() a stream stops once its current batch is committed
+// and answers UNAVAILABLE telling the client where to resume.
+//
+// Example:
+//   CalibServiceImpl service(db.get(), {.models_dir = "models"});
+//   builder.RegisterService(&service);
+#ifndef CALIB_SERVER_CALIB_SERVICE_H_
+#define CALIB_SERVER_CALIB_SERVICE_H_
+
+#include <atomic>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "calib/v1/calib_service.grpc.pb.h"
+#include "server/auth.h"
+#include "server/sample_batches.h"
+#include "storage/database.h"
+
+namespace calib::server {
+
+struct ServiceOptions {
+  // Directory holding the built-in models: <models_dir>/<name>/hand.xml and
+  // robot.json.
+  std::string models_dir = "models";
+  BatchLimits limits;
+  // Batches queued to storage but not yet acknowledged, per upload stream.
+  int upload_window = 8;
+
+  absl::Status Validate() const;
+};
+
+class CalibServiceImpl final : public calib::v1::CalibService::Service {
+ public:
+  CalibServiceImpl(storage::Database* db, ServiceOptions options);
+
+  // Uploads finish their current batch and end; new uploads are refused.
+  void BeginShutdown() { shutting_down_.store(true); }
+
+  grpc::Status CreateRobot(grpc::ServerContext* context, const v1::CreateRobotRequest* request,
+                           v1::Robot* response) override;
+  grpc::Status GetRobot(grpc::ServerContext* context, const v1::GetRobotRequest* request,
+                        v1::Robot* response) override;
+  grpc::Status ListRobots(grpc::ServerContext* context, const v1::ListRobotsRequest* request,
+                          v1::ListRobotsResponse* response) override;
+  grpc::Status DeleteRobot(grpc::ServerContext* context, const v1::DeleteRobotRequest* request,
+                           google::protobuf::Empty* response) override;
+
+  grpc::Status CreateSession(grpc::ServerContext* context,
+                             const v1::CreateSessionRequest* request,
+                             v1::Session* response) override;
+  grpc::Status GetSession(grpc::ServerContext* context, const v1::GetSessionRequest* request,
+                          v1::Session* response) override;
+  grpc::Status ListSessions(grpc::ServerContext* context, const v1::ListSessionsRequest* request,
+                            v1::ListSessionsResponse* response) override;
+  grpc::Status SealSession(grpc::ServerContext* context, const v1::SealSessionRequest* request,
+                           v1::Session* response) override;
+  grpc::Status DeleteSession(grpc::ServerContext* context,
+                             const v1::DeleteSessionRequest* request,
+                             google::protobuf::Empty* response) override;
+
+  grpc::Status UploadSamples(
+      grpc::ServerContext* context,
+      grpc::ServerReaderWriter<v1::UploadSamplesResponse, v1::UploadSamplesRequest>* stream)
+      override;
+  grpc::Status GetUploadStatus(grpc::ServerContext* context,
+                               const v1::GetUploadStatusRequest* request,
+                               v1::UploadStatus* response) override;
+  grpc::Status ReadSamples(grpc::ServerContext* context, const v1::ReadSamplesRequest* request,
+                           grpc::ServerWriter<v1::SampleBatch>* writer) override;
+
+ private:
+  // The absl-status bodies of the handlers above.
+  absl::StatusOr<v1::Robot> DoCreateRobot(const Principal& who, const v1::CreateRobotRequest& r);
+  absl::StatusOr<v1::Session> DoCreateSession(const Principal& who,
+                                              const v1::CreateSessionRequest& r);
+  absl::Status DoUpload(
+      const Principal& who,
+      grpc::ServerReaderWriter<v1::UploadSamplesResponse, v1::UploadSamplesRequest>* stream);
+
+  absl::StatusOr<Principal> Authenticate(const grpc::ServerContext* context) const;
+  // The stored robot, with its output-only fields filled in.
+  absl::StatusOr<v1::Robot> LoadRobot(const std::string& robot_id) const;
+  absl::StatusOr<v1::Session> ToSession(const storage::SessionRow& row,
+                                        const v1::RobotConfig& config) const;
+  // Resolves a robot's model and default config (built-in or uploaded MJCF)
+  // and validates the config against the compiled model.
+  absl::Status ResolveAndValidateModel(v1::Robot& robot) const;
+
+  storage::Database* db_;
+  ServiceOptions options_;
+  Authenticator auth_;
+  std::atomic<bool> shutting_down_{false};
+};
+
+}  // namespace calib::server
+
+#endif  // CALIB_SERVER_CALIB_SERVICE_H_

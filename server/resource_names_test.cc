@@ -1,0 +1,60 @@
+#include "server/resource_names.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+namespace calib::server {
+namespace {
+
+using ::testing::HasSubstr;
+
+TEST(ResourceNamesTest, ParsesRobotAndSessionNames) {
+  absl::StatusOr<std::string> robot = ParseRobotName("robots/hand-1", "name");
+  ASSERT_TRUE(robot.ok()) << robot.status();
+  EXPECT_EQ(*robot, "hand-1");
+  absl::StatusOr<SessionName> session = ParseSessionName("robots/hand-1/sessions/s2", "name");
+  ASSERT_TRUE(session.ok()) << session.status();
+  EXPECT_EQ(session->robot_id, "hand-1");
+  EXPECT_EQ(session->session_id, "s2");
+  EXPECT_EQ(SessionResourceName("hand-1", "s2"), "robots/hand-1/sessions/s2");
+}
+
+TEST(ResourceNamesTest, RejectsMalformedNamesNamingTheField) {
+  for (const char* bad : {"", "robots", "robots/", "hand-1", "robots/Hand", "robots/a/b",
+                          "robots/-a", "robots/a-", "robots/a_b"}) {
+    absl::StatusOr<std::string> robot = ParseRobotName(bad, "parent");
+    ASSERT_FALSE(robot.ok()) << bad;
+    EXPECT_EQ(robot.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(robot.status().message(), HasSubstr("parent")) << bad;
+  }
+  EXPECT_FALSE(ParseSessionName("robots/a/session/b", "name").ok());
+  EXPECT_FALSE(ParseSessionName("robots/a/sessions/", "name").ok());
+  EXPECT_FALSE(ValidateId(std::string(64, 'a'), "robot_id").ok());
+  EXPECT_TRUE(ValidateId(std::string(63, 'a'), "robot_id").ok());
+}
+
+TEST(ResourceNamesTest, PageTokensRoundTripAndRejectForgeries) {
+  absl::StatusOr<std::string> decoded = DecodePageToken(EncodePageToken("hand-7"));
+  ASSERT_TRUE(decoded.ok());
+  EXPECT_EQ(*decoded, "hand-7");
+  EXPECT_EQ(*DecodePageToken(""), "");
+  absl::StatusOr<std::string> forged = DecodePageToken("hand-7");
+  EXPECT_EQ(forged.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(forged.status().message(), HasSubstr("page_token"));
+}
+
+TEST(ResourceNamesTest, PageSizeDefaultsAndCaps) {
+  EXPECT_EQ(*NormalizePageSize(0), 50);
+  EXPECT_EQ(*NormalizePageSize(7), 7);
+  EXPECT_EQ(*NormalizePageSize(5000), 1000);
+  EXPECT_FALSE(NormalizePageSize(-1).ok());
+}
+
+TEST(ResourceNamesTest, GeneratedIdsAreValidAndDistinct) {
+  std::string a = GenerateId("robot"), b = GenerateId("robot");
+  EXPECT_TRUE(ValidateId(a, "id").ok()) << a;
+  EXPECT_NE(a, b);
+}
+
+}  // namespace
+}  // namespace calib::server

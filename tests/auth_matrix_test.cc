@@ -1,0 +1,130 @@
+// The auth rules through the real calibd: no token, bad token, wrong role,
+// another robot's data.
+#include <sys/stat.h>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "tests/calibd_process.h"
+#include "tests/test_data.h"
+
+namespace calib::testing {
+namespace {
+
+using ::testing::HasSubstr;
+
+class AuthMatrixTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    calibd_ = std::make_unique<CalibdProcess>(CalibdProcess::StartOrDie(TempDir("auth")));
+    stub_ = calibd_->Stub();
+    for (const char* id : {"hand-1", "hand-2"}) {
+      grpc::ClientContext c;
+      calibd_->Authorize(c);
+      v1::CreateRobotRequest robot;
+      robot.set_robot_id(id);
+      robot.mutable_robot()->set_builtin_model("shadow_hand");
+      v1::Robot out;
+      ASSERT_TRUE(stub_->CreateRobot(&c, robot, &out).ok());
+    }
+    robot1_ = calibd_->CreateToken("robot", "hand-1");
+    reader_ = calibd_->CreateToken("reader");
+  }
+
+  grpc::Status GetRobot(const std::string& token, const std::string& name) {
+    grpc::ClientContext context;
+    if (!token.empty()) CalibdProcess::AuthorizeWith(context, token);
+    v1::GetRobotRequest request;
+    request.set_name(name);
+    v1::Robot robot;
+    return stub_->GetRobot(&context, request, &robot);
+  }
+
+  grpc::Status CreateSession(const std::string& token, const std::string& robot,
+                             const std::string& id) {
+    grpc::ClientContext context;
+    CalibdProcess::AuthorizeWith(context, token);
+    v1::CreateSessionRequest request;
+    request.set_parent("robots/" + robot);
+    request.set_session_id(id);
+    request.mutable_session()->set_kind(v1::Session::TRACKING);
+    v1::Session out;
+    return stub_->CreateSession(&context, request, &out);
+  }
+
+  std::unique_ptr<CalibdProcess> calibd_;
+  std::unique_ptr<v1::CalibService::Stub> stub_;
+  std::string robot1_, reader_;
+};
+
+TEST_F(AuthMatrixTest, MissingOrUnknownTokensAreUnauthenticated) {
+  grpc::Status none = GetRobot("", "robots/hand-1");
+  EXPECT_EQ(none.error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_THAT(none.error_message(), HasSubstr("authorization"));
+  EXPECT_EQ(GetRobot("calib_0000", "robots/hand-1").error_code(),
+            grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_EQ(GetRobot("not-a-token", "robots/hand-1").error_code(),
+            grpc::StatusCode::UNAUTHENTICATED);
+}
+
+TEST_F(AuthMatrixTest, RobotTokensReachOnlyTheirRobot) {
+  EXPECT_TRUE(GetRobot(robot1_, "robots/hand-1").ok());
+  grpc::Status other = GetRobot(robot1_, "robots/hand-2");
+  EXPECT_EQ(other.error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_THAT(other.error_message(), HasSubstr("robots/hand-2"));
+  // Not even existence leaks: an unknown robot is also PERMISSION_DENIED.
+  EXPECT_EQ(GetRobot(robot1_, "robots/ghost").error_code(), grpc::StatusCode::PERMISSION_DENIED);
+
+  EXPECT_TRUE(CreateSession(robot1_, "hand-1", "s1").ok());
+  EXPECT_EQ(CreateSession(robot1_, "hand-2", "s1").error_code(),
+            grpc::StatusCode::PERMISSION_DENIED);
+
+  // Uploads to another robot's session are refused and store nothing.
+  ASSERT_TRUE(CreateSession(calibd_->admin_token(), "hand-2", "s2").ok());
+  v1::SampleBatch batch = MakeBatch(BuiltinConfig(), {.seq = 0, .mocap_frames = 10});
+  UploadOutcome upload =
+      UploadBatches(*stub_, robot1_, "robots/hand-2/sessions/s2", {batch});
+  EXPECT_EQ(upload.status.error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  upload = UploadBatches(*stub_, robot1_, "robots/hand-1/sessions/s1", {batch});
+  EXPECT_TRUE(upload.status.ok()) << upload.status.error_message();
+
+  // Robot tokens cannot create robots; listing shows only their own.
+  grpc::ClientContext context;
+  CalibdProcess::AuthorizeWith(context, robot1_);
+  v1::CreateRobotRequest create;
+  create.set_robot_id("hand-3");
+  create.mutable_robot()->set_builtin_model("shadow_hand");
+  v1::Robot out;
+  EXPECT_EQ(stub_->CreateRobot(&context, create, &out).error_code(),
+            grpc::StatusCode::PERMISSION_DENIED);
+  grpc::ClientContext list_context;
+  CalibdProcess::AuthorizeWith(list_context, robot1_);
+  v1::ListRobotsResponse list;
+  ASSERT_TRUE(stub_->ListRobots(&list_context, {}, &list).ok());
+  ASSERT_EQ(list.robots_size(), 1);
+  EXPECT_EQ(list.robots(0).name(), "robots/hand-1");
+}
+
+TEST_F(AuthMatrixTest, ReadersReadEverythingAndWriteNothing) {
+  EXPECT_TRUE(GetRobot(reader_, "robots/hand-1").ok());
+  EXPECT_TRUE(GetRobot(reader_, "robots/hand-2").ok());
+  grpc::Status write = CreateSession(reader_, "hand-1", "s1");
+  EXPECT_EQ(write.error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_THAT(write.error_message(), HasSubstr("reader"));
+  grpc::ClientContext context;
+  CalibdProcess::AuthorizeWith(context, reader_);
+  v1::ListSessionsRequest list;
+  list.set_parent("robots/hand-1");
+  v1::ListSessionsResponse sessions;
+  EXPECT_TRUE(stub_->ListSessions(&context, list, &sessions).ok());
+  EXPECT_EQ(sessions.sessions_size(), 0);
+}
+
+TEST_F(AuthMatrixTest, AdminTokenFileIsPrivate) {
+  struct stat st;
+  ASSERT_EQ(stat((calibd_->db_path() + ".admin-token").c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0600);
+}
+
+}  // namespace
+}  // namespace calib::testing

@@ -1,0 +1,248 @@
+// Uploads through the real calibd: acks, duplicates, resume, bad input, stats.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "tests/calibd_process.h"
+#include "tests/test_data.h"
+
+namespace calib::testing {
+namespace {
+
+using ::testing::HasSubstr;
+
+constexpr char kSession[] = "robots/hand-1/sessions/s1";
+
+class UploadTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    calibd_ = std::make_unique<CalibdProcess>(CalibdProcess::StartOrDie(
+        TempDir("upload"), {"--max-batch-bytes", std::to_string(2 << 20)}));
+    stub_ = calibd_->Stub();
+    config_ = BuiltinConfig();
+    grpc::ClientContext c1;
+    calibd_->Authorize(c1);
+    v1::CreateRobotRequest robot;
+    robot.set_robot_id("hand-1");
+    robot.mutable_robot()->set_builtin_model("shadow_hand");
+    v1::Robot created;
+    ASSERT_TRUE(stub_->CreateRobot(&c1, robot, &created).ok());
+    grpc::ClientContext c2;
+    calibd_->Authorize(c2);
+    v1::CreateSessionRequest session;
+    session.set_parent("robots/hand-1");
+    session.set_session_id("s1");
+    session.mutable_session()->set_kind(v1::Session::TRACKING);
+    v1::Session out;
+    ASSERT_TRUE(stub_->CreateSession(&c2, session, &out).ok());
+  }
+
+  std::vector<v1::SampleBatch> Batches(int first, int count, uint32_t seed = 1) {
+    std::vector<v1::SampleBatch> batches;
+    for (int i = first; i < first + count; ++i) {
+      batches.push_back(MakeBatch(config_, {.seq = i, .mocap_frames = 100,
+                                            .sensor_samples = 200, .seed = seed}));
+    }
+    return batches;
+  }
+
+  UploadOutcome Upload(const std::vector<v1::SampleBatch>& batches) {
+    return UploadBatches(*stub_, calibd_->admin_token(), kSession, batches);
+  }
+
+  v1::UploadStatus Status() {
+    grpc::ClientContext context;
+    calibd_->Authorize(context);
+    v1::GetUploadStatusRequest request;
+    request.set_session(kSession);
+    v1::UploadStatus status;
+    EXPECT_TRUE(stub_->GetUploadStatus(&context, request, &status).ok());
+    return status;
+  }
+
+  std::vector<v1::SampleBatch> ReadBack() {
+    grpc::ClientContext context;
+    calibd_->Authorize(context);
+    v1::ReadSamplesRequest request;
+    request.set_session(kSession);
+    auto reader = stub_->ReadSamples(&context, request);
+    std::vector<v1::SampleBatch> batches;
+    v1::SampleBatch batch;
+    while (reader->Read(&batch)) batches.push_back(batch);
+    EXPECT_TRUE(reader->Finish().ok());
+    return batches;
+  }
+
+  // A bad batch in the middle: earlier batches stored, it and later ones not.
+  void ExpectRejected(v1::SampleBatch bad, grpc::StatusCode code, const std::string& fragment) {
+    std::vector<v1::SampleBatch> batches = Batches(Status().next_seq(), 3);
+    bad.set_seq(batches[1].seq());
+    batches[1] = bad;
+    const int64_t before = Status().next_seq();
+    UploadOutcome outcome = Upload(batches);
+    EXPECT_EQ(outcome.status.error_code(), code) << outcome.status.error_message();
+    EXPECT_THAT(outcome.status.error_message(), HasSubstr(fragment));
+    EXPECT_EQ(Status().next_seq(), before + 1) << "only the batch before the bad one is stored";
+    EXPECT_EQ(outcome.acks.size(), 1u);
+  }
+
+  std::unique_ptr<CalibdProcess> calibd_;
+  std::unique_ptr<v1::CalibService::Stub> stub_;
+  v1::RobotConfig config_;
+};
+
+TEST_F(UploadTest, AcksEveryBatchAndReadsBackIdentically) {
+  std::vector<v1::SampleBatch> batches = Batches(0, 12);
+  UploadOutcome outcome = Upload(batches);
+  ASSERT_TRUE(outcome.status.ok()) << outcome.status.error_message();
+  ASSERT_EQ(outcome.acks.size(), 12u);
+  for (int i = 0; i < 12; ++i) {
+    EXPECT_EQ(outcome.acks[i].seq(), i);
+    EXPECT_FALSE(outcome.acks[i].duplicate());
+  }
+  EXPECT_EQ(outcome.acks.back().mocap_frames(), 1200);
+  EXPECT_EQ(outcome.acks.back().sensor_samples(), 2400);
+  std::vector<v1::SampleBatch> back = ReadBack();
+  ASSERT_EQ(back.size(), batches.size());
+  for (size_t i = 0; i < back.size(); ++i) {
+    EXPECT_EQ(back[i].SerializeAsString(), batches[i].SerializeAsString()) << i;
+  }
+}
+
+TEST_F(UploadTest, ResendingStoredBatchesIsANoOpAndResumeContinues) {
+  ASSERT_TRUE(Upload(Batches(0, 5)).status.ok());
+  // The client "lost" its acks and starts over from 2: 2..4 are duplicates.
+  UploadOutcome again = Upload(Batches(2, 6));
+  ASSERT_TRUE(again.status.ok()) << again.status.error_message();
+  ASSERT_EQ(again.acks.size(), 6u);
+  EXPECT_TRUE(again.acks[0].duplicate());
+  EXPECT_TRUE(again.acks[2].duplicate());
+  EXPECT_FALSE(again.acks[3].duplicate());
+  v1::UploadStatus status = Status();
+  EXPECT_EQ(status.next_seq(), 8);
+  EXPECT_EQ(status.mocap_frames(), 800);
+  EXPECT_EQ(ReadBack().size(), 8u);
+}
+
+TEST_F(UploadTest, ASeqStoredWithOtherContentIsAClash) {
+  ASSERT_TRUE(Upload(Batches(0, 2)).status.ok());
+  UploadOutcome clash = Upload(Batches(1, 1, /*seed=*/9));
+  EXPECT_EQ(clash.status.error_code(), grpc::StatusCode::ALREADY_EXISTS);
+  EXPECT_THAT(clash.status.error_message(), HasSubstr("1"));
+  EXPECT_EQ(Status().next_seq(), 2);
+}
+
+TEST_F(UploadTest, GapsAreRefused) {
+  UploadOutcome gap = Upload(Batches(3, 1));
+  EXPECT_EQ(gap.status.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_THAT(gap.status.error_message(), HasSubstr("0"));
+  EXPECT_EQ(Status().next_seq(), 0);
+}
+
+TEST_F(UploadTest, BadBatchesAreRefusedNamingBatchIndexAndField) {
+  v1::SampleBatch bad = Batches(0, 1)[0];
+  bad.mutable_mocap()->set_positions_m(4, NAN);
+  bad.mutable_mocap()->set_visible(1, true);
+  ExpectRejected(bad, grpc::StatusCode::INVALID_ARGUMENT, "mocap.positions_m[4]");
+
+  bad = Batches(0, 1)[0];
+  bad.mutable_mocap()->set_timestamps_s(10, bad.mocap().timestamps_s(9) - 0.5);
+  ExpectRejected(bad, grpc::StatusCode::INVALID_ARGUMENT, "mocap.timestamps_s[10]");
+
+  bad = Batches(0, 1)[0];
+  bad.mutable_mocap()->set_marker_ids(0, "stray-led");
+  ExpectRejected(bad, grpc::StatusCode::INVALID_ARGUMENT, "unknown marker id");
+
+  bad = Batches(0, 1)[0];
+  bad.mutable_sensors()->set_joints(2, "XXJ9");
+  ExpectRejected(bad, grpc::StatusCode::INVALID_ARGUMENT, "sensors.joints[2] = \"XXJ9\"");
+
+  bad = Batches(0, 1)[0];
+  bad.mutable_sensors()->mutable_raw()->RemoveLast();
+  ExpectRejected(bad, grpc::StatusCode::INVALID_ARGUMENT, "sensors.raw has");
+
+  bad = Batches(0, 1)[0];
+  bad.mutable_sensors()->set_raw(7, INFINITY);
+  ExpectRejected(bad, grpc::StatusCode::INVALID_ARGUMENT, "sensors.raw[7]");
+}
+
+TEST_F(UploadTest, TimestampsGoingBackwardsAcrossBatchesAreRefused) {
+  ASSERT_TRUE(Upload(Batches(0, 2)).status.ok());
+  v1::SampleBatch bad = Batches(0, 1)[0];  // timestamps of batch 0 again
+  bad.set_seq(2);
+  UploadOutcome outcome = Upload({bad});
+  EXPECT_EQ(outcome.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(outcome.status.error_message(), HasSubstr("mocap"));
+  EXPECT_EQ(Status().next_seq(), 2);
+}
+
+TEST_F(UploadTest, OversizedBatchIsResourceExhaustedWithTheLimit) {
+  v1::SampleBatch big =
+      MakeBatch(config_, {.seq = 0, .mocap_frames = 4000, .sensor_samples = 8000});
+  UploadOutcome outcome = Upload({big});
+  EXPECT_EQ(outcome.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(outcome.status.error_message(), HasSubstr(std::to_string(2 << 20)));
+  EXPECT_EQ(Status().next_seq(), 0);
+}
+
+TEST_F(UploadTest, SealedSessionsRefuseUploads) {
+  ASSERT_TRUE(Upload(Batches(0, 1)).status.ok());
+  grpc::ClientContext context;
+  calibd_->Authorize(context);
+  v1::SealSessionRequest seal;
+  seal.set_name(kSession);
+  v1::Session sealed;
+  ASSERT_TRUE(stub_->SealSession(&context, seal, &sealed).ok());
+  UploadOutcome outcome = Upload(Batches(1, 1));
+  EXPECT_EQ(outcome.status.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_THAT(outcome.status.error_message(), HasSubstr("sealed"));
+  EXPECT_EQ(Status().next_seq(), 1);
+}
+
+TEST_F(UploadTest, SessionStatsDescribeTheSamples) {
+  std::vector<v1::SampleBatch> batches = Batches(0, 4);
+  ASSERT_TRUE(Upload(batches).status.ok());
+  grpc::ClientContext context;
+  calibd_->Authorize(context);
+  v1::GetSessionRequest get;
+  get.set_name(kSession);
+  v1::Session session;
+  ASSERT_TRUE(stub_->GetSession(&context, get, &session).ok());
+  const v1::SessionStats& stats = session.stats();
+  EXPECT_EQ(stats.batches(), 4);
+  EXPECT_EQ(stats.mocap().count(), 400);
+  EXPECT_NEAR(stats.mocap().effective_rate_hz(), 480, 1e-6);
+  EXPECT_NEAR(stats.sensors().effective_rate_hz(), 1000, 1e-6);
+  EXPECT_NEAR(stats.mocap().span_s(), 399 / 480.0, 1e-9);
+  ASSERT_EQ(stats.markers_size(), config_.markers_size());
+  // Visibility counted independently from the uploaded batches.
+  const int markers = config_.markers_size();
+  for (int m = 0; m < markers; ++m) {
+    int64_t visible = 0;
+    for (const auto& b : batches) {
+      for (int f = 0; f < b.mocap().timestamps_s_size(); ++f) visible += b.mocap().visible(f * markers + m);
+    }
+    EXPECT_EQ(stats.markers(m).visible_frames(), visible) << m;
+  }
+  ASSERT_EQ(stats.joints_size(), config_.sensors_size());
+  float lo = 1e9, hi = -1e9;
+  for (const auto& b : batches) {
+    for (int s = 0; s < b.sensors().timestamps_s_size(); ++s) {
+      lo = std::min(lo, b.sensors().raw(s * config_.sensors_size()));
+      hi = std::max(hi, b.sensors().raw(s * config_.sensors_size()));
+    }
+  }
+  EXPECT_EQ(stats.joints(0).min_raw(), lo);
+  EXPECT_EQ(stats.joints(0).max_raw(), hi);
+}
+
+TEST_F(UploadTest, TheFirstRequestMustNameAnExistingSession) {
+  UploadOutcome outcome =
+      UploadBatches(*stub_, calibd_->admin_token(), "robots/hand-1/sessions/nope", Batches(0, 1));
+  EXPECT_EQ(outcome.status.error_code(), grpc::StatusCode::NOT_FOUND);
+  outcome = UploadBatches(*stub_, calibd_->admin_token(), "", Batches(0, 1));
+  EXPECT_EQ(outcome.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(outcome.status.error_message(), HasSubstr("session"));
+}
+
+}  // namespace
+}  // namespace calib::testing
