@@ -1,1 +1,27 @@
-# filled in by the storage work
+# calib_storage: the SQLite store (robots, sessions, sample batches, tokens).
+# Public interface: storage/database.h. The other headers are internal.
+add_library(calib_storage STATIC
+  batch_ops.cc
+  database.cc
+  migrations.cc
+  reader_pool.cc
+  robot_ops.cc
+  sqlite.cc
+  token_ops.cc
+  writer.cc
+)
+# PUBLIC so the internal unit tests can include sqlite.h / writer.h.
+target_link_libraries(calib_storage PUBLIC
+  SQLite::SQLite3
+  absl::status
+  absl::statusor
+  absl::str_format
+  absl::strings
+  absl::synchronization
+  absl::time
+  Threads::Threads
+)
+
+calib_test(database_test DEPS calib_storage)
+calib_test(migrations_test DEPS calib_storage)
+calib_test(writer_test DEPS calib_storage)

@@ -1,0 +1,273 @@
+// Database: option checks, Open(), and the public operations, each routed to
+// the writer thread (mutations) or the reader pool (reads).
+#include "storage/database.h"
+
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "storage/migrations.h"
+#include "storage/ops.h"
+#include "storage/reader_pool.h"
+#include "storage/sqlite.h"
+#include "storage/writer.h"
+
+namespace calib::storage {
+
+using internal::Connection;
+
+namespace {
+
+// New databases use 16 KiB pages: measured ~1.3x faster appends and ~2x
+// faster reads of 350 KB payloads than the 4 KiB default. Only takes effect
+// before the file's first table exists.
+constexpr int kPageSizeBytes = 16384;
+
+// A future that is already resolved, for calls rejected before queuing.
+template <typename R>
+std::future<R> Ready(R value) {
+  std::promise<R> promise;
+  promise.set_value(std::move(value));
+  return promise.get_future();
+}
+
+absl::Status CheckId(absl::string_view field, const std::string& value) {
+  if (value.empty()) return absl::InvalidArgumentError(absl::StrCat(field, " must be non-empty"));
+  return absl::OkStatus();
+}
+
+absl::Status CheckLimit(int limit) {
+  if (limit < 0)
+    return absl::InvalidArgumentError(absl::StrCat("limit is ", limit, "; must be >= 0"));
+  return absl::OkStatus();
+}
+
+// The connection-level settings of the writer connection. journal_mode=WAL
+// is persistent in the file; the rest are per connection.
+absl::Status ConfigureWriter(Connection& conn) {
+  CALIB_STORAGE_RETURN_IF_ERROR(conn.Exec(absl::StrCat("PRAGMA page_size = ", kPageSizeBytes)));
+  CALIB_STORAGE_ASSIGN_OR_RETURN(internal::Statement wal,
+                                 conn.Prepare("PRAGMA journal_mode = WAL"));
+  CALIB_STORAGE_ASSIGN_OR_RETURN(bool has_row, wal.Step());
+  std::string mode = has_row ? wal.ColumnString(0) : "";
+  if (mode != "wal") {
+    return absl::UnavailableError(absl::StrCat(
+        "database \"", conn.path(), "\": cannot enable WAL mode (journal_mode is \"", mode, "\")"));
+  }
+  // FULL makes every commit durable on power loss too, not only on a crash.
+  return conn.Exec("PRAGMA synchronous = FULL");
+}
+
+}  // namespace
+
+absl::Status Options::Validate() const {
+  if (path.empty()) return absl::InvalidArgumentError("path is empty; must name a file");
+  if (path == ":memory:" || path.starts_with("file::memory:")) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "path is \"", path, "\"; must be a file (reader connections cannot share a memory db)"));
+  }
+  if (reader_connections < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("reader_connections is ", reader_connections, "; must be >= 1"));
+  }
+  if (max_coalesced_writes < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_coalesced_writes is ", max_coalesced_writes, "; must be >= 1"));
+  }
+  if (max_coalesced_bytes < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_coalesced_bytes is ", max_coalesced_bytes, "; must be >= 1"));
+  }
+  if (busy_timeout_ms < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("busy_timeout_ms is ", busy_timeout_ms, "; must be >= 0"));
+  }
+  return absl::OkStatus();
+}
+
+class Database::Impl {
+ public:
+  Impl(std::unique_ptr<internal::ReaderPool> readers, std::unique_ptr<internal::Writer> writer)
+      : readers_(std::move(readers)), writer_(std::move(writer)) {}
+
+  // Drain the writer first; close its connection last, so SQLite
+  // checkpoints the WAL into the main file on the way out.
+  ~Impl() {
+    writer_->Shutdown();
+    readers_.reset();
+    writer_.reset();
+  }
+
+  internal::ReaderPool& readers() { return *readers_; }
+  internal::Writer& writer() { return *writer_; }
+
+  // Runs a single-statement read on a pooled connection.
+  template <typename F>
+  auto Read(F fn) {
+    internal::ReaderPool::Lease conn = readers_->Acquire();
+    return fn(*conn);
+  }
+
+ private:
+  std::unique_ptr<internal::ReaderPool> readers_;
+  std::unique_ptr<internal::Writer> writer_;
+};
+
+absl::StatusOr<std::unique_ptr<Database>> Database::Open(const Options& options) {
+  CALIB_STORAGE_RETURN_IF_ERROR(options.Validate());
+  // The writer connection creates the file, switches it to WAL and migrates
+  // it before any reader opens it.
+  CALIB_STORAGE_ASSIGN_OR_RETURN(
+      std::unique_ptr<Connection> conn,
+      Connection::Open(options.path, Connection::Mode::kReadWrite, options.busy_timeout_ms));
+  // Refuse a file from a newer build before changing anything in it.
+  CALIB_STORAGE_RETURN_IF_ERROR(internal::CheckNotNewer(*conn, internal::SchemaMigrations()));
+  CALIB_STORAGE_RETURN_IF_ERROR(ConfigureWriter(*conn));
+  CALIB_STORAGE_RETURN_IF_ERROR(internal::ApplyMigrations(*conn, internal::SchemaMigrations()));
+  CALIB_STORAGE_ASSIGN_OR_RETURN(
+      std::unique_ptr<internal::ReaderPool> readers,
+      internal::ReaderPool::Open(options.path, options.reader_connections,
+                                 options.busy_timeout_ms));
+  auto writer = std::make_unique<internal::Writer>(
+      std::move(conn), internal::Writer::Limits{.max_ops = options.max_coalesced_writes,
+                                                .max_bytes = options.max_coalesced_bytes});
+  return std::unique_ptr<Database>(
+      new Database(std::make_unique<Impl>(std::move(readers), std::move(writer))));
+}
+
+Database::Database(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+
+Database::~Database() = default;
+
+void Database::Flush() { impl_->writer().Flush(); }
+
+// --- Robots -----------------------------------------------------------------
+
+std::future<absl::StatusOr<RobotRow>> Database::CreateRobot(RobotRow row) {
+  if (absl::Status s = CheckId("robot id", row.id); !s.ok()) {
+    return Ready<absl::StatusOr<RobotRow>>(s);
+  }
+  const int64_t bytes = static_cast<int64_t>(row.body.size());
+  return impl_->writer().Submit(
+      bytes, [row = std::move(row)](Connection& conn) { return internal::InsertRobot(conn, row); });
+}
+
+absl::StatusOr<RobotRow> Database::GetRobot(const std::string& id) {
+  return impl_->Read([&](Connection& conn) { return internal::GetRobot(conn, id); });
+}
+
+absl::StatusOr<std::vector<RobotRow>> Database::ListRobots(const std::string& after_id, int limit) {
+  CALIB_STORAGE_RETURN_IF_ERROR(CheckLimit(limit));
+  return impl_->Read([&](Connection& conn) { return internal::ListRobots(conn, after_id, limit); });
+}
+
+std::future<absl::Status> Database::DeleteRobot(const std::string& id, bool force) {
+  return impl_->writer().Submit(
+      0, [id, force](Connection& conn) { return internal::DeleteRobot(conn, id, force); });
+}
+
+// --- Sessions ---------------------------------------------------------------
+
+std::future<absl::StatusOr<SessionRow>> Database::CreateSession(SessionRow row) {
+  absl::Status valid = CheckId("session robot_id", row.robot_id);
+  if (valid.ok()) valid = CheckId("session id", row.id);
+  if (!valid.ok()) return Ready<absl::StatusOr<SessionRow>>(valid);
+  const int64_t bytes = static_cast<int64_t>(row.body.size());
+  return impl_->writer().Submit(bytes, [row = std::move(row)](Connection& conn) {
+    return internal::InsertSession(conn, row);
+  });
+}
+
+absl::StatusOr<SessionRow> Database::GetSession(const std::string& robot_id,
+                                                const std::string& id) {
+  return impl_->Read([&](Connection& conn) { return internal::GetSession(conn, robot_id, id); });
+}
+
+absl::StatusOr<std::vector<SessionRow>> Database::ListSessions(const std::string& robot_id,
+                                                               const std::string& after_id,
+                                                               int limit) {
+  CALIB_STORAGE_RETURN_IF_ERROR(CheckLimit(limit));
+  // The robot check and the listing share one snapshot.
+  absl::StatusOr<std::vector<SessionRow>> rows;
+  CALIB_STORAGE_RETURN_IF_ERROR(impl_->readers().InSnapshot([&](Connection& conn) {
+    rows = internal::ListSessions(conn, robot_id, after_id, limit);
+    return rows.status();
+  }));
+  return rows;
+}
+
+std::future<absl::StatusOr<SessionRow>> Database::SealSession(const std::string& robot_id,
+                                                              const std::string& id) {
+  return impl_->writer().Submit(
+      0, [robot_id, id](Connection& conn) { return internal::SealSession(conn, robot_id, id); });
+}
+
+std::future<absl::Status> Database::DeleteSession(const std::string& robot_id,
+                                                  const std::string& id) {
+  return impl_->writer().Submit(
+      0, [robot_id, id](Connection& conn) { return internal::DeleteSession(conn, robot_id, id); });
+}
+
+// --- Samples ----------------------------------------------------------------
+
+std::future<absl::StatusOr<AppendResult>> Database::AppendBatch(BatchRow batch) {
+  if (absl::Status s = internal::ValidateBatch(batch); !s.ok()) {
+    return Ready<absl::StatusOr<AppendResult>>(s);
+  }
+  const int64_t bytes = static_cast<int64_t>(batch.payload.size() + batch.summary.size());
+  return impl_->writer().Submit(bytes, [batch = std::move(batch)](Connection& conn) {
+    return internal::AppendBatch(conn, batch);
+  });
+}
+
+absl::StatusOr<UploadStatusRow> Database::GetUploadStatus(const std::string& robot_id,
+                                                          const std::string& session_id) {
+  return impl_->Read(
+      [&](Connection& conn) { return internal::GetUploadStatus(conn, robot_id, session_id); });
+}
+
+absl::Status Database::ReadBatches(const std::string& robot_id, const std::string& session_id,
+                                   int64_t start_seq, const std::function<bool(BatchRow&)>& visit) {
+  return impl_->readers().InSnapshot([&](Connection& conn) {
+    return internal::ReadBatches(conn, robot_id, session_id, start_seq, visit);
+  });
+}
+
+absl::StatusOr<std::vector<std::string>> Database::BatchSummaries(const std::string& robot_id,
+                                                                  const std::string& session_id) {
+  absl::StatusOr<std::vector<std::string>> summaries;
+  CALIB_STORAGE_RETURN_IF_ERROR(impl_->readers().InSnapshot([&](Connection& conn) {
+    summaries = internal::BatchSummaries(conn, robot_id, session_id);
+    return summaries.status();
+  }));
+  return summaries;
+}
+
+// --- Tokens -----------------------------------------------------------------
+
+std::future<absl::Status> Database::CreateToken(TokenRow row) {
+  absl::Status valid = CheckId("token id", row.id);
+  if (valid.ok()) valid = CheckId("token hash", row.hash);
+  const int role = static_cast<int>(row.role);
+  if (valid.ok() &&
+      (role < static_cast<int>(Role::kAdmin) || role > static_cast<int>(Role::kReader))) {
+    valid = absl::InvalidArgumentError(absl::StrCat("token role is ", role, "; must be 1..3"));
+  }
+  if (!valid.ok()) return Ready<absl::Status>(valid);
+  return impl_->writer().Submit(
+      0, [row = std::move(row)](Connection& conn) { return internal::InsertToken(conn, row); });
+}
+
+absl::StatusOr<std::optional<TokenRow>> Database::FindTokenByHash(const std::string& hash) {
+  return impl_->Read([&](Connection& conn) { return internal::FindTokenByHash(conn, hash); });
+}
+
+absl::StatusOr<std::vector<TokenRow>> Database::ListTokens() {
+  return impl_->Read([](Connection& conn) { return internal::ListTokens(conn); });
+}
+
+std::future<absl::Status> Database::RevokeToken(const std::string& id) {
+  return impl_->writer().Submit(0,
+                                [id](Connection& conn) { return internal::DeleteToken(conn, id); });
+}
+
+}  // namespace calib::storage

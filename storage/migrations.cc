@@ -1,0 +1,145 @@
+#include "storage/migrations.h"
+
+#include "absl/strings/str_cat.h"
+
+namespace calib::storage::internal {
+namespace {
+
+// Version 1: robots, sessions, batches and tokens.
+//  * batches is a rowid table with a unique (robot, session, seq) index rather
+//    than WITHOUT ROWID: rows carry 300-400 KB payloads, which a WITHOUT ROWID
+//    b-tree handles poorly (measured: ~1.5x slower appends, ~4x slower reads,
+//    ~35x slower summary scans). The payload is the last column so reading
+//    the small columns never walks its overflow pages.
+//  * session_counters holds each session's running totals, updated in the
+//    same transaction as each batch insert, so an append costs a few index
+//    lookups whatever the session's length.
+constexpr absl::string_view kV1Schema = R"sql(
+CREATE TABLE robots(
+  id TEXT PRIMARY KEY NOT NULL,
+  request_id TEXT NOT NULL,
+  body BLOB NOT NULL,
+  create_time_us INTEGER NOT NULL
+);
+
+CREATE TABLE sessions(
+  robot_id TEXT NOT NULL REFERENCES robots(id) ON DELETE CASCADE,
+  id TEXT NOT NULL,
+  request_id TEXT NOT NULL,
+  body BLOB NOT NULL,
+  state INTEGER NOT NULL CHECK (state IN (1, 2)),
+  create_time_us INTEGER NOT NULL,
+  seal_time_us INTEGER NOT NULL,
+  PRIMARY KEY (robot_id, id)
+);
+
+CREATE TABLE session_counters(
+  robot_id TEXT NOT NULL,
+  session_id TEXT NOT NULL,
+  next_seq INTEGER NOT NULL,
+  mocap_frames INTEGER NOT NULL,
+  sensor_samples INTEGER NOT NULL,
+  stored_bytes INTEGER NOT NULL,
+  last_mocap_s REAL,   -- NULL until the session has a mocap frame
+  last_sensor_s REAL,  -- NULL until the session has a sensor sample
+  PRIMARY KEY (robot_id, session_id),
+  FOREIGN KEY (robot_id, session_id) REFERENCES sessions(robot_id, id) ON DELETE CASCADE
+) WITHOUT ROWID;
+
+CREATE TABLE batches(
+  robot_id TEXT NOT NULL,
+  session_id TEXT NOT NULL,
+  seq INTEGER NOT NULL,
+  content_hash INTEGER NOT NULL,
+  mocap_frames INTEGER NOT NULL,
+  sensor_samples INTEGER NOT NULL,
+  mocap_first_s REAL NOT NULL,
+  mocap_last_s REAL NOT NULL,
+  sensor_first_s REAL NOT NULL,
+  sensor_last_s REAL NOT NULL,
+  summary BLOB NOT NULL,
+  payload BLOB NOT NULL,
+  FOREIGN KEY (robot_id, session_id) REFERENCES sessions(robot_id, id) ON DELETE CASCADE
+);
+CREATE UNIQUE INDEX batches_by_seq ON batches(robot_id, session_id, seq);
+
+CREATE TABLE tokens(
+  id TEXT PRIMARY KEY NOT NULL,
+  hash TEXT NOT NULL UNIQUE,
+  role INTEGER NOT NULL CHECK (role IN (1, 2, 3)),
+  robot_id TEXT NOT NULL,
+  label TEXT NOT NULL,
+  create_time_us INTEGER NOT NULL
+);
+)sql";
+
+constexpr Migration kMigrations[] = {
+    {1, "create robots, sessions, batches and tokens", kV1Schema},
+};
+
+// Runs one migration and bumps user_version, all in one transaction.
+absl::Status ApplyOne(Connection& conn, const Migration& migration) {
+  std::string what = absl::StrCat("database \"", conn.path(), "\": migration ", migration.version,
+                                  " (", migration.name, ")");
+  if (absl::Status s = conn.Exec("BEGIN IMMEDIATE"); !s.ok()) {
+    return absl::Status(s.code(), absl::StrCat(what, ": ", s.message()));
+  }
+  // Re-read the version under the write lock: another process may have
+  // migrated between our check and BEGIN.
+  absl::StatusOr<int> version = SchemaVersion(conn);
+  absl::Status status = version.status();
+  if (status.ok() && *version < migration.version) {
+    status = conn.Exec(migration.sql);
+    if (status.ok()) {
+      status = conn.Exec(absl::StrCat("PRAGMA user_version = ", migration.version));
+    }
+  }
+  if (status.ok()) status = conn.Exec("COMMIT");
+  if (!status.ok()) {
+    if (conn.in_transaction()) (void)conn.Exec("ROLLBACK");
+    return absl::Status(status.code(), absl::StrCat(what, " failed: ", status.message()));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+std::span<const Migration> SchemaMigrations() { return kMigrations; }
+
+int LatestSchemaVersion() { return SchemaMigrations().back().version; }
+
+absl::StatusOr<int> SchemaVersion(Connection& conn) {
+  absl::StatusOr<Statement> stmt = conn.Prepare("PRAGMA user_version");
+  if (!stmt.ok()) return stmt.status();
+  absl::StatusOr<bool> row = stmt->Step();
+  if (!row.ok()) return row.status();
+  CALIB_STORAGE_CHECK(*row);
+  return static_cast<int>(stmt->ColumnInt64(0));
+}
+
+absl::Status CheckNotNewer(Connection& conn, std::span<const Migration> migrations) {
+  CALIB_STORAGE_ASSIGN_OR_RETURN(int version, SchemaVersion(conn));
+  const int latest = static_cast<int>(migrations.size());
+  if (version > latest) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("database \"", conn.path(), "\" has schema version ", version,
+                     ", newer than the latest this build knows (", latest,
+                     "); it was written by a newer calib: upgrade calibd or use another file"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ApplyMigrations(Connection& conn, std::span<const Migration> migrations) {
+  for (size_t i = 0; i < migrations.size(); ++i) {
+    CALIB_STORAGE_CHECK(migrations[i].version == static_cast<int>(i) + 1);
+  }
+  CALIB_STORAGE_RETURN_IF_ERROR(CheckNotNewer(conn, migrations));
+  CALIB_STORAGE_ASSIGN_OR_RETURN(int version, SchemaVersion(conn));
+  for (const Migration& migration : migrations) {
+    if (migration.version <= version) continue;
+    CALIB_STORAGE_RETURN_IF_ERROR(ApplyOne(conn, migration));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace calib::storage::internal

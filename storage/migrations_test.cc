@@ -1,0 +1,138 @@
+#include "storage/migrations.h"
+
+#include <memory>
+#include <string>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "storage/database.h"
+#include "storage/sqlite.h"
+#include "storage/test_util.h"
+
+namespace calib::storage::internal {
+namespace {
+
+using ::calib::storage::testing::RawDb;
+using ::calib::storage::testing::ScratchDir;
+using ::testing::HasSubstr;
+
+std::unique_ptr<Connection> OpenConn(const std::string& path) {
+  absl::StatusOr<std::unique_ptr<Connection>> conn =
+      Connection::Open(path, Connection::Mode::kReadWrite, 1000);
+  EXPECT_TRUE(conn.ok()) << conn.status();
+  return conn.ok() ? *std::move(conn) : nullptr;
+}
+
+TEST(MigrationsTest, VersionsAreOneToN) {
+  std::span<const Migration> migrations = SchemaMigrations();
+  ASSERT_FALSE(migrations.empty());
+  for (size_t i = 0; i < migrations.size(); ++i) {
+    EXPECT_EQ(migrations[i].version, static_cast<int>(i) + 1);
+    EXPECT_FALSE(migrations[i].name.empty());
+  }
+  EXPECT_EQ(LatestSchemaVersion(), static_cast<int>(migrations.size()));
+}
+
+TEST(MigrationsTest, FreshDatabaseGetsEveryTable) {
+  ScratchDir dir;
+  std::unique_ptr<Connection> conn = OpenConn(dir.File("db"));
+  ASSERT_TRUE(ApplyMigrations(*conn, SchemaMigrations()).ok());
+  EXPECT_EQ(*SchemaVersion(*conn), LatestSchemaVersion());
+
+  RawDb raw(dir.File("db"));
+  for (const char* table : {"robots", "sessions", "session_counters", "batches", "tokens"}) {
+    EXPECT_EQ(
+        raw.QueryText(std::string("SELECT name FROM sqlite_master WHERE name = '") + table + "'"),
+        table);
+  }
+}
+
+TEST(MigrationsTest, SecondRunIsANoOpAndKeepsData) {
+  ScratchDir dir;
+  std::unique_ptr<Connection> conn = OpenConn(dir.File("db"));
+  ASSERT_TRUE(ApplyMigrations(*conn, SchemaMigrations()).ok());
+  ASSERT_TRUE(conn->Exec("INSERT INTO robots VALUES ('hand-1', '', x'00', 1)").ok());
+  conn.reset();
+
+  conn = OpenConn(dir.File("db"));
+  ASSERT_TRUE(ApplyMigrations(*conn, SchemaMigrations()).ok());
+  EXPECT_EQ(*SchemaVersion(*conn), LatestSchemaVersion());
+  RawDb raw(dir.File("db"));
+  EXPECT_EQ(raw.QueryText("SELECT id FROM robots"), "hand-1");
+}
+
+TEST(MigrationsTest, AppliesOnlyNewerMigrations) {
+  constexpr Migration kV1[] = {{1, "a", "CREATE TABLE a(x);"}};
+  constexpr Migration kV2[] = {{1, "a", "CREATE TABLE a(x);"}, {2, "b", "CREATE TABLE b(y);"}};
+  ScratchDir dir;
+  std::unique_ptr<Connection> conn = OpenConn(dir.File("db"));
+  ASSERT_TRUE(ApplyMigrations(*conn, kV1).ok());
+  EXPECT_EQ(*SchemaVersion(*conn), 1);
+  // Re-running "CREATE TABLE a" would fail, so success shows v1 was skipped.
+  ASSERT_TRUE(ApplyMigrations(*conn, kV2).ok());
+  EXPECT_EQ(*SchemaVersion(*conn), 2);
+}
+
+TEST(MigrationsTest, FailedMigrationRollsBackOnlyItself) {
+  constexpr Migration kBroken[] = {
+      {1, "create a", "CREATE TABLE a(x);"},
+      {2, "create b then fail", "CREATE TABLE b(y); INSERT INTO no_such_table VALUES (1);"},
+  };
+  ScratchDir dir;
+  std::unique_ptr<Connection> conn = OpenConn(dir.File("db"));
+  absl::Status status = ApplyMigrations(*conn, kBroken);
+  EXPECT_THAT(status.message(), HasSubstr("migration 2 (create b then fail)"));
+  EXPECT_THAT(status.message(), HasSubstr("no_such_table"));
+  EXPECT_THAT(status.message(), HasSubstr(dir.File("db")));
+  EXPECT_EQ(*SchemaVersion(*conn), 1);
+  EXPECT_FALSE(conn->in_transaction());
+  RawDb raw(dir.File("db"));
+  EXPECT_EQ(raw.QueryText("SELECT name FROM sqlite_master WHERE name = 'a'"), "a");
+  EXPECT_EQ(raw.QueryText("SELECT name FROM sqlite_master WHERE name = 'b'"), "");
+}
+
+TEST(MigrationsTest, FutureVersionIsRefused) {
+  ScratchDir dir;
+  std::unique_ptr<Connection> conn = OpenConn(dir.File("db"));
+  const int future = LatestSchemaVersion() + 1;
+  ASSERT_TRUE(conn->Exec("PRAGMA user_version = " + std::to_string(future)).ok());
+  absl::Status status = ApplyMigrations(*conn, SchemaMigrations());
+  EXPECT_EQ(status.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(status.message(), HasSubstr("schema version " + std::to_string(future)));
+  EXPECT_THAT(status.message(), HasSubstr("newer"));
+  EXPECT_EQ(*SchemaVersion(*conn), future);  // untouched
+}
+
+// Database::Open migrates once; a second Open finds the same version.
+TEST(MigrationsTest, DatabaseOpenTwiceKeepsVersion) {
+  ScratchDir dir;
+  const std::string path = dir.File("calib.db");
+  for (int i = 0; i < 2; ++i) {
+    absl::StatusOr<std::unique_ptr<Database>> db = Database::Open({.path = path});
+    ASSERT_TRUE(db.ok()) << db.status();
+    db->reset();
+    RawDb raw(path);
+    EXPECT_EQ(raw.QueryText("PRAGMA user_version"), std::to_string(LatestSchemaVersion()));
+    EXPECT_EQ(raw.QueryText("PRAGMA journal_mode"), "wal");
+  }
+}
+
+TEST(MigrationsTest, DatabaseOpenRefusesFutureVersion) {
+  ScratchDir dir;
+  const std::string path = dir.File("calib.db");
+  {
+    RawDb raw(path);
+    ASSERT_EQ(raw.Exec("PRAGMA user_version = 999"), SQLITE_OK);
+  }
+  absl::StatusOr<std::unique_ptr<Database>> db = Database::Open({.path = path});
+  ASSERT_FALSE(db.ok());
+  EXPECT_EQ(db.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(db.status().message(), HasSubstr(path));
+  EXPECT_THAT(db.status().message(), HasSubstr("schema version 999"));
+  // Refused before anything changed: still not in WAL mode.
+  RawDb raw(path);
+  EXPECT_EQ(raw.QueryText("PRAGMA journal_mode"), "delete");
+}
+
+}  // namespace
+}  // namespace calib::storage::internal

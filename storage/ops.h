@@ -1,0 +1,68 @@
+// The SQL behind each Database operation, as plain functions of a
+// connection. Mutations run on the writer thread inside a savepoint; reads run
+// on a leased reader connection. Input rows are already validated.
+#ifndef CALIB_STORAGE_OPS_H_
+#define CALIB_STORAGE_OPS_H_
+
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "storage/database.h"
+#include "storage/sqlite.h"
+
+namespace calib::storage::internal {
+
+// Entity names for error messages: `robot "hand-1"`,
+// `session "robots/hand-1/sessions/s1"`, `token "tok-1"`.
+std::string RobotName(absl::string_view id);
+std::string SessionName(absl::string_view robot_id, absl::string_view id);
+std::string TokenName(absl::string_view id);
+
+// Wall-clock time for create/seal timestamps.
+int64_t NowMicros();
+
+// --- Robots and sessions (robot_ops.cc) ----------------------------------------
+absl::StatusOr<RobotRow> InsertRobot(Connection& conn, const RobotRow& row);
+absl::Status DeleteRobot(Connection& conn, const std::string& id, bool force);
+absl::StatusOr<RobotRow> GetRobot(Connection& conn, const std::string& id);
+absl::StatusOr<std::vector<RobotRow>> ListRobots(Connection& conn, const std::string& after_id,
+                                                 int limit);
+
+absl::StatusOr<SessionRow> InsertSession(Connection& conn, const SessionRow& row);
+absl::StatusOr<SessionRow> SealSession(Connection& conn, const std::string& robot_id,
+                                       const std::string& id);
+absl::Status DeleteSession(Connection& conn, const std::string& robot_id, const std::string& id);
+absl::StatusOr<SessionRow> GetSession(Connection& conn, const std::string& robot_id,
+                                      const std::string& id);
+absl::StatusOr<std::vector<SessionRow>> ListSessions(Connection& conn, const std::string& robot_id,
+                                                     const std::string& after_id, int limit);
+
+// --- Batches (batch_ops.cc) -----------------------------------------------------
+// OK, or INVALID_ARGUMENT for a batch no session could accept (checked before
+// queuing, so the writer never sees it).
+absl::Status ValidateBatch(const BatchRow& batch);
+absl::StatusOr<AppendResult> AppendBatch(Connection& conn, const BatchRow& batch);
+absl::StatusOr<UploadStatusRow> GetUploadStatus(Connection& conn, const std::string& robot_id,
+                                                const std::string& session_id);
+absl::Status ReadBatches(Connection& conn, const std::string& robot_id,
+                         const std::string& session_id, int64_t start_seq,
+                         const std::function<bool(BatchRow&)>& visit);
+absl::StatusOr<std::vector<std::string>> BatchSummaries(Connection& conn,
+                                                        const std::string& robot_id,
+                                                        const std::string& session_id);
+
+// --- Tokens (token_ops.cc) ------------------------------------------------------
+absl::Status InsertToken(Connection& conn, const TokenRow& row);
+absl::Status DeleteToken(Connection& conn, const std::string& id);
+absl::StatusOr<std::optional<TokenRow>> FindTokenByHash(Connection& conn, const std::string& hash);
+absl::StatusOr<std::vector<TokenRow>> ListTokens(Connection& conn);
+
+}  // namespace calib::storage::internal
+
+#endif  // CALIB_STORAGE_OPS_H_

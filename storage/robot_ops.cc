@@ -1,0 +1,231 @@
+// Robots and sessions.
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
+#include "storage/ops.h"
+
+namespace calib::storage::internal {
+namespace {
+
+constexpr absl::string_view kRobotColumns = "id, request_id, body, create_time_us";
+constexpr absl::string_view kSessionColumns =
+    "robot_id, id, request_id, body, state, create_time_us, seal_time_us";
+
+RobotRow ReadRobot(const Statement& stmt) {
+  return RobotRow{.id = stmt.ColumnString(0),
+                  .request_id = stmt.ColumnString(1),
+                  .body = stmt.ColumnString(2),
+                  .create_time_us = stmt.ColumnInt64(3)};
+}
+
+SessionRow ReadSession(const Statement& stmt) {
+  return SessionRow{.robot_id = stmt.ColumnString(0),
+                    .id = stmt.ColumnString(1),
+                    .request_id = stmt.ColumnString(2),
+                    .body = stmt.ColumnString(3),
+                    .state = static_cast<SessionState>(stmt.ColumnInt64(4)),
+                    .create_time_us = stmt.ColumnInt64(5),
+                    .seal_time_us = stmt.ColumnInt64(6)};
+}
+
+// The robot, or nullopt when absent.
+absl::StatusOr<std::optional<RobotRow>> FindRobot(Connection& conn, const std::string& id) {
+  static const std::string sql =
+      absl::StrCat("SELECT ", kRobotColumns, " FROM robots WHERE id = ?1");
+  CALIB_STORAGE_ASSIGN_OR_RETURN(Statement stmt, conn.Prepare(sql));
+  stmt.BindText(1, id);
+  CALIB_STORAGE_ASSIGN_OR_RETURN(bool found, stmt.Step());
+  if (!found) return std::nullopt;
+  return ReadRobot(stmt);
+}
+
+absl::StatusOr<std::optional<SessionRow>> FindSession(Connection& conn, const std::string& robot_id,
+                                                      const std::string& id) {
+  static const std::string sql =
+      absl::StrCat("SELECT ", kSessionColumns, " FROM sessions WHERE robot_id = ?1 AND id = ?2");
+  CALIB_STORAGE_ASSIGN_OR_RETURN(Statement stmt, conn.Prepare(sql));
+  stmt.BindText(1, robot_id).BindText(2, id);
+  CALIB_STORAGE_ASSIGN_OR_RETURN(bool found, stmt.Step());
+  if (!found) return std::nullopt;
+  return ReadSession(stmt);
+}
+
+}  // namespace
+
+std::string RobotName(absl::string_view id) { return absl::StrCat("robot \"", id, "\""); }
+
+std::string SessionName(absl::string_view robot_id, absl::string_view id) {
+  return absl::StrCat("session \"robots/", robot_id, "/sessions/", id, "\"");
+}
+
+std::string TokenName(absl::string_view id) { return absl::StrCat("token \"", id, "\""); }
+
+int64_t NowMicros() { return absl::ToUnixMicros(absl::Now()); }
+
+// --- Robots -------------------------------------------------------------------
+
+absl::StatusOr<RobotRow> InsertRobot(Connection& conn, const RobotRow& row) {
+  // A taken id is an idempotent retry when the stored create carried the same
+  // non-empty request_id: hand back what the first attempt stored.
+  CALIB_STORAGE_ASSIGN_OR_RETURN(std::optional<RobotRow> stored, FindRobot(conn, row.id));
+  if (stored.has_value()) {
+    if (!row.request_id.empty() && stored->request_id == row.request_id) return *stored;
+    return absl::AlreadyExistsError(absl::StrCat(RobotName(row.id), " already exists"));
+  }
+  RobotRow created = row;
+  created.create_time_us = NowMicros();
+  CALIB_STORAGE_ASSIGN_OR_RETURN(
+      Statement stmt, conn.Prepare("INSERT INTO robots (id, request_id, body, create_time_us) "
+                                   "VALUES (?1, ?2, ?3, ?4)"));
+  stmt.BindText(1, created.id)
+      .BindText(2, created.request_id)
+      .BindBlob(3, created.body)
+      .Bind(4, created.create_time_us);
+  CALIB_STORAGE_RETURN_IF_ERROR(stmt.Run());
+  return created;
+}
+
+absl::Status DeleteRobot(Connection& conn, const std::string& id, bool force) {
+  CALIB_STORAGE_ASSIGN_OR_RETURN(std::optional<RobotRow> stored, FindRobot(conn, id));
+  if (!stored.has_value()) return absl::NotFoundError(absl::StrCat(RobotName(id), " not found"));
+  if (!force) {
+    CALIB_STORAGE_ASSIGN_OR_RETURN(
+        Statement count, conn.Prepare("SELECT COUNT(*) FROM sessions WHERE robot_id = ?1"));
+    count.BindText(1, id);
+    CALIB_STORAGE_ASSIGN_OR_RETURN(bool has_row, count.Step());
+    CALIB_STORAGE_CHECK(has_row);
+    if (int64_t sessions = count.ColumnInt64(0); sessions > 0) {
+      return absl::FailedPreconditionError(
+          absl::StrCat(RobotName(id), " has ", sessions, sessions == 1 ? " session" : " sessions",
+                       "; delete them first or delete with force"));
+    }
+  }
+  // ON DELETE CASCADE takes the sessions, their counters and batches along.
+  CALIB_STORAGE_ASSIGN_OR_RETURN(Statement del, conn.Prepare("DELETE FROM robots WHERE id = ?1"));
+  del.BindText(1, id);
+  return del.Run();
+}
+
+absl::StatusOr<RobotRow> GetRobot(Connection& conn, const std::string& id) {
+  CALIB_STORAGE_ASSIGN_OR_RETURN(std::optional<RobotRow> stored, FindRobot(conn, id));
+  if (!stored.has_value()) return absl::NotFoundError(absl::StrCat(RobotName(id), " not found"));
+  return *std::move(stored);
+}
+
+absl::StatusOr<std::vector<RobotRow>> ListRobots(Connection& conn, const std::string& after_id,
+                                                 int limit) {
+  static const std::string sql =
+      absl::StrCat("SELECT ", kRobotColumns, " FROM robots WHERE id > ?1 ORDER BY id LIMIT ?2");
+  CALIB_STORAGE_ASSIGN_OR_RETURN(Statement stmt, conn.Prepare(sql));
+  stmt.BindText(1, after_id).Bind(2, int64_t{limit});
+  std::vector<RobotRow> rows;
+  while (true) {
+    CALIB_STORAGE_ASSIGN_OR_RETURN(bool has_row, stmt.Step());
+    if (!has_row) return rows;
+    rows.push_back(ReadRobot(stmt));
+  }
+}
+
+// --- Sessions -----------------------------------------------------------------
+
+absl::StatusOr<SessionRow> InsertSession(Connection& conn, const SessionRow& row) {
+  CALIB_STORAGE_ASSIGN_OR_RETURN(std::optional<RobotRow> robot, FindRobot(conn, row.robot_id));
+  if (!robot.has_value()) {
+    return absl::NotFoundError(absl::StrCat(RobotName(row.robot_id), " not found"));
+  }
+  CALIB_STORAGE_ASSIGN_OR_RETURN(std::optional<SessionRow> stored,
+                                 FindSession(conn, row.robot_id, row.id));
+  if (stored.has_value()) {
+    if (!row.request_id.empty() && stored->request_id == row.request_id) return *stored;
+    return absl::AlreadyExistsError(
+        absl::StrCat(SessionName(row.robot_id, row.id), " already exists"));
+  }
+  SessionRow created = row;
+  created.state = SessionState::kOpen;
+  created.create_time_us = NowMicros();
+  created.seal_time_us = 0;
+  CALIB_STORAGE_ASSIGN_OR_RETURN(
+      Statement insert,
+      conn.Prepare("INSERT INTO sessions "
+                   "(robot_id, id, request_id, body, state, create_time_us, seal_time_us) "
+                   "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)"));
+  insert.BindText(1, created.robot_id)
+      .BindText(2, created.id)
+      .BindText(3, created.request_id)
+      .BindBlob(4, created.body)
+      .Bind(5, int64_t{static_cast<int>(created.state)})
+      .Bind(6, created.create_time_us)
+      .Bind(7, created.seal_time_us);
+  CALIB_STORAGE_RETURN_IF_ERROR(insert.Run());
+  // Every session has its counters row from birth; AppendBatch relies on it.
+  CALIB_STORAGE_ASSIGN_OR_RETURN(
+      Statement counters,
+      conn.Prepare("INSERT INTO session_counters (robot_id, session_id, next_seq, mocap_frames, "
+                   "sensor_samples, stored_bytes, last_mocap_s, last_sensor_s) "
+                   "VALUES (?1, ?2, 0, 0, 0, 0, NULL, NULL)"));
+  counters.BindText(1, created.robot_id).BindText(2, created.id);
+  CALIB_STORAGE_RETURN_IF_ERROR(counters.Run());
+  return created;
+}
+
+absl::StatusOr<SessionRow> SealSession(Connection& conn, const std::string& robot_id,
+                                       const std::string& id) {
+  CALIB_STORAGE_ASSIGN_OR_RETURN(std::optional<SessionRow> stored, FindSession(conn, robot_id, id));
+  if (!stored.has_value()) {
+    return absl::NotFoundError(absl::StrCat(SessionName(robot_id, id), " not found"));
+  }
+  if (stored->state == SessionState::kSealed) return *std::move(stored);
+  stored->state = SessionState::kSealed;
+  stored->seal_time_us = NowMicros();
+  CALIB_STORAGE_ASSIGN_OR_RETURN(Statement update,
+                                 conn.Prepare("UPDATE sessions SET state = ?3, seal_time_us = ?4 "
+                                              "WHERE robot_id = ?1 AND id = ?2"));
+  update.BindText(1, robot_id)
+      .BindText(2, id)
+      .Bind(3, int64_t{static_cast<int>(SessionState::kSealed)})
+      .Bind(4, stored->seal_time_us);
+  CALIB_STORAGE_RETURN_IF_ERROR(update.Run());
+  return *std::move(stored);
+}
+
+absl::Status DeleteSession(Connection& conn, const std::string& robot_id, const std::string& id) {
+  // ON DELETE CASCADE removes the counters row and the batches.
+  CALIB_STORAGE_ASSIGN_OR_RETURN(
+      Statement del, conn.Prepare("DELETE FROM sessions WHERE robot_id = ?1 AND id = ?2"));
+  del.BindText(1, robot_id).BindText(2, id);
+  CALIB_STORAGE_RETURN_IF_ERROR(del.Run());
+  if (conn.changes() == 0) {
+    return absl::NotFoundError(absl::StrCat(SessionName(robot_id, id), " not found"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<SessionRow> GetSession(Connection& conn, const std::string& robot_id,
+                                      const std::string& id) {
+  CALIB_STORAGE_ASSIGN_OR_RETURN(std::optional<SessionRow> stored, FindSession(conn, robot_id, id));
+  if (!stored.has_value()) {
+    return absl::NotFoundError(absl::StrCat(SessionName(robot_id, id), " not found"));
+  }
+  return *std::move(stored);
+}
+
+absl::StatusOr<std::vector<SessionRow>> ListSessions(Connection& conn, const std::string& robot_id,
+                                                     const std::string& after_id, int limit) {
+  CALIB_STORAGE_ASSIGN_OR_RETURN(std::optional<RobotRow> robot, FindRobot(conn, robot_id));
+  if (!robot.has_value()) {
+    return absl::NotFoundError(absl::StrCat(RobotName(robot_id), " not found"));
+  }
+  static const std::string sql =
+      absl::StrCat("SELECT ", kSessionColumns,
+                   " FROM sessions WHERE robot_id = ?1 AND id > ?2 ORDER BY id LIMIT ?3");
+  CALIB_STORAGE_ASSIGN_OR_RETURN(Statement stmt, conn.Prepare(sql));
+  stmt.BindText(1, robot_id).BindText(2, after_id).Bind(3, int64_t{limit});
+  std::vector<SessionRow> rows;
+  while (true) {
+    CALIB_STORAGE_ASSIGN_OR_RETURN(bool has_row, stmt.Step());
+    if (!has_row) return rows;
+    rows.push_back(ReadSession(stmt));
+  }
+}
+
+}  // namespace calib::storage::internal
