@@ -25,3 +25,4 @@ target_link_libraries(calib_storage PUBLIC
 calib_test(database_test DEPS calib_storage)
 calib_test(migrations_test DEPS calib_storage)
 calib_test(writer_test DEPS calib_storage)
+calib_test(batch_ops_test DEPS calib_storage)

@@ -5,10 +5,14 @@
 #include <sqlite3.h>
 #include <stdlib.h>
 
+#include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <string>
 
+#include "absl/strings/str_cat.h"
 #include "gtest/gtest.h"
+#include "storage/database.h"
 
 namespace calib::storage::testing {
 
@@ -65,6 +69,69 @@ class RawDb {
 
  private:
   sqlite3* db_ = nullptr;
+};
+
+inline RobotRow Robot(const std::string& id, const std::string& request_id = "") {
+  RobotRow row;
+  row.id = id;
+  row.request_id = request_id;
+  row.body = "robot-body-" + id;
+  return row;
+}
+
+inline SessionRow Session(const std::string& robot_id, const std::string& id,
+                          const std::string& request_id = "") {
+  SessionRow row;
+  row.robot_id = robot_id;
+  row.id = id;
+  row.request_id = request_id;
+  row.body = "session-body-" + id;
+  return row;
+}
+
+// Batch `seq` of hand-1/s1 covers [seq, seq + 1) seconds: 10 mocap frames
+// over [seq, seq + 0.9] and 20 sensor samples over [seq, seq + 0.95].
+inline BatchRow Batch(int64_t seq, const std::string& robot_id = "hand-1",
+                      const std::string& session_id = "s1") {
+  BatchRow row;
+  row.robot_id = robot_id;
+  row.session_id = session_id;
+  row.seq = seq;
+  row.payload = absl::StrCat("payload-", robot_id, "-", session_id, "-", seq);
+  row.summary = absl::StrCat("summary-", seq);
+  row.content_hash = 1000 + static_cast<uint64_t>(seq);
+  row.mocap_frames = 10;
+  row.sensor_samples = 20;
+  row.mocap_first_s = static_cast<double>(seq);
+  row.mocap_last_s = seq + 0.9;
+  row.sensor_first_s = static_cast<double>(seq);
+  row.sensor_last_s = seq + 0.95;
+  return row;
+}
+
+// A fixture with a database in a fresh directory.
+class DatabaseTestBase : public ::testing::Test {
+ protected:
+  void SetUp() override { Reopen(); }
+
+  // Closes (draining the writer) and reopens the database.
+  void Reopen(Options options = {}) {
+    db_.reset();
+    options.path = path_;
+    absl::StatusOr<std::unique_ptr<Database>> db = Database::Open(options);
+    ASSERT_TRUE(db.ok()) << db.status();
+    db_ = *std::move(db);
+  }
+
+  // Creates robot hand-1 with session s1.
+  void CreateHandAndSession() {
+    ASSERT_TRUE(db_->CreateRobot(Robot("hand-1")).get().ok());
+    ASSERT_TRUE(db_->CreateSession(Session("hand-1", "s1")).get().ok());
+  }
+
+  ScratchDir dir_;
+  std::string path_ = dir_.File("calib.db");
+  std::unique_ptr<Database> db_;
 };
 
 }  // namespace calib::storage::testing
