@@ -15,4 +15,4 @@ target_link_libraries(calib_engine PUBLIC
   absl::statusor
   absl::strings)
 
-calib_test(model_test DEPS calib_engine)
+calib_test(model_test DEPS calib_engine Threads::Threads)

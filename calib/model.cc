@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "absl/strings/ascii.h"
+#include "absl/strings/escaping.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
@@ -130,7 +131,7 @@ absl::Status CheckSelfContained(std::string_view xml, std::string_view source_na
       if (absl::StartsWith(a->Name(), "file")) {
         return absl::InvalidArgumentError(absl::StrCat(
             ToAbsl(source_name), ": <", element->Name(), "> at line ", element->GetLineNum(),
-            " refers to a file (", a->Name(), "=\"", a->Value(),
+            " refers to a file (", a->Name(), "=\"", absl::CEscape(a->Value()),
             "\"); an MJCF given as a document must be self-contained (use primitive geoms, "
             "not meshes or includes)"));
       }

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "gmock/gmock.h"
@@ -345,6 +346,25 @@ TEST(ModelTest, GuardTurnsMujocoErrorsIntoStatus) {
   EXPECT_EQ(pointer, nullptr);
 
   EXPECT_TRUE(GuardMujoco("nothing", [] {}).ok());
+}
+
+TEST(ModelTest, LoadsConcurrently) {
+  // Servers load models on request threads; loads must not interfere.
+  const std::string good = OneJointXml("");
+  const std::string bad = OneJointXml("wobble=\"1\"");
+  std::vector<absl::Status> results(4);
+  std::vector<std::thread> threads;
+  for (int i = 0; i < 4; ++i) {
+    threads.emplace_back([&, i] {
+      for (int round = 0; round < 4 && results[i].ok(); ++round) {
+        const bool expect_ok = (i + round) % 2 == 0;
+        auto model = Model::FromXmlString(expect_ok ? good : bad, "concurrent");
+        if (model.ok() != expect_ok) results[i] = absl::InternalError(model.status().ToString());
+      }
+    });
+  }
+  for (std::thread& thread : threads) thread.join();
+  for (const absl::Status& result : results) EXPECT_TRUE(result.ok()) << result;
 }
 
 TEST(ModelTest, FindsBuiltinModels) {
