@@ -4,6 +4,7 @@
 #include <cmath>
 #include <numeric>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/container/flat_hash_map.h"
@@ -30,7 +31,9 @@ constexpr double kMinRodLengthM = 1e-9;
 class Problems {
  public:
   void Add(std::string problem) {
-    if (static_cast<int>(listed_.size()) < kMaxReportedProblems) listed_.push_back(problem);
+    if (static_cast<int>(listed_.size()) < kMaxReportedProblems) {
+      listed_.push_back(std::move(problem));
+    }
     ++total_;
   }
 
