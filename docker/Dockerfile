@@ -1,0 +1,96 @@
+# calib: calibd (the gRPC server) and calibctl (the CLI) on Debian 12.
+#
+# Build from the repository root (the context must be the repo, the file is here):
+#   podman build --format docker --isolation chroot --network host -f docker/Dockerfile -t calib .
+#   (docker build -f docker/Dockerfile -t calib . works the same way)
+# `--format docker` matters with podman: the OCI format drops HEALTHCHECK.
+# Files excluded from the context: docker/Dockerfile.dockerignore (podman, buildah and
+# BuildKit all read <Dockerfile>.dockerignore next to the Dockerfile).
+#
+# Run:
+#   podman run -d --name calibd -p 127.0.0.1:50051:50051 --cpus 2 -v calib-data:/var/lib/calib calib
+#   podman exec calibd cat /var/lib/calib/calib.db.admin-token     # the first admin token
+# Extra arguments replace CMD (`--cores 2`) and are appended to the ENTRYPOINT flags, e.g.
+#   podman run ... calib --cores 4 --max-batch-bytes 8388608
+
+########################################################################################
+# Stage 1: build. Everything the compiler needs; discarded after the binaries are copied.
+########################################################################################
+FROM debian:bookworm AS build
+
+# The package list alone first, so the (slow) package install is its own layer and is
+# reused from the cache when only source files change.
+WORKDIR /src
+COPY scripts/install-deps.sh scripts/install-deps.sh
+# Build + test packages from the project's one package list (CMakeLists.txt also finds
+# GTest and Python, so the test packages are needed to configure at all). The apt lists
+# are dropped: this stage is thrown away, but keeping layers small speeds up the cache.
+RUN scripts/install-deps.sh && rm -rf /var/lib/apt/lists/*
+
+# The sources (build/, .git/ and friends are excluded by Dockerfile.dockerignore, so a
+# host build directory never leaks a foreign CMakeCache.txt into the image).
+COPY . .
+
+# The same build command as CI and the README (scripts/build.sh: Release, Ninja), two
+# jobs because the build machines have two cores shared with other work. install-deps.sh
+# inside it finds everything already installed and does nothing.
+RUN BUILD_DIR=/src/build JOBS=2 scripts/build.sh \
+ && strip --strip-unneeded /src/build/server/calibd /src/build/client/calibctl
+
+########################################################################################
+# Stage 2: runtime. Only the shared libraries the binaries need, the binaries and the
+# built-in robot models.
+########################################################################################
+FROM debian:bookworm
+
+# The runtime packages from the same list (scripts/install-deps.sh --runtime). apt lists
+# removed afterwards: they are ~20 MB and nothing in the image runs apt again.
+COPY scripts/install-deps.sh /tmp/install-deps.sh
+RUN /tmp/install-deps.sh --runtime && rm -rf /var/lib/apt/lists/* /tmp/install-deps.sh
+
+COPY --from=build /src/build/server/calibd /src/build/client/calibctl /usr/local/bin/
+# The built-in models (calibd's compiled-in default points into the build tree, which
+# does not exist here, so ENTRYPOINT passes --models-dir).
+COPY --from=build /src/models /usr/share/calib/models
+
+# Fail the image build, naming the library, when the runtime package list misses a shared
+# library the binaries link against (instead of a container that dies on start).
+RUN missing=$(ldd /usr/local/bin/calibd /usr/local/bin/calibctl | grep 'not found' | sort -u); \
+    if [ -n "$missing" ]; then \
+      echo "runtime image lacks shared libraries (add their packages to RUNTIME_PACKAGES in scripts/install-deps.sh):"; \
+      echo "$missing"; exit 1; \
+    fi; \
+    calibd --help >/dev/null && calibctl --help >/dev/null
+
+# A fixed non-root user: calibd needs no privileges, and the fixed uid keeps volume
+# ownership stable across image rebuilds. /var/lib/calib is created owned by it before
+# VOLUME, so a new named volume is initialised with that ownership.
+RUN groupadd --system --gid 10001 calib \
+ && useradd --system --uid 10001 --gid calib --home-dir /var/lib/calib --no-create-home \
+      --shell /usr/sbin/nologin calib \
+ && install -d -o calib -g calib -m 0750 /var/lib/calib
+# The database, its WAL and the admin token file live here; keep it on a volume so data
+# survives container replacement.
+VOLUME /var/lib/calib
+USER calib
+WORKDIR /var/lib/calib
+
+# gRPC (plaintext unless --tls-cert/--tls-key are given).
+EXPOSE 50051
+
+# grpc.health.v1 Check from inside the container: exit 0 iff SERVING, no token needed.
+# start-period covers the first start (database creation, model loading).
+HEALTHCHECK --interval=15s --timeout=5s --start-period=20s --retries=3 \
+  CMD ["calibctl", "--server", "127.0.0.1:50051", "--timeout", "3", "health"]
+
+# calibd handles SIGTERM itself (graceful shutdown with --shutdown-grace-s), so it can be
+# PID 1 directly; it starts no child processes that would need reaping.
+STOPSIGNAL SIGTERM
+# The fixed flags: listen on all interfaces inside the container's network namespace
+# (publish the port to loopback on the host, or give --tls-cert/--tls-key: plaintext on
+# 0.0.0.0 is refused without --allow-insecure-remote).
+ENTRYPOINT ["calibd", "--db", "/var/lib/calib/calib.db", "--listen", "0.0.0.0:50051", \
+            "--allow-insecure-remote", "--models-dir", "/usr/share/calib/models"]
+# The overridable flags. calibd caps --cores by the container's CPU quota anyway
+# (--cpus N), and logs the result ("core budget: ...").
+CMD ["--cores", "2"]
