@@ -19,7 +19,7 @@ set -euo pipefail
 
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
 ROOT=$PWD
-ENV_SCRIPT=$ROOT/../shared/tools/container-env.sh
+ENV_SCRIPT=$(cd "$ROOT/.." && pwd)/shared/tools/container-env.sh
 IMAGE=${CALIB_IMAGE:-calib}
 CPUS=2
 # The timeouts are generous: the machines are shared and the first start creates the db.
