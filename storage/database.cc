@@ -54,7 +54,10 @@ absl::Status ConfigureWriter(Connection& conn) {
         "database \"", conn.path(), "\": cannot enable WAL mode (journal_mode is \"", mode, "\")"));
   }
   // FULL makes every commit durable on power loss too, not only on a crash.
-  return conn.Exec("PRAGMA synchronous = FULL");
+  CALIB_STORAGE_RETURN_IF_ERROR(conn.Exec("PRAGMA synchronous = FULL"));
+  // Truncate the WAL back to 64 MiB after checkpoints, so one burst of
+  // uploads does not leave a huge file behind.
+  return conn.Exec("PRAGMA journal_size_limit = 67108864");
 }
 
 }  // namespace

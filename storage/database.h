@@ -39,7 +39,7 @@ namespace calib::storage {
 
 struct Options {
   // Path of the SQLite file; created (with its directory's WAL/SHM files) if
-  // missing. Must be non-empty.
+  // missing. Must be non-empty and a file (not ":memory:").
   std::string path;
   // Read-only connections in the reader pool (>= 1).
   int reader_connections = 4;
@@ -123,7 +123,9 @@ class Database {
  public:
   // Opens (creating if needed) the database, applies migrations and starts the
   // writer thread. INVALID_ARGUMENT for bad options; UNAVAILABLE/INTERNAL with
-  // the path and SQLite's message when the file cannot be opened or migrated.
+  // the path and SQLite's message when the file cannot be opened or migrated;
+  // FAILED_PRECONDITION, without touching the file, when its schema version is
+  // newer than this build's (written by a newer calib).
   static absl::StatusOr<std::unique_ptr<Database>> Open(const Options& options);
 
   // Drains the write queue (every queued closure is committed or failed),
@@ -136,10 +138,12 @@ class Database {
   // --- Robots ---------------------------------------------------------------
   // ALREADY_EXISTS if the id is taken, unless the stored row has the same
   // non-empty request_id: then the stored row is returned (idempotent retry).
+  // INVALID_ARGUMENT for an empty id.
   std::future<absl::StatusOr<RobotRow>> CreateRobot(RobotRow row);
   // NOT_FOUND naming the robot when absent.
   absl::StatusOr<RobotRow> GetRobot(const std::string& id);
-  // Robots with id > after_id in id order, at most `limit`.
+  // Robots with id > after_id in id order, at most `limit` (INVALID_ARGUMENT
+  // when negative).
   absl::StatusOr<std::vector<RobotRow>> ListRobots(const std::string& after_id, int limit);
   // NOT_FOUND when absent; FAILED_PRECONDITION when it has sessions and !force;
   // with force, its sessions and batches go too.
@@ -149,7 +153,9 @@ class Database {
   // NOT_FOUND if the robot is absent; ALREADY_EXISTS / idempotent retry as for
   // robots (request_id is scoped to the robot).
   std::future<absl::StatusOr<SessionRow>> CreateSession(SessionRow row);
+  // NOT_FOUND naming the session when absent.
   absl::StatusOr<SessionRow> GetSession(const std::string& robot_id, const std::string& id);
+  // As ListRobots, within one robot; NOT_FOUND if the robot is absent.
   absl::StatusOr<std::vector<SessionRow>> ListSessions(const std::string& robot_id,
                                                        const std::string& after_id, int limit);
   // Seals an OPEN session (sealing a sealed one is a no-op returning it).
@@ -167,24 +173,40 @@ class Database {
   //  * a stream's first timestamp earlier than that stream's last stored one
   //    -> INVALID_ARGUMENT naming the batch, stream and both timestamps.
   // A rejected batch stores nothing. The future resolves after the commit.
+  // A malformed row (empty ids, negative seq or count, a non-empty stream with
+  // non-finite or first > last timestamps) is INVALID_ARGUMENT at once, unqueued.
+  // A stream with count 0 stores zero timestamps.
   std::future<absl::StatusOr<AppendResult>> AppendBatch(BatchRow batch);
+  // NOT_FOUND naming the session when absent. stored_bytes counts payload and
+  // summary bytes.
   absl::StatusOr<UploadStatusRow> GetUploadStatus(const std::string& robot_id,
                                                   const std::string& session_id);
   // Calls `visit` for each batch with seq >= start_seq, in seq order, until it
-  // returns false. Reads in a single snapshot.
+  // returns false. Reads in a single snapshot. NOT_FOUND naming the session
+  // when absent. `visit` runs while holding one of the reader connections (and
+  // its snapshot, which holds back WAL checkpoints): a slow visitor, e.g. one
+  // streaming to a slow client, keeps that connection from other reads.
   absl::Status ReadBatches(const std::string& robot_id, const std::string& session_id,
                            int64_t start_seq, const std::function<bool(BatchRow&)>& visit);
   // Every stored batch's summary, in seq order (the server aggregates stats).
+  // NOT_FOUND naming the session when absent.
   absl::StatusOr<std::vector<std::string>> BatchSummaries(const std::string& robot_id,
                                                           const std::string& session_id);
 
   // --- Tokens ---------------------------------------------------------------
+  // ALREADY_EXISTS when the id or the hash is taken; INVALID_ARGUMENT for an
+  // empty id or hash or an unknown role. create_time_us 0 means "now".
   std::future<absl::Status> CreateToken(TokenRow row);
   // nullopt when no token has that hash.
   absl::StatusOr<std::optional<TokenRow>> FindTokenByHash(const std::string& hash);
   absl::StatusOr<std::vector<TokenRow>> ListTokens();
   // NOT_FOUND when absent.
   std::future<absl::Status> RevokeToken(const std::string& id);
+
+  // Every mutation's future: its own error if it was rejected; else, if the
+  // shared transaction's COMMIT failed, SQLite's error (nothing was stored).
+  // SQLITE_BUSY past busy_timeout_ms (another process holding the write lock)
+  // is UNAVAILABLE.
 
   // Blocks until everything queued so far is committed (tests, shutdown).
   void Flush();

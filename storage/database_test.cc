@@ -75,6 +75,19 @@ TEST(OpenTest, UnopenablePathIsUnavailableAndNamed) {
   EXPECT_THAT(db.status().message(), HasSubstr(path));
 }
 
+TEST(OpenTest, NonDatabaseFileIsRefusedByPath) {
+  ScratchDir dir;
+  const std::string path = dir.File("calib.db");
+  std::FILE* file = std::fopen(path.c_str(), "w");
+  ASSERT_NE(file, nullptr);
+  std::fputs("this is not an SQLite database, just text long enough to hold a header", file);
+  std::fclose(file);
+  absl::StatusOr<std::unique_ptr<Database>> db = Database::Open({.path = path});
+  EXPECT_EQ(db.status().code(), absl::StatusCode::kInternal);
+  EXPECT_THAT(db.status().message(), HasSubstr(path));
+  EXPECT_THAT(db.status().message(), HasSubstr("not a database"));
+}
+
 TEST(OpenTest, FileIsWalWithFullSchema) {
   ScratchDir dir;
   const std::string path = dir.File("calib.db");

@@ -79,8 +79,7 @@ constexpr Migration kMigrations[] = {
 
 // Runs one migration and bumps user_version, all in one transaction.
 absl::Status ApplyOne(Connection& conn, const Migration& migration) {
-  std::string what = absl::StrCat("database \"", conn.path(), "\": migration ", migration.version,
-                                  " (", migration.name, ")");
+  std::string what = absl::StrCat("migration ", migration.version, " (", migration.name, ")");
   if (absl::Status s = conn.Exec("BEGIN IMMEDIATE"); !s.ok()) {
     return absl::Status(s.code(), absl::StrCat(what, ": ", s.message()));
   }

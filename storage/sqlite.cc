@@ -62,9 +62,7 @@ absl::Status Connection::Exec(absl::string_view sql) {
   char* err = nullptr;
   int rc = sqlite3_exec(db_, text.c_str(), nullptr, nullptr, &err);
   sqlite3_free(err);  // the same text is available from sqlite3_errmsg
-  if (rc != SQLITE_OK) {
-    return Error(rc, absl::StrCat("database \"", path_, "\": executing \"", sql, "\""));
-  }
+  if (rc != SQLITE_OK) return Error(rc, absl::StrCat("executing \"", sql, "\""));
   return absl::OkStatus();
 }
 
@@ -94,7 +92,7 @@ absl::StatusOr<Statement> Connection::Prepare(absl::string_view sql) {
 }
 
 absl::Status Connection::Error(int rc, absl::string_view context) const {
-  return SqliteStatus(db_, rc, context);
+  return SqliteStatus(db_, rc, absl::StrCat("database \"", path_, "\": ", context));
 }
 
 Statement::Statement(Statement&& other) noexcept

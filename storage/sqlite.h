@@ -55,7 +55,8 @@ class Connection {
   // may be live at a time.
   absl::StatusOr<Statement> Prepare(absl::string_view sql);
 
-  // The status for result `rc` of an operation on this connection.
+  // The status for result `rc` of an operation on this connection; the
+  // message names the database path, `context` and SQLite's explanation.
   absl::Status Error(int rc, absl::string_view context) const;
 
   sqlite3* raw() const { return db_; }
