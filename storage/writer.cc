@@ -89,6 +89,8 @@ void Writer::Run() {
 }
 
 void Writer::RunTransaction(std::deque<std::unique_ptr<WriteOp>>& ops) {
+  // A previous transaction whose ROLLBACK failed must not poison this one.
+  if (conn_->in_transaction()) (void)Control("ROLLBACK");
   absl::Status txn = Control("BEGIN IMMEDIATE");
   if (txn.ok()) {
     for (std::unique_ptr<WriteOp>& op : ops) {
