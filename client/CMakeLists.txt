@@ -1,1 +1,40 @@
-# filled in by the client work
+# calibctl, the command-line client, and calib_client, the library under it
+# (connection settings, token-carrying channel, uploader, CSV and config
+# file formats).
+
+add_library(calib_client STATIC
+  batching.cc
+  client.cc
+  config_file.cc
+  csv.cc
+  uploader.cc)
+target_link_libraries(calib_client PUBLIC
+  calib_proto
+  gRPC::grpc++
+  protobuf::libprotobuf
+  yaml-cpp
+  nlohmann_json::nlohmann_json
+  absl::status
+  absl::statusor
+  absl::strings
+  absl::time)
+
+# CLI11 is header-only (Debian's libcli11-dev, <CLI/CLI.hpp>); its CMake
+# package may be missing, so the target is used only when it exists.
+add_executable(calibctl
+  calibctl.cc
+  cli_common.cc
+  progress.cc
+  robot_commands.cc
+  session_commands.cc
+  transfer_commands.cc)
+target_link_libraries(calibctl PRIVATE calib_client)
+if(TARGET CLI11::CLI11)
+  target_link_libraries(calibctl PRIVATE CLI11::CLI11)
+endif()
+
+calib_test(csv_test DEPS calib_client)
+calib_test(batching_test DEPS calib_client)
+calib_test(config_file_test DEPS calib_client)
+calib_test(client_test DEPS calib_client)
+calib_test(uploader_test DEPS calib_client)

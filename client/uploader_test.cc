@@ -1,0 +1,306 @@
+#include "client/uploader.h"
+
+#include <gmock/gmock.h>
+#include <grpcpp/security/server_credentials.h>
+#include <grpcpp/server.h>
+#include <grpcpp/server_builder.h>
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <mutex>
+
+#include "client/batching.h"
+#include "client/client.h"
+
+namespace calib::client {
+namespace {
+
+using ::testing::HasSubstr;
+
+constexpr char kSession[] = "robots/hand-1/sessions/s1";
+
+// An in-memory UploadSamples/GetUploadStatus with the server's rules: token
+// required, seq without gaps, identical re-sends acked as duplicates.
+class FakeCalibService final : public calib::v1::CalibService::Service {
+ public:
+  grpc::Status GetUploadStatus(grpc::ServerContext* context,
+                               const calib::v1::GetUploadStatusRequest* request,
+                               calib::v1::UploadStatus* response) override {
+    if (grpc::Status auth = CheckToken(context); !auth.ok()) return auth;
+    std::lock_guard<std::mutex> lock(mu_);
+    response->set_session(request->session());
+    response->set_next_seq(static_cast<int64_t>(stored_.size()));
+    response->set_mocap_frames(mocap_frames_);
+    response->set_sensor_samples(sensor_samples_);
+    response->set_state(calib::v1::Session::OPEN);
+    return grpc::Status::OK;
+  }
+
+  grpc::Status UploadSamples(
+      grpc::ServerContext* context,
+      grpc::ServerReaderWriter<calib::v1::UploadSamplesResponse, calib::v1::UploadSamplesRequest>*
+          stream) override {
+    if (grpc::Status auth = CheckToken(context); !auth.ok()) return auth;
+    calib::v1::UploadSamplesRequest request;
+    bool first = true;
+    while (stream->Read(&request)) {
+      std::unique_lock<std::mutex> lock(mu_);
+      if (first && request.session() != kSession) {
+        return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "session: must name the session");
+      }
+      first = false;
+      const calib::v1::SampleBatch& batch = request.batch();
+      max_received_seq_ = std::max<int64_t>(max_received_seq_, batch.seq());
+      ++requests_;
+      if (batch.mocap().timestamps_s_size() > 0 && batch.mocap().timestamps_s(0) < 0) {
+        return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                            "batch " + std::to_string(batch.seq()) + ": mocap.timestamps_s[0]");
+      }
+      calib::v1::UploadSamplesResponse ack;
+      ack.set_seq(batch.seq());
+      if (batch.seq() < static_cast<int64_t>(stored_.size())) {
+        if (stored_[batch.seq()] != batch.SerializeAsString()) {
+          return grpc::Status(grpc::StatusCode::ALREADY_EXISTS,
+                              "batch " + std::to_string(batch.seq()) + " differs");
+        }
+        ack.set_duplicate(true);
+      } else if (batch.seq() == static_cast<int64_t>(stored_.size())) {
+        stored_.push_back(batch.SerializeAsString());
+        mocap_frames_ += batch.mocap().timestamps_s_size();
+        sensor_samples_ += batch.sensors().timestamps_s_size();
+        if (drop_after_ > 0 && static_cast<int64_t>(stored_.size()) == drop_after_) {
+          drop_after_ = 0;
+          return grpc::Status(grpc::StatusCode::UNAVAILABLE, "connection reset");
+        }
+      } else {
+        return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION, "seq gap");
+      }
+      ack.set_mocap_frames(mocap_frames_);
+      ack.set_sensor_samples(sensor_samples_);
+      lock.unlock();  // The client's progress callback reads the counters.
+      stream->Write(ack);
+    }
+    return grpc::Status::OK;
+  }
+
+  // Fails the next stream with UNAVAILABLE once `batches` are stored.
+  void DropAfter(int64_t batches) {
+    std::lock_guard<std::mutex> lock(mu_);
+    drop_after_ = batches;
+  }
+  std::vector<std::string> stored() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return stored_;
+  }
+  int64_t max_received_seq() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return max_received_seq_;
+  }
+  int64_t requests() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return requests_;
+  }
+
+ private:
+  static grpc::Status CheckToken(grpc::ServerContext* context) {
+    auto it = context->client_metadata().find("authorization");
+    if (it == context->client_metadata().end() || it->second != "Bearer tok") {
+      return grpc::Status(grpc::StatusCode::UNAUTHENTICATED, "authorization: missing token");
+    }
+    return grpc::Status::OK;
+  }
+
+  std::mutex mu_;
+  std::vector<std::string> stored_;
+  int64_t mocap_frames_ = 0;
+  int64_t sensor_samples_ = 0;
+  int64_t drop_after_ = 0;
+  int64_t max_received_seq_ = -1;
+  int64_t requests_ = 0;
+};
+
+class UploaderTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    // A real loopback TCP server: the in-process transport does not buffer
+    // messages, which a client that writes ahead of reading acks relies on
+    // (HTTP/2 flow-control windows hold the small acks).
+    grpc::ServerBuilder builder;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port_);
+    builder.RegisterService(&service_);
+    server_ = builder.BuildAndStart();
+    ASSERT_NE(port_, 0);
+    connection_ = NewConnection("tok");
+    for (int f = 0; f < 1000; ++f) {
+      mocap_.timestamps_s.push_back(f * 0.01);
+    }
+    for (int s = 0; s < 1500; ++s) {
+      sensors_.timestamps_s.push_back(s * 0.004);
+      sensors_.raw.push_back(s);
+    }
+    mocap_.marker_ids = {};
+    sensors_.joints = {"FFJ3"};
+  }
+  void TearDown() override { server_->Shutdown(); }
+
+  std::unique_ptr<Connection> NewConnection(const std::string& token) {
+    ConnectionOptions options;
+    options.server = "127.0.0.1:" + std::to_string(port_);
+    options.token = token;
+    return std::make_unique<Connection>(CreateChannel(options));
+  }
+
+  absl::StatusOr<UploadResult> Upload(const SampleBatcher& batcher, UploadOptions options,
+                                      Connection* connection = nullptr) {
+    options.retry_backoff = absl::ZeroDuration();
+    Uploader uploader(&(connection ? connection : connection_.get())->calib(), std::move(options));
+    return uploader.Upload(kSession, batcher.num_batches(),
+                           [&](int64_t seq) { return batcher.Batch(seq); });
+  }
+
+  FakeCalibService service_;
+  int port_ = 0;
+  std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<Connection> connection_;
+  MocapTable mocap_;
+  SensorTable sensors_;
+};
+
+TEST_F(UploaderTest, UploadsEveryBatchWithinTheWindow) {
+  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  ASSERT_EQ(batcher.num_batches(), 10);
+  std::vector<int64_t> seen;
+  UploadOptions options;
+  options.window = 3;
+  options.on_progress = [&](const UploadProgress& progress) {
+    seen.push_back(progress.next_seq);
+    EXPECT_EQ(progress.total_batches, 10);
+    // Batches sent before this ack was read: at most `window` past the
+    // previous ack.
+    EXPECT_LE(service_.max_received_seq(), progress.next_seq - 1 + options.window - 1);
+  };
+  absl::StatusOr<UploadResult> result = Upload(batcher, options);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(seen, (std::vector<int64_t>{1, 2, 3, 4, 5, 6, 7, 8, 9, 10}));
+  EXPECT_EQ(result->acked_batches, 10);
+  EXPECT_EQ(result->duplicates, 0);
+  EXPECT_EQ(result->committed_mocap_frames, 1000);
+  EXPECT_EQ(result->committed_sensor_samples, 1500);
+  EXPECT_EQ(result->session_mocap_frames, 1000);
+  EXPECT_EQ(result->attempts, 1);
+  std::vector<std::string> stored = service_.stored();
+  ASSERT_EQ(stored.size(), 10u);
+  for (int64_t seq = 0; seq < 10; ++seq)
+    EXPECT_EQ(stored[seq], batcher.Batch(seq).SerializeAsString());
+}
+
+TEST_F(UploaderTest, UploadingAgainOnlyMakesDuplicates) {
+  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  ASSERT_TRUE(Upload(batcher, {}).ok());
+  absl::StatusOr<UploadResult> again = Upload(batcher, {});
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_EQ(again->duplicates, 10);
+  EXPECT_EQ(again->committed_mocap_frames, 0);
+  EXPECT_EQ(again->session_mocap_frames, 1000);
+  EXPECT_EQ(service_.stored().size(), 10u);
+}
+
+TEST_F(UploaderTest, ResumeStartsOneBatchBeforeNextSeq) {
+  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  service_.DropAfter(4);
+  UploadOptions no_retry;
+  no_retry.max_attempts = 1;
+  absl::StatusOr<UploadResult> interrupted = Upload(batcher, no_retry);
+  ASSERT_EQ(interrupted.status().code(), absl::StatusCode::kUnavailable);
+  EXPECT_THAT(std::string(interrupted.status().message()), HasSubstr("batches committed"));
+  ASSERT_EQ(service_.stored().size(), 4u);
+
+  UploadOptions resume;
+  resume.resume = true;
+  absl::StatusOr<UploadResult> result = Upload(batcher, resume);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(result->first_seq, 3);
+  EXPECT_EQ(result->acked_batches, 7);
+  EXPECT_EQ(result->duplicates, 1);
+  EXPECT_EQ(result->committed_mocap_frames, 600);
+  EXPECT_EQ(service_.stored().size(), 10u);
+}
+
+TEST_F(UploaderTest, ResumeOfCompleteUploadSendsOnlyTheCheck) {
+  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  ASSERT_TRUE(Upload(batcher, {}).ok());
+  const int64_t requests = service_.requests();
+  UploadOptions resume;
+  resume.resume = true;
+  absl::StatusOr<UploadResult> result = Upload(batcher, resume);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(result->acked_batches, 1);
+  EXPECT_EQ(result->duplicates, 1);
+  EXPECT_EQ(service_.requests(), requests + 1);
+}
+
+TEST_F(UploaderTest, ResumeWithDifferentBatchingFails) {
+  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  service_.DropAfter(4);
+  UploadOptions no_retry;
+  no_retry.max_attempts = 1;
+  ASSERT_FALSE(Upload(batcher, no_retry).ok());
+
+  // Other batch size: batch 3 differs, and the server says so.
+  SampleBatcher other(&mocap_, &sensors_, 50);
+  UploadOptions resume;
+  resume.resume = true;
+  absl::StatusOr<UploadResult> result = Upload(other, resume);
+  EXPECT_EQ(result.status().code(), absl::StatusCode::kAlreadyExists);
+  EXPECT_THAT(std::string(result.status().message()), HasSubstr("batch 3 differs"));
+  EXPECT_EQ(service_.stored().size(), 4u);
+}
+
+TEST_F(UploaderTest, ResumeWithFewerBatchesThanStoredFails) {
+  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  ASSERT_TRUE(Upload(batcher, {}).ok());
+  SampleBatcher bigger(&mocap_, &sensors_, 500);
+  UploadOptions resume;
+  resume.resume = true;
+  absl::StatusOr<UploadResult> result = Upload(bigger, resume);
+  EXPECT_EQ(result.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(std::string(result.status().message()), HasSubstr("already holds 10 batches"));
+}
+
+TEST_F(UploaderTest, RetriesWhenTheConnectionDrops) {
+  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  service_.DropAfter(6);
+  absl::StatusOr<UploadResult> result = Upload(batcher, {});
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(result->attempts, 2);
+  EXPECT_EQ(result->committed_mocap_frames, 1000);
+  EXPECT_EQ(service_.stored().size(), 10u);
+}
+
+TEST_F(UploaderTest, ServerRejectionEndsTheUpload) {
+  // The fake refuses a negative first timestamp: batch 5 starts at frame 500.
+  for (int f = 500; f < 1000; ++f) mocap_.timestamps_s[f] = -1;
+  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  absl::StatusOr<UploadResult> result = Upload(batcher, {});
+  EXPECT_EQ(result.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(result.status().message(),
+            "batch 5: mocap.timestamps_s[0] (5 of 10 batches committed)");
+  EXPECT_EQ(service_.stored().size(), 5u);
+}
+
+TEST_F(UploaderTest, NoTokenIsUnauthenticated) {
+  std::unique_ptr<Connection> anonymous = NewConnection("");
+  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  absl::StatusOr<UploadResult> result = Upload(batcher, {}, anonymous.get());
+  EXPECT_EQ(result.status().code(), absl::StatusCode::kUnauthenticated);
+}
+
+TEST_F(UploaderTest, NothingToUpload) {
+  SampleBatcher batcher(nullptr, nullptr);
+  absl::StatusOr<UploadResult> result = Upload(batcher, {});
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(result->acked_batches, 0);
+}
+
+}  // namespace
+}  // namespace calib::client
