@@ -23,9 +23,10 @@ FROM debian:bookworm AS build
 WORKDIR /src
 COPY scripts/install-deps.sh scripts/install-deps.sh
 # Build + test packages from the project's one package list (CMakeLists.txt also finds
-# GTest and Python, so the test packages are needed to configure at all). The apt lists
-# are dropped: this stage is thrown away, but keeping layers small speeds up the cache.
-RUN scripts/install-deps.sh && rm -rf /var/lib/apt/lists/*
+# GTest and Python, so the test packages are needed to configure at all). The downloaded
+# .debs and apt lists are dropped: this stage is thrown away, but a smaller cached layer
+# is quicker to store and reuse.
+RUN scripts/install-deps.sh && apt-get clean && rm -rf /var/lib/apt/lists/*
 
 # The sources (build/, .git/ and friends are excluded by Dockerfile.dockerignore, so a
 # host build directory never leaks a foreign CMakeCache.txt into the image).
@@ -43,10 +44,18 @@ RUN BUILD_DIR=/src/build JOBS=2 scripts/build.sh \
 ########################################################################################
 FROM debian:bookworm
 
-# The runtime packages from the same list (scripts/install-deps.sh --runtime). apt lists
-# removed afterwards: they are ~20 MB and nothing in the image runs apt again.
+# No documentation, man pages or translations from the packages installed below (about
+# 30 MB); the copyright files stay.
+RUN printf '%s\n' 'path-exclude /usr/share/doc/*' 'path-include /usr/share/doc/*/copyright' \
+      'path-exclude /usr/share/man/*' 'path-exclude /usr/share/locale/*' \
+      'path-exclude /usr/share/info/*' >/etc/dpkg/dpkg.cfg.d/01-calib-slim
+
+# The runtime packages from the same list (scripts/install-deps.sh --runtime). The
+# downloaded .debs, apt's package caches and lists (about 100 MB) go in the same layer:
+# nothing in the image runs apt again.
 COPY scripts/install-deps.sh /tmp/install-deps.sh
-RUN /tmp/install-deps.sh --runtime && rm -rf /var/lib/apt/lists/* /tmp/install-deps.sh
+RUN /tmp/install-deps.sh --runtime && apt-get clean \
+ && rm -rf /var/lib/apt/lists/* /tmp/install-deps.sh
 
 COPY --from=build /src/build/server/calibd /src/build/client/calibctl /usr/local/bin/
 # The built-in models (calibd's compiled-in default points into the build tree, which
