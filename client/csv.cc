@@ -1,5 +1,7 @@
 #include "client/csv.h"
 
+#include <sys/stat.h>
+
 #include <algorithm>
 #include <cerrno>
 #include <charconv>
@@ -160,19 +162,73 @@ float ReadBack(double file_value, double divisor) {
   return static_cast<float>(file_value / divisor);
 }
 
-// Appends `value` (metres or a raw count) as it is written in a file whose
-// unit is 1/divisor of it, choosing the shortest text that reads back to
-// exactly `value`.
-void AppendFloat(std::string* out, float value, double divisor) {
-  char buffer[64];
-  double exact = static_cast<double>(value) * divisor;  // Exact for divisor 1 and 1000.
-  float shortest = static_cast<float>(exact);
-  auto result = std::to_chars(buffer, buffer + sizeof(buffer), shortest);
-  double parsed = 0;
-  std::from_chars(buffer, result.ptr, parsed);
-  if (ReadBack(parsed, divisor) != value) {
-    result = std::to_chars(buffer, buffer + sizeof(buffer), exact);
+// Writes the shortest decimal digits that identify the float `value` (what
+// std::to_chars gives), with the decimal point moved `shift10` places right:
+// 0.084147f with shift 3 is "84.147". Fixed notation unless very large or
+// small. Works in a stack buffer: this runs for every cell of a download.
+void AppendShiftedDigits(std::string* out, float value, int shift10) {
+  char scientific[32];
+  auto result = std::to_chars(scientific, scientific + sizeof(scientific), value,
+                              std::chars_format::scientific);
+  const char* p = scientific;  // [-]d[.ddd]e(+|-)XX
+  char text[64];
+  char* q = text;
+  if (*p == '-') *q++ = *p++;
+  char digits[16];
+  int count = 0;
+  digits[count++] = *p++;
+  if (*p == '.') {
+    for (++p; *p != 'e'; ++p) digits[count++] = *p;
   }
+  if (count == 1 && digits[0] == '0') {
+    *q++ = '0';
+    out->append(text, q);
+    return;
+  }
+  ++p;  // 'e'
+  if (*p == '+') ++p;
+  int exponent = 0;
+  std::from_chars(p, result.ptr, exponent);
+  // Digits before the decimal point.
+  const int point = exponent + 1 + shift10;
+  if (point < -5 || point > 21) {
+    *q++ = digits[0];
+    if (count > 1) {
+      *q++ = '.';
+      q = std::copy(digits + 1, digits + count, q);
+    }
+    *q++ = 'e';
+    q = std::to_chars(q, text + sizeof(text), point - 1).ptr;
+  } else if (point <= 0) {
+    *q++ = '0';
+    *q++ = '.';
+    q = std::fill_n(q, -point, '0');
+    q = std::copy(digits, digits + count, q);
+  } else if (point >= count) {
+    q = std::copy(digits, digits + count, q);
+    q = std::fill_n(q, point - count, '0');
+  } else {
+    q = std::copy(digits, digits + point, q);
+    *q++ = '.';
+    q = std::copy(digits + point, digits + count, q);
+  }
+  out->append(text, q);
+}
+
+// Appends `value` (metres or a raw count) as written in a file whose unit is
+// 1/divisor of it (divisor 1000: millimetres). The shortest digits of the
+// float nearly always read back exactly; when they do not (the decimal sits
+// on a rounding boundary), the exact product is written in full instead.
+void AppendFloat(std::string* out, float value, double divisor) {
+  const size_t start = out->size();
+  AppendShiftedDigits(out, value, divisor == 1000.0 ? 3 : 0);
+  double parsed = 0;
+  std::from_chars(out->data() + start, out->data() + out->size(), parsed);
+  if (ReadBack(parsed, divisor) == value) return;
+  out->resize(start);
+  char buffer[64];
+  const double exact = static_cast<double>(value) * divisor;  // Exact for 1 and 1000.
+  auto result = std::to_chars(buffer, buffer + sizeof(buffer), exact);
   out->append(buffer, result.ptr);
 }
 
@@ -410,7 +466,14 @@ absl::StatusOr<std::string> ReadFileToString(const std::string& path) {
     std::string message = absl::StrCat("cannot open ", path, ": ", std::strerror(error));
     return error == ENOENT ? absl::NotFoundError(message) : absl::FailedPreconditionError(message);
   }
+  // One read into a buffer of the file's size (large CSVs: no regrowing);
+  // then chunks in case the file grew or has no size (a pipe).
   std::string contents;
+  struct stat info;
+  if (fstat(fileno(file), &info) == 0 && S_ISREG(info.st_mode)) {
+    contents.resize(static_cast<size_t>(info.st_size));
+    contents.resize(std::fread(contents.data(), 1, contents.size(), file));
+  }
   char buffer[1 << 16];
   size_t n;
   while ((n = std::fread(buffer, 1, sizeof(buffer), file)) > 0) contents.append(buffer, n);

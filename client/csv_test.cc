@@ -228,6 +228,43 @@ TEST(MocapCsvTest, FormatsReadably) {
             "timestamp_s,a.x,a.y,a.z,b.x,b.y,b.z\n0.25,12.5,-500,1000,,,\n");
 }
 
+TEST(MocapCsvTest, WritesShortestDigitsThatReadBack) {
+  MocapTable table;
+  table.marker_ids = {"a"};
+  table.timestamps_s = {0};
+  table.positions_m = {0.084147f, -0.0000125f, 123.25f};
+  table.visible = {1};
+  EXPECT_EQ(FormatMocapCsv(table, LengthUnit::kMillimetre),
+            "timestamp_s,a.x,a.y,a.z\n0,84.147,-0.0125,123250\n");
+  EXPECT_EQ(FormatMocapCsv(table, LengthUnit::kMetre),
+            "timestamp_s,a.x,a.y,a.z\n0,0.084147,-0.0000125,123.25\n");
+  table.positions_m = {1e-30f, 3e25f, 0.0f};
+  EXPECT_EQ(FormatMocapCsv(table, LengthUnit::kMetre), "timestamp_s,a.x,a.y,a.z\n0,1e-30,3e25,0\n");
+}
+
+TEST(MocapCsvTest, RandomFloatsRoundTripExactly) {
+  // Deterministic pseudo-random floats over many magnitudes (xorshift).
+  MocapTable table;
+  table.marker_ids = {"a"};
+  uint32_t state = 12345;
+  for (int frame = 0; frame < 20000; ++frame) {
+    table.timestamps_s.push_back(frame);
+    table.visible.push_back(1);
+    for (int axis = 0; axis < 3; ++axis) {
+      state ^= state << 13;
+      state ^= state >> 17;
+      state ^= state << 5;
+      const double mantissa = (state % 2000001) / 1000.0 - 1000.0;  // -1000..1000
+      table.positions_m.push_back(static_cast<float>(mantissa * std::pow(10.0, axis * 2 - 4)));
+    }
+  }
+  for (LengthUnit unit : {LengthUnit::kMillimetre, LengthUnit::kMetre}) {
+    absl::StatusOr<MocapTable> back = ParseMocapCsv(FormatMocapCsv(table, unit), "m.csv", unit);
+    ASSERT_TRUE(back.ok()) << back.status();
+    EXPECT_EQ(back->positions_m, table.positions_m);
+  }
+}
+
 TEST(SensorCsvTest, RoundTripsExactly) {
   SensorTable table;
   table.joints = {"FFJ3", "THJ4"};

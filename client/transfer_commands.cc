@@ -153,7 +153,15 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags) {
   absl::StatusOr<client::UploadResult> result = uploader.Upload(
       *session, batcher.num_batches(), [&batcher](int64_t seq) { return batcher.Batch(seq); });
   display.Finish();
-  if (!result.ok()) return result.status();
+  if (!result.ok()) {
+    const absl::StatusCode code = result.status().code();
+    if (code == absl::StatusCode::kUnavailable || code == absl::StatusCode::kDeadlineExceeded ||
+        code == absl::StatusCode::kCancelled) {
+      return absl::Status(code, absl::StrCat(result.status().message(),
+                                             "; run the same upload with --resume to continue"));
+    }
+    return result.status();
+  }
 
   std::optional<calib::v1::Session> sealed;
   if (flags.seal) {
@@ -184,9 +192,14 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags) {
     std::cout << json.dump(2) << "\n";
     return absl::OkStatus();
   }
+  if (result->first_seq >= batcher.num_batches()) {
+    std::cout << *session << " is sealed and already holds all " << batcher.num_batches()
+              << " batches: nothing to upload\n";
+    return absl::OkStatus();
+  }
   if (result->first_seq > 0) {
     std::cout << "resumed at batch " << result->first_seq << " of " << batcher.num_batches()
-              << "\n";
+              << " (re-sending the last committed one as a check)\n";
   }
   std::cout << absl::StrFormat(
       "uploaded %s: %d batches acknowledged (%d duplicates) in %s\n"

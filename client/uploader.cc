@@ -96,8 +96,11 @@ absl::StatusOr<UploadResult> Uploader::Upload(
     if (stream_status.ok()) break;
     if (stream_status.code() != absl::StatusCode::kUnavailable ||
         attempt >= options_.max_attempts) {
+      // Say how far the session got: what it held before, or what this
+      // upload got acknowledged, whichever is further.
+      const int64_t committed = std::max(status->next_seq(), progress.next_seq);
       return absl::Status(stream_status.code(),
-                          absl::StrCat(stream_status.message(), " (", progress.next_seq, " of ",
+                          absl::StrCat(stream_status.message(), " (", committed, " of these ",
                                        num_batches, " batches committed)"));
     }
     absl::SleepFor(backoff);

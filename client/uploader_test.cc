@@ -212,7 +212,8 @@ TEST_F(UploaderTest, ResumeStartsOneBatchBeforeNextSeq) {
   no_retry.max_attempts = 1;
   absl::StatusOr<UploadResult> interrupted = Upload(batcher, no_retry);
   ASSERT_EQ(interrupted.status().code(), absl::StatusCode::kUnavailable);
-  EXPECT_THAT(std::string(interrupted.status().message()), HasSubstr("batches committed"));
+  EXPECT_THAT(std::string(interrupted.status().message()),
+              HasSubstr("(3 of these 10 batches committed)"));
   ASSERT_EQ(service_.stored().size(), 4u);
 
   UploadOptions resume;
@@ -284,7 +285,7 @@ TEST_F(UploaderTest, ServerRejectionEndsTheUpload) {
   absl::StatusOr<UploadResult> result = Upload(batcher, {});
   EXPECT_EQ(result.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(result.status().message(),
-            "batch 5: mocap.timestamps_s[0] (5 of 10 batches committed)");
+            "batch 5: mocap.timestamps_s[0] (5 of these 10 batches committed)");
   EXPECT_EQ(service_.stored().size(), 5u);
 }
 
