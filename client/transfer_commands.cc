@@ -25,7 +25,6 @@ struct UploadFlags {
   std::string sensors_path;
   std::string mocap_units = "mm";
   int64_t batch_frames = client::kDefaultMocapFramesPerBatch;
-  int window = 8;
   bool resume = false;
   bool seal = false;
 };
@@ -144,7 +143,6 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags) {
   // Stream, with a bar on a terminal and quarter lines otherwise.
   ProgressDisplay display(std::cout, isatty(STDOUT_FILENO) != 0);
   client::UploadOptions options;
-  options.window = flags.window;
   options.resume = flags.resume;
   if (human) {
     options.on_progress = [&display](const client::UploadProgress& p) { display.Update(p); };
@@ -307,9 +305,6 @@ void AddTransferCommands(CLI::App& app, CommandContext& ctx) {
       ->add_option("--batch-frames", up->batch_frames,
                    "mocap frames per batch; keep it the same when resuming")
       ->check(CLI::Range(int64_t{1}, int64_t{1} << 20))
-      ->capture_default_str();
-  upload->add_option("--window", up->window, "batches in flight before waiting for acks")
-      ->check(CLI::Range(1, 256))
       ->capture_default_str();
   upload->add_flag("--resume", up->resume,
                    "continue where the server's committed batches end (GetUploadStatus)");

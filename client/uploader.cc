@@ -3,7 +3,10 @@
 #include <grpcpp/client_context.h>
 
 #include <algorithm>
+#include <condition_variable>
 #include <deque>
+#include <mutex>
+#include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "client/client.h"
@@ -125,6 +128,34 @@ absl::Status Uploader::Stream(const std::string& session, int64_t start, int64_t
                                                     calib::v1::UploadSamplesResponse>>
       stream = stub_->UploadSamples(&context);
 
+  // A watchdog cancels the stream when acks stop coming, since a blocking
+  // Read() has no timeout of its own.
+  std::mutex watchdog_mu;
+  std::condition_variable watchdog_cv;
+  int64_t acks_seen = 0;
+  bool stream_done = false;
+  bool timed_out = false;
+  std::thread watchdog([&] {
+    std::unique_lock<std::mutex> lock(watchdog_mu);
+    while (!stream_done) {
+      const int64_t before = acks_seen;
+      if (!watchdog_cv.wait_for(lock, absl::ToChronoNanoseconds(options_.ack_timeout),
+                                [&] { return stream_done || acks_seen != before; })) {
+        timed_out = true;
+        context.TryCancel();
+        return;
+      }
+    }
+  });
+  auto stop_watchdog = [&] {
+    {
+      std::lock_guard<std::mutex> lock(watchdog_mu);
+      stream_done = true;
+    }
+    watchdog_cv.notify_all();
+    watchdog.join();
+  };
+
   // One thread alternates: fill the window with writes, then block on the
   // next ack. Acks are tiny, so the server never blocks on unread acks while
   // this thread writes at most `window` batches ahead.
@@ -154,7 +185,13 @@ absl::Status Uploader::Stream(const std::string& session, int64_t start, int64_t
     }
     calib::v1::UploadSamplesResponse ack;
     if (!stream->Read(&ack)) break;
+    {
+      std::lock_guard<std::mutex> lock(watchdog_mu);
+      ++acks_seen;
+    }
+    watchdog_cv.notify_all();
     if (in_flight.empty() || ack.seq() != next_ack) {
+      stop_watchdog();
       context.TryCancel();
       stream->Finish();
       return absl::DataLossError(
@@ -183,7 +220,13 @@ absl::Status Uploader::Stream(const std::string& session, int64_t start, int64_t
     if (options_.on_progress) options_.on_progress(*progress);
   }
 
+  stop_watchdog();
   absl::Status status = ToAbslStatus(stream->Finish());
+  if (timed_out) {
+    return absl::DeadlineExceededError(absl::StrCat("no acknowledgement from the server for ",
+                                                    absl::FormatDuration(options_.ack_timeout),
+                                                    " after batch ", next_ack - 1));
+  }
   if (!status.ok()) return status;
   if (next_ack < end) {
     return absl::DataLossError(

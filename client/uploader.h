@@ -20,6 +20,8 @@
 //   - When the connection drops (UNAVAILABLE), the upload resumes the same way,
 //     up to `max_attempts` streams in all, waiting `retry_backoff` (doubling)
 //     between them. Any other error ends the upload with the server's status.
+//   - A stream without any ack for `ack_timeout` is cancelled: the upload
+//     fails with DEADLINE_EXCEEDED and can be resumed.
 //   - `on_progress` runs on the calling thread after every ack.
 //
 // Example:
@@ -83,6 +85,9 @@ struct UploadOptions {
   absl::Duration retry_backoff = absl::Seconds(1);
   // Deadline of each GetUploadStatus call.
   absl::Duration status_timeout = absl::Seconds(30);
+  // A stream that gets no ack for this long is cancelled and the upload fails
+  // with DEADLINE_EXCEEDED (a stalled server never hangs the client).
+  absl::Duration ack_timeout = absl::Seconds(60);
   std::function<void(const UploadProgress&)> on_progress;
 };
 

@@ -42,6 +42,12 @@ class FakeCalibService final : public calib::v1::CalibService::Service {
           stream) override {
     if (grpc::Status auth = CheckToken(context); !auth.ok()) return auth;
     calib::v1::UploadSamplesRequest request;
+    if (stall()) {
+      // Reads everything, acks nothing: ends when the client cancels.
+      while (stream->Read(&request)) {
+      }
+      return grpc::Status::OK;
+    }
     bool first = true;
     while (stream->Read(&request)) {
       std::unique_lock<std::mutex> lock(mu_);
@@ -88,6 +94,15 @@ class FakeCalibService final : public calib::v1::CalibService::Service {
     std::lock_guard<std::mutex> lock(mu_);
     drop_after_ = batches;
   }
+  // Makes every stream read batches without ever acking them.
+  void Stall() {
+    std::lock_guard<std::mutex> lock(mu_);
+    stall_ = true;
+  }
+  bool stall() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return stall_;
+  }
   std::vector<std::string> stored() {
     std::lock_guard<std::mutex> lock(mu_);
     return stored_;
@@ -117,6 +132,7 @@ class FakeCalibService final : public calib::v1::CalibService::Service {
   int64_t drop_after_ = 0;
   int64_t max_received_seq_ = -1;
   int64_t requests_ = 0;
+  bool stall_ = false;
 };
 
 class UploaderTest : public ::testing::Test {
@@ -287,6 +303,17 @@ TEST_F(UploaderTest, ServerRejectionEndsTheUpload) {
   EXPECT_EQ(result.status().message(),
             "batch 5: mocap.timestamps_s[0] (5 of these 10 batches committed)");
   EXPECT_EQ(service_.stored().size(), 5u);
+}
+
+TEST_F(UploaderTest, StalledServerTimesOut) {
+  service_.Stall();
+  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  UploadOptions options;
+  options.ack_timeout = absl::Milliseconds(200);
+  absl::StatusOr<UploadResult> result = Upload(batcher, options);
+  EXPECT_EQ(result.status().code(), absl::StatusCode::kDeadlineExceeded);
+  EXPECT_THAT(std::string(result.status().message()),
+              HasSubstr("no acknowledgement from the server for 200ms"));
 }
 
 TEST_F(UploaderTest, NoTokenIsUnauthenticated) {
