@@ -27,6 +27,11 @@ find_package(nlohmann_json REQUIRED)
 find_package(CLI11 QUIET)
 find_package(OpenSSL REQUIRED)
 find_package(GTest REQUIRED)
+# Debian's python3 carries python3-grpcio/python3-protobuf; a pyenv or venv
+# python earlier on PATH would not.
+if(EXISTS /usr/bin/python3 AND NOT Python3_EXECUTABLE)
+  set(Python3_EXECUTABLE /usr/bin/python3)
+endif()
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
 
 # Where the built-in robot models live (calibd --models-dir overrides).

@@ -48,17 +48,19 @@ absl::Status CalibServiceImpl::DoUpload(const Principal& who, UploadStream* stre
   const BatchChecker checker(robot->config(), options_.limits);
 
   std::deque<InFlight> in_flight;
+  // The first batch storage refused: none after it is acked.
   absl::Status failure;
-  // Acks the oldest in-flight batch once committed; remembers the first error.
+  bool commit_refused = false;
   auto ack_oldest = [&]() {
     InFlight oldest = std::move(in_flight.front());
     in_flight.pop_front();
     absl::StatusOr<storage::AppendResult> result = oldest.result.get();
     if (!result.ok()) {
+      commit_refused = true;
       if (failure.ok()) failure = result.status();
       return;
     }
-    if (!failure.ok()) return;  // acks stop at the first failure: order matters to the client
+    if (commit_refused) return;  // acks are in order: none past a refused batch
     v1::UploadSamplesResponse ack;
     ack.set_seq(result->seq);
     ack.set_duplicate(result->duplicate);
@@ -70,16 +72,19 @@ absl::Status CalibServiceImpl::DoUpload(const Principal& who, UploadStream* stre
     while (!in_flight.empty()) ack_oldest();
   };
 
+  // A batch refused by the checks; reported unless an earlier batch's commit
+  // was refused first.
+  absl::Status rejected;
   do {
     if (!request.session().empty() && request.session() != FullName(*name)) {
-      failure = absl::InvalidArgumentError(absl::StrFormat(
+      rejected = absl::InvalidArgumentError(absl::StrFormat(
           "batch seq=%d: session \"%s\" differs from the stream's session \"%s\"",
           request.batch().seq(), request.session(), FullName(*name)));
       break;
     }
     const v1::SampleBatch& batch = request.batch();
     if (absl::Status s = checker.Check(batch); !s.ok()) {
-      failure = s;
+      rejected = s;
       break;
     }
     storage::BatchRow row;
@@ -123,9 +128,9 @@ absl::Status CalibServiceImpl::DoUpload(const Principal& who, UploadStream* stre
   } while (stream->Read(&request));
 
   // Everything queued before a failure is still committed or refused by
-  // storage; wait for it so the acks we did send are all true.
+  // storage; wait for it and ack what committed.
   drain();
-  return failure;
+  return failure.ok() ? rejected : failure;
 }
 
 grpc::Status CalibServiceImpl::UploadSamples(grpc::ServerContext* context, UploadStream* stream) {
