@@ -38,3 +38,6 @@ calib_test(batching_test DEPS calib_client)
 calib_test(config_file_test DEPS calib_client)
 calib_test(client_test DEPS calib_client)
 calib_test(uploader_test DEPS calib_client)
+
+# calibctl end to end: the binary against a real calibd ($CALIBCTL, $CALIBD).
+calib_test(calibctl_e2e_test DEPS calib_client calib_test_support LABELS integration)

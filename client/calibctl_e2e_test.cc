@@ -1,0 +1,222 @@
+// calibctl as a user runs it: the real binary ($CALIBCTL) against a real
+// calibd ($CALIBD) on loopback, checking output, files and exit statuses.
+
+#include <fcntl.h>
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "client/batching.h"
+#include "client/csv.h"
+#include "tests/calibd_process.h"
+#include "tests/test_data.h"
+
+namespace calib::client {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::StartsWith;
+
+struct CommandRun {
+  int exit_code = -1;
+  std::string out;
+  std::string err;
+};
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream file(path);
+  return std::string(std::istreambuf_iterator<char>(file), {});
+}
+
+class CalibctlTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const char* calibctl = std::getenv("CALIBCTL");
+    if (calibctl == nullptr || std::getenv("CALIBD") == nullptr) {
+      GTEST_SKIP() << "needs $CALIBCTL and $CALIBD (set by ctest)";
+    }
+    calibctl_ = calibctl;
+    dir_ = calib::testing::TempDir("calibctl");
+    calibd_ = std::make_unique<calib::testing::CalibdProcess>(
+        calib::testing::CalibdProcess::StartOrDie(dir_));
+    server_ = "127.0.0.1:" + std::to_string(calibd_->port());
+    token_file_ = calibd_->db_path() + ".admin-token";
+  }
+
+  // Runs calibctl with a clean environment: HOME in the test directory (no
+  // user config), no CALIB_* variables but those in `env`.
+  CommandRun Calibctl(std::vector<std::string> args, std::vector<std::string> env = {}) {
+    const std::string out_path = dir_ + "/stdout", err_path = dir_ + "/stderr";
+    args.insert(args.begin(), calibctl_);
+    env.push_back("HOME=" + dir_);
+    env.push_back("PATH=/usr/bin:/bin");
+    std::vector<char*> argv, envp;
+    for (std::string& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    for (std::string& e : env) envp.push_back(e.data());
+    envp.push_back(nullptr);
+    int out_fd = open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    int err_fd = open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    pid_t pid = fork();
+    if (pid == 0) {
+      dup2(out_fd, STDOUT_FILENO);
+      dup2(err_fd, STDERR_FILENO);
+      execve(argv[0], argv.data(), envp.data());
+      _exit(127);
+    }
+    close(out_fd);
+    close(err_fd);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    return CommandRun{WIFEXITED(status) ? WEXITSTATUS(status) : -1, ReadAll(out_path),
+                      ReadAll(err_path)};
+  }
+
+  // As the admin, with the server flag.
+  CommandRun Admin(std::vector<std::string> args) {
+    args.insert(args.begin(), {"--server", server_, "--token-file", token_file_});
+    return Calibctl(std::move(args));
+  }
+
+  // Writes a mocap and a sensor CSV of `batches` seconds of synthetic data
+  // for the built-in robot; returns the tables as written.
+  void WriteSessionFiles(int batches) {
+    const calib::v1::RobotConfig config = calib::testing::BuiltinConfig();
+    SampleCollector collector;
+    for (int seq = 0; seq < batches; ++seq) {
+      calib::testing::BatchSpec spec;
+      spec.seq = seq;
+      ASSERT_TRUE(collector.Add(calib::testing::MakeBatch(config, spec)).ok());
+    }
+    mocap_ = collector.TakeMocap();
+    sensors_ = collector.TakeSensors();
+    mocap_path_ = dir_ + "/mocap.csv";
+    sensors_path_ = dir_ + "/sensors.csv";
+    ASSERT_TRUE(WriteMocapCsv(mocap_, LengthUnit::kMillimetre, mocap_path_).ok());
+    ASSERT_TRUE(WriteSensorCsv(sensors_, sensors_path_).ok());
+  }
+
+  std::string calibctl_, dir_, server_, token_file_;
+  std::unique_ptr<calib::testing::CalibdProcess> calibd_;
+  MocapTable mocap_;
+  SensorTable sensors_;
+  std::string mocap_path_, sensors_path_;
+};
+
+TEST_F(CalibctlTest, HealthNeedsNoToken) {
+  CommandRun run = Calibctl({"--server", server_, "health"});
+  EXPECT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_EQ(run.out, "SERVING\n");
+
+  // A token file that does not exist does not matter to health.
+  run = Calibctl({"--server", server_, "--token-file", dir_ + "/missing", "health"});
+  EXPECT_EQ(run.exit_code, 0) << run.err;
+}
+
+TEST_F(CalibctlTest, HealthFailsWithOneWhenNothingServes) {
+  calibd_->Kill();
+  CommandRun run = Calibctl({"--server", server_, "--timeout", "2", "health"});
+  EXPECT_EQ(run.exit_code, 1);
+  EXPECT_THAT(run.err, StartsWith("calibctl: UNAVAILABLE: "));
+}
+
+TEST_F(CalibctlTest, UploadShowDownloadRoundTrip) {
+  WriteSessionFiles(5);
+  ASSERT_EQ(Admin({"robot", "create", "hand-1", "--builtin", "shadow_hand"}).exit_code, 0);
+  CommandRun run = Admin({"session", "create", "hand-1", "s1", "--kind", "tracking"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_EQ(run.out, "created robots/hand-1/sessions/s1 (tracking)\n");
+
+  // Not a terminal: plain lines, and the summary.
+  run = Admin({"upload", "hand-1/s1", "--mocap", mocap_path_, "--sensors", sensors_path_,
+               "--batch-frames", "1000"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_THAT(run.out, HasSubstr("3 batches acknowledged (0 duplicates)"));
+  EXPECT_THAT(run.out, HasSubstr("committed 2400 mocap frames, 5000 sensor samples"));
+  EXPECT_THAT(run.out, HasSubstr("upload: 100% (3/3 batches)"));
+
+  run = Admin({"--json", "session", "show", "robots/hand-1/sessions/s1"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  nlohmann::json session = nlohmann::json::parse(run.out);
+  EXPECT_EQ(session["stats"]["batches"], "3");
+  EXPECT_EQ(session["stats"]["mocap"]["count"], "2400");
+  EXPECT_EQ(session["stats"]["sensors"]["count"], "5000");
+  EXPECT_EQ(session["state"], "OPEN");
+
+  run = Admin({"session", "show", "hand-1/s1"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_THAT(run.out, HasSubstr("mocap:       2400 frames"));
+  EXPECT_THAT(run.out, HasSubstr("marker visibility:"));
+  EXPECT_THAT(run.out, HasSubstr("joint raw ranges:"));
+
+  // Download: the same values, exactly.
+  const std::string mocap_out = dir_ + "/mocap-out.csv", sensors_out = dir_ + "/sensors-out.csv";
+  run = Admin({"download", "hand-1/s1", "--mocap", mocap_out, "--sensors", sensors_out});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_EQ(ReadAll(mocap_out), ReadAll(mocap_path_));
+  EXPECT_EQ(ReadAll(sensors_out), ReadAll(sensors_path_));
+
+  // Again: everything is a duplicate. With --resume: only the check batch.
+  run = Admin({"upload", "hand-1/s1", "--mocap", mocap_path_, "--sensors", sensors_path_,
+               "--batch-frames", "1000"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_THAT(run.out, HasSubstr("3 batches acknowledged (3 duplicates)"));
+  run = Admin({"--json", "upload", "hand-1/s1", "--mocap", mocap_path_, "--sensors", sensors_path_,
+               "--batch-frames", "1000", "--resume", "--seal"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  nlohmann::json result = nlohmann::json::parse(run.out);
+  EXPECT_EQ(result["first_seq"], 2);
+  EXPECT_EQ(result["duplicates"], 1);
+  EXPECT_EQ(result["sealed"], true);
+
+  // Sealed: refused, with the server's code and message.
+  run = Admin({"upload", "hand-1/s1", "--mocap", mocap_path_, "--batch-frames", "1000"});
+  EXPECT_EQ(run.exit_code, 19);
+  EXPECT_THAT(run.err, StartsWith("calibctl: FAILED_PRECONDITION: "));
+  EXPECT_THAT(run.err, HasSubstr("sealed"));
+}
+
+TEST_F(CalibctlTest, ErrorsHaveCodeNamesAndExitStatuses) {
+  // No token at all: UNAUTHENTICATED with a hint.
+  CommandRun run = Calibctl({"--server", server_, "robot", "list"});
+  EXPECT_EQ(run.exit_code, 26);
+  EXPECT_THAT(run.err, StartsWith("calibctl: UNAUTHENTICATED: "));
+  EXPECT_THAT(run.err, HasSubstr("hint: no token configured"));
+
+  // The token from the environment works.
+  run = Calibctl({"robot", "list"},
+                 {"CALIB_SERVER=" + server_, "CALIB_TOKEN=" + calibd_->admin_token()});
+  EXPECT_EQ(run.exit_code, 0) << run.err;
+
+  run = Admin({"robot", "show", "nope"});
+  EXPECT_EQ(run.exit_code, 15);
+  EXPECT_THAT(run.err, StartsWith("calibctl: NOT_FOUND: "));
+
+  run = Admin({"session", "show", "a/b/c"});
+  EXPECT_EQ(run.exit_code, 13);
+  EXPECT_THAT(run.err, HasSubstr("expected ROBOT/SESSION or robots/ROBOT/sessions/SESSION"));
+
+  // A bad CSV fails before anything is sent, naming file, line and column.
+  ASSERT_EQ(Admin({"robot", "create", "hand-1", "--builtin", "shadow_hand"}).exit_code, 0);
+  ASSERT_EQ(Admin({"session", "create", "hand-1", "s1", "--kind", "tracking"}).exit_code, 0);
+  const std::string bad = dir_ + "/bad.csv";
+  std::ofstream(bad) << "timestamp_s,ff_ext.x,ff_ext.y,ff_ext.z\n0,1,2,3\n1,1,abc,3\n";
+  run = Admin({"upload", "hand-1/s1", "--mocap", bad});
+  EXPECT_EQ(run.exit_code, 13);
+  EXPECT_EQ(run.err,
+            "calibctl: INVALID_ARGUMENT: " + bad + ":3: column 'ff_ext.y': not a number: 'abc'\n");
+
+  // Usage errors exit 2.
+  EXPECT_EQ(Calibctl({"session", "create", "hand-1", "s2", "--kind", "sideways"}).exit_code, 2);
+  EXPECT_EQ(Calibctl({"frobnicate"}).exit_code, 2);
+  EXPECT_EQ(Calibctl({"--help"}).exit_code, 0);
+}
+
+}  // namespace
+}  // namespace calib::client
