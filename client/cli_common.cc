@@ -101,7 +101,8 @@ std::string FormatError(const absl::Status& status, const client::ConnectionOpti
   }
   if (status.code() == absl::StatusCode::kUnavailable && options != nullptr) {
     absl::StrAppend(&line, "\n  hint: is calibd running at ", options->server,
-                    "? (--server or $CALIB_SERVER)");
+                    "? (--server or $CALIB_SERVER",
+                    options->ca_cert_pem.empty() ? "; a TLS server needs --ca-cert)" : ")");
   }
   return line;
 }

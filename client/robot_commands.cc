@@ -55,7 +55,7 @@ void PrintRobot(const calib::v1::Robot& robot) {
     markers.AddRow({"  " + marker.id(),
                     on_extension ? "extension " + marker.extension() : marker.body(),
                     on_extension ? "tip" : Join3(marker.position_m()),
-                    absl::StrCat(marker.position_sigma_m())});
+                    on_extension ? "-" : absl::StrCat(marker.position_sigma_m())});
   }
   if (config.markers_size() > 0) markers.Print(std::cout);
 
