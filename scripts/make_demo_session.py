@@ -29,6 +29,7 @@ def main():
     joints = [s["joint"] for s in config["sensors"]]
     rng = random.Random(args.seed)
     phases = [rng.uniform(0, 2 * math.pi) for _ in range(3 * len(markers) + len(joints))]
+    amplitudes = [rng.uniform(600, 1800) for _ in joints]
 
     with open(os.path.join(args.out, "mocap.csv"), "w") as f:
         f.write("# synthetic demo session, millimetres, mocap clock\n")
@@ -51,7 +52,7 @@ def main():
         offset = 3 * len(markers)
         for i in range(int(args.seconds * args.sensor_rate_hz)):
             t = 0.008 + i / args.sensor_rate_hz
-            raw = [round(2048 + 1500 * math.sin(0.5 * t + phases[offset + j])) for j in range(len(joints))]
+            raw = [round(2048 + amplitudes[j] * math.sin(0.5 * t + phases[offset + j])) for j in range(len(joints))]
             f.write(f"{t:.6f}," + ",".join(str(r) for r in raw) + "\n")
     print(f"wrote {args.out}/mocap.csv ({len(markers)} markers) and {args.out}/sensors.csv "
           f"({len(joints)} joints), {args.seconds:g} s")
