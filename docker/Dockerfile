@@ -44,8 +44,8 @@ RUN BUILD_DIR=/src/build JOBS=2 scripts/build.sh \
 ########################################################################################
 FROM debian:bookworm
 
-# No documentation, man pages or translations from the packages installed below (about
-# 30 MB); the copyright files stay.
+# No documentation, man pages or translations from the packages installed below (the
+# image only runs two binaries); the copyright files stay.
 RUN printf '%s\n' 'path-exclude /usr/share/doc/*' 'path-include /usr/share/doc/*/copyright' \
       'path-exclude /usr/share/man/*' 'path-exclude /usr/share/locale/*' \
       'path-exclude /usr/share/info/*' >/etc/dpkg/dpkg.cfg.d/01-calib-slim
