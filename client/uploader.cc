@@ -158,7 +158,9 @@ absl::Status Uploader::Stream(const std::string& session, int64_t start, int64_t
 
   // One thread alternates: fill the window with writes, then block on the
   // next ack. Acks are tiny, so the server never blocks on unread acks while
-  // this thread writes at most `window` batches ahead.
+  // this thread writes at most `window` batches ahead. (calibd sends acks as
+  // it reads further batches or when its own window of 8 fills, so a smaller
+  // window here would leave both sides waiting until the watchdog fires.)
   std::deque<InFlight> in_flight;
   int64_t next_to_send = start;
   int64_t next_ack = start;
@@ -225,7 +227,7 @@ absl::Status Uploader::Stream(const std::string& session, int64_t start, int64_t
   if (timed_out) {
     return absl::DeadlineExceededError(absl::StrCat("no acknowledgement from the server for ",
                                                     absl::FormatDuration(options_.ack_timeout),
-                                                    " after batch ", next_ack - 1));
+                                                    " while waiting for batch ", next_ack));
   }
   if (!status.ok()) return status;
   if (next_ack < end) {

@@ -26,7 +26,10 @@
 //
 // Example:
 //   SampleBatcher batcher(&mocap, &sensors);
-//   Uploader uploader(&connection->calib(), {.resume = true});
+//   UploadOptions options;
+//   options.resume = true;
+//   options.on_progress = [](const UploadProgress& p) { ... };
+//   Uploader uploader(&connection->calib(), options);
 //   absl::StatusOr<UploadResult> result = uploader.Upload(
 //       "robots/hand-1/sessions/s1", batcher.num_batches(),
 //       [&](int64_t seq) { return batcher.Batch(seq); });
@@ -78,7 +81,9 @@ struct UploadResult {
 };
 
 struct UploadOptions {
-  // Maximum batches sent but not yet acknowledged (>= 1).
+  // Maximum batches sent but not yet acknowledged (>= 1). Keep it at least
+  // the server's own window (calibd: 8): calibd may hold acks until that many
+  // batches are in flight.
   int window = 8;
   bool resume = false;
   int max_attempts = 3;

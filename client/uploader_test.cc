@@ -313,7 +313,7 @@ TEST_F(UploaderTest, StalledServerTimesOut) {
   absl::StatusOr<UploadResult> result = Upload(batcher, options);
   EXPECT_EQ(result.status().code(), absl::StatusCode::kDeadlineExceeded);
   EXPECT_THAT(std::string(result.status().message()),
-              HasSubstr("no acknowledgement from the server for 200ms"));
+              HasSubstr("no acknowledgement from the server for 200ms while waiting for batch 0"));
 }
 
 TEST_F(UploaderTest, NoTokenIsUnauthenticated) {
