@@ -104,7 +104,14 @@ int Main(int argc, char** argv) {
   }
   if (!ctx.action) return kExitUsage;
 
-  absl::Status status = ctx.action();
+  // The library reports errors as statuses; this only guards against a
+  // stray exception from a dependency ending the process without a message.
+  absl::Status status;
+  try {
+    status = ctx.action();
+  } catch (const std::exception& e) {
+    status = absl::InternalError(absl::StrCat("unexpected exception: ", e.what()));
+  }
   if (status.ok()) return 0;
   std::cerr << FormatError(status, ctx.options()) << "\n";
   return ctx.failure_exit_code.value_or(ExitCodeFor(status));

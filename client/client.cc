@@ -81,7 +81,8 @@ struct ConfigFileSettings {
 absl::StatusOr<ConfigFileSettings> LoadConfigFile(const std::string& path, bool must_exist,
                                                   const EnvLookup& env) {
   ConfigFileSettings settings;
-  if (!must_exist && !std::filesystem::exists(path)) return settings;
+  std::error_code error;
+  if (!must_exist && !std::filesystem::exists(path, error)) return settings;
   absl::StatusOr<std::string> text = ReadFileToString(path);
   if (!text.ok()) return text.status();
   YAML::Node root;

@@ -175,7 +175,7 @@ absl::StatusOr<std::string> YamlToJson(absl::string_view yaml, absl::string_view
   if (!root.ok()) return root.status();
   absl::StatusOr<nlohmann::json> json = ConvertNode(*root, file_name);
   if (!json.ok()) return json.status();
-  return json->dump();
+  return json->dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
 }
 
 absl::StatusOr<calib::v1::RobotConfig> ParseRobotConfig(absl::string_view text, ConfigFormat format,
@@ -196,7 +196,7 @@ absl::StatusOr<calib::v1::RobotConfig> ParseRobotConfig(absl::string_view text, 
   if (!schema_status.ok()) return schema_status;
   absl::StatusOr<nlohmann::json> json = ConvertNode(*root, file_name);
   if (!json.ok()) return json.status();
-  return ParseJson(json->dump(), file_name);
+  return ParseJson(json->dump(-1, ' ', false, nlohmann::json::error_handler_t::replace), file_name);
 }
 
 absl::StatusOr<calib::v1::RobotConfig> LoadRobotConfig(const std::string& path) {

@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "absl/strings/strip.h"
 #include "client/cli_common.h"
 #include "client/config_file.h"
 #include "client/csv.h"
@@ -81,7 +82,10 @@ void PrintRobot(const calib::v1::Robot& robot) {
 
 absl::Status RunCreate(CommandContext& ctx, const CreateFlags& flags) {
   calib::v1::CreateRobotRequest request;
-  request.set_robot_id(flags.robot_id);
+  // The id, also when given as a full name.
+  absl::string_view robot_id = flags.robot_id;
+  absl::ConsumePrefix(&robot_id, "robots/");
+  request.set_robot_id(std::string(robot_id));
   request.set_request_id(flags.request_id);
   calib::v1::Robot* robot = request.mutable_robot();
   robot->set_display_name(flags.display_name);

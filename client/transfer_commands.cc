@@ -187,7 +187,7 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags) {
                            {"attempts", result->attempts},
                            {"elapsed_s", absl::ToDoubleSeconds(result->elapsed)},
                            {"sealed", sealed.has_value()}};
-    std::cout << json.dump(2) << "\n";
+    std::cout << json.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) << "\n";
     return absl::OkStatus();
   }
   if (result->first_seq >= batcher.num_batches()) {
@@ -269,7 +269,7 @@ absl::Status RunDownload(CommandContext& ctx, const DownloadFlags& flags) {
                            {"markers", collector.mocap().marker_ids},
                            {"sensor_samples", collector.sensors().samples()},
                            {"joints", collector.sensors().joints}};
-    std::cout << json.dump(2) << "\n";
+    std::cout << json.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) << "\n";
     return absl::OkStatus();
   }
   std::cout << absl::StrFormat("downloaded %s: %d batches\n", *session, batches);
