@@ -157,7 +157,7 @@ int Main(const Args& args) {
 
   const std::string dir = std::filesystem::temp_directory_path() / "calib_ingest_bench";
   std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
+  std::filesystem::create_directories(dir + "/server");
 
   const double raw_s = RawSqliteSeconds(dir + "/raw.db", payloads);
   std::printf("raw SQLite floor (1 commit per batch, WAL, FULL): %.2f s  %.0f frames/s  %.1f MB/s"

@@ -12,7 +12,7 @@ target_link_libraries(calib_server PUBLIC
   calib_proto calib_engine calib_storage
   gRPC::grpc++ gRPC::grpc++_reflection protobuf::libprotobuf
   absl::status absl::statusor absl::strings absl::str_format absl::time absl::flat_hash_map
-  absl::flat_hash_set OpenSSL::Crypto Threads::Threads)
+  absl::flat_hash_set absl::synchronization OpenSSL::Crypto Threads::Threads)
 
 add_executable(calibd calibd.cc)
 target_compile_definitions(calibd PRIVATE CALIB_DEFAULT_MODELS_DIR="${CALIB_MODELS_DIR}")

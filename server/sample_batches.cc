@@ -1,6 +1,7 @@
 #include "server/sample_batches.h"
 
 #include <cmath>
+#include <cstring>
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_format.h"
@@ -186,12 +187,20 @@ calib::internal::BatchSummary BatchChecker::Summarize(const SampleBatch& batch) 
 }
 
 uint64_t ContentHash(const std::string& bytes) {
+  // FNV-1a over 8-byte words (then the tail bytes): the same mixing as FNV-1a,
+  // eight times fewer multiplies, which matters at hundreds of MB per session.
+  // Stable across processes and builds, since it is stored.
+  constexpr uint64_t kPrime = 1099511628211ULL;
   uint64_t hash = 1469598103934665603ULL;
-  for (unsigned char c : bytes) {
-    hash ^= c;
-    hash *= 1099511628211ULL;
+  size_t i = 0;
+  for (; i + 8 <= bytes.size(); i += 8) {
+    uint64_t word;
+    std::memcpy(&word, bytes.data() + i, 8);
+    hash = (hash ^ word) * kPrime;
+    hash ^= hash >> 29;
   }
-  return hash;
+  for (; i < bytes.size(); ++i) hash = (hash ^ static_cast<unsigned char>(bytes[i])) * kPrime;
+  return hash ^ bytes.size();
 }
 
 calib::v1::SessionStats AggregateStats(const calib::v1::RobotConfig& config,

@@ -49,7 +49,8 @@ class BatchChecker {
   BatchLimits limits_;
 };
 
-// 64-bit FNV-1a of the bytes: tells an identical re-sent batch from a clash.
+// A stable 64-bit hash of the bytes (word-wise FNV-1a): tells an identical
+// re-sent batch from a clash.
 uint64_t ContentHash(const std::string& bytes);
 
 // Session statistics from the stored summaries, markers and joints in config

@@ -145,6 +145,11 @@ TEST_F(BatchCheckerTest, SummariesAggregateIntoSessionStats) {
 TEST(ContentHashTest, DiffersOnOneByte) {
   EXPECT_EQ(ContentHash("abc"), ContentHash("abc"));
   EXPECT_NE(ContentHash("abc"), ContentHash("abd"));
+  // A change in the word-wise part, and a change of length only.
+  std::string long_a(1000, 'x'), long_b = long_a;
+  long_b[517] = 'y';
+  EXPECT_NE(ContentHash(long_a), ContentHash(long_b));
+  EXPECT_NE(ContentHash(std::string(16, '\0')), ContentHash(std::string(17, '\0')));
 }
 
 }  // namespace

@@ -1,8 +1,10 @@
 // Sample upload, upload status and read-back of CalibServiceImpl.
 #include <deque>
 #include <future>
+#include <thread>
 
 #include "absl/strings/str_format.h"
+#include "absl/synchronization/mutex.h"
 #include "server/calib_service.h"
 #include "server/resource_names.h"
 #include "server/status_convert.h"
@@ -10,17 +12,106 @@
 namespace calib::server {
 namespace {
 
-using UploadStream =
-    grpc::ServerReaderWriter<v1::UploadSamplesResponse, v1::UploadSamplesRequest>;
+using UploadStream = grpc::ServerReaderWriter<v1::UploadSamplesResponse, v1::UploadSamplesRequest>;
 
-// A batch handed to the storage writer whose commit has not been acked yet.
-struct InFlight {
-  int64_t seq;
-  std::future<absl::StatusOr<storage::AppendResult>> result;
+// Sends each batch's ack as soon as storage has committed it, on its own
+// thread, while the handler keeps reading (gRPC allows one reader and one
+// writer on a stream at a time). Acks go out in batch order and stop at the
+// first batch storage refuses. Push() blocks while `window` batches await
+// their commit: backpressure on the client.
+class AckWriter {
+ public:
+  AckWriter(UploadStream* stream, int window)
+      : stream_(stream), window_(window), thread_([this] { Run(); }) {}
+  ~AckWriter() { Finish(); }
+
+  // False once a commit was refused (stop reading: nothing more is acked).
+  bool Push(std::future<absl::StatusOr<storage::AppendResult>> result) {
+    absl::MutexLock lock(&mu_);
+    mu_.Await(absl::Condition(
+        +[](AckWriter* w) {
+          return static_cast<int>(w->pending_.size()) < w->window_ || !w->failure_.ok();
+        },
+        this));
+    if (!failure_.ok()) return false;
+    pending_.push_back(std::move(result));
+    return true;
+  }
+
+  // Waits until every pushed batch is committed (or refused) and acked; then
+  // returns the first refusal, if any.
+  absl::Status Finish() {
+    {
+      absl::MutexLock lock(&mu_);
+      closed_ = true;
+    }
+    if (thread_.joinable()) thread_.join();
+    absl::MutexLock lock(&mu_);
+    return failure_;
+  }
+
+ private:
+  void Run() {
+    while (true) {
+      std::future<absl::StatusOr<storage::AppendResult>> next;
+      {
+        absl::MutexLock lock(&mu_);
+        mu_.Await(absl::Condition(
+            +[](AckWriter* w) { return !w->pending_.empty() || w->closed_; }, this));
+        if (pending_.empty()) return;
+        next = std::move(pending_.front());
+      }
+      // Wait for the commit without the lock, so Push() can queue more.
+      absl::StatusOr<storage::AppendResult> result = next.get();
+      absl::MutexLock lock(&mu_);
+      pending_.pop_front();
+      if (!failure_.ok()) continue;  // drain what was queued; ack nothing past a refusal
+      if (!result.ok()) {
+        failure_ = result.status();
+        continue;
+      }
+      v1::UploadSamplesResponse ack;
+      ack.set_seq(result->seq);
+      ack.set_duplicate(result->duplicate);
+      ack.set_mocap_frames(result->mocap_frames);
+      ack.set_sensor_samples(result->sensor_samples);
+      stream_->Write(ack);
+    }
+  }
+
+  UploadStream* stream_;
+  const int window_;
+  absl::Mutex mu_;
+  std::deque<std::future<absl::StatusOr<storage::AppendResult>>> pending_ ABSL_GUARDED_BY(mu_);
+  absl::Status failure_ ABSL_GUARDED_BY(mu_);
+  bool closed_ ABSL_GUARDED_BY(mu_) = false;
+  std::thread thread_;
 };
 
 std::string FullName(const SessionName& name) {
   return SessionResourceName(name.robot_id, name.session_id);
+}
+
+storage::BatchRow ToBatchRow(const SessionName& name, const v1::SampleBatch& batch,
+                             const BatchChecker& checker) {
+  storage::BatchRow row;
+  row.robot_id = name.robot_id;
+  row.session_id = name.session_id;
+  row.seq = batch.seq();
+  row.payload = batch.SerializeAsString();
+  row.content_hash = ContentHash(row.payload);
+  row.summary = checker.Summarize(batch).SerializeAsString();
+  row.mocap_frames = batch.mocap().timestamps_s_size();
+  row.sensor_samples = batch.sensors().timestamps_s_size();
+  if (row.mocap_frames > 0) {
+    row.mocap_first_s = batch.mocap().timestamps_s(0);
+    row.mocap_last_s = batch.mocap().timestamps_s(row.mocap_frames - 1);
+  }
+  if (row.sensor_samples > 0) {
+    row.sensor_first_s = batch.sensors().timestamps_s(0);
+    row.sensor_last_s = batch.sensors().timestamps_s(row.sensor_samples - 1);
+  }
+  return row;
 }
 
 }  // namespace
@@ -47,39 +138,15 @@ absl::Status CalibServiceImpl::DoUpload(const Principal& who, UploadStream* stre
   }
   const BatchChecker checker(robot->config(), options_.limits);
 
-  std::deque<InFlight> in_flight;
-  // The first batch storage refused: none after it is acked.
-  absl::Status failure;
-  bool commit_refused = false;
-  auto ack_oldest = [&]() {
-    InFlight oldest = std::move(in_flight.front());
-    in_flight.pop_front();
-    absl::StatusOr<storage::AppendResult> result = oldest.result.get();
-    if (!result.ok()) {
-      commit_refused = true;
-      if (failure.ok()) failure = result.status();
-      return;
-    }
-    if (commit_refused) return;  // acks are in order: none past a refused batch
-    v1::UploadSamplesResponse ack;
-    ack.set_seq(result->seq);
-    ack.set_duplicate(result->duplicate);
-    ack.set_mocap_frames(result->mocap_frames);
-    ack.set_sensor_samples(result->sensor_samples);
-    stream->Write(ack);
-  };
-  auto drain = [&]() {
-    while (!in_flight.empty()) ack_oldest();
-  };
-
+  AckWriter acks(stream, options_.upload_window);
   // A batch refused by the checks; reported unless an earlier batch's commit
-  // was refused first.
+  // was refused first (that error explains the session's state better).
   absl::Status rejected;
   do {
     if (!request.session().empty() && request.session() != FullName(*name)) {
-      rejected = absl::InvalidArgumentError(absl::StrFormat(
-          "batch seq=%d: session \"%s\" differs from the stream's session \"%s\"",
-          request.batch().seq(), request.session(), FullName(*name)));
+      rejected = absl::InvalidArgumentError(
+          absl::StrFormat("batch seq=%d: session \"%s\" differs from the stream's session \"%s\"",
+                          request.batch().seq(), request.session(), FullName(*name)));
       break;
     }
     const v1::SampleBatch& batch = request.batch();
@@ -87,38 +154,10 @@ absl::Status CalibServiceImpl::DoUpload(const Principal& who, UploadStream* stre
       rejected = s;
       break;
     }
-    storage::BatchRow row;
-    row.robot_id = name->robot_id;
-    row.session_id = name->session_id;
-    row.seq = batch.seq();
-    row.payload = batch.SerializeAsString();
-    row.content_hash = ContentHash(row.payload);
-    row.summary = checker.Summarize(batch).SerializeAsString();
-    row.mocap_frames = batch.mocap().timestamps_s_size();
-    row.sensor_samples = batch.sensors().timestamps_s_size();
-    if (row.mocap_frames > 0) {
-      row.mocap_first_s = batch.mocap().timestamps_s(0);
-      row.mocap_last_s = batch.mocap().timestamps_s(row.mocap_frames - 1);
-    }
-    if (row.sensor_samples > 0) {
-      row.sensor_first_s = batch.sensors().timestamps_s(0);
-      row.sensor_last_s = batch.sensors().timestamps_s(row.sensor_samples - 1);
-    }
-    in_flight.push_back({row.seq, db_->AppendBatch(std::move(row))});
-
-    // Backpressure: keep at most upload_window batches waiting for commit, and
-    // send acks for whatever has already committed.
-    while (!in_flight.empty() &&
-           (static_cast<int>(in_flight.size()) >= options_.upload_window ||
-            in_flight.front().result.wait_for(std::chrono::seconds(0)) ==
-                std::future_status::ready)) {
-      ack_oldest();
-    }
-    if (!failure.ok()) break;
+    if (!acks.Push(db_->AppendBatch(ToBatchRow(*name, batch, checker)))) break;
     // On shutdown the current batch is finished, then the stream ends.
     if (shutting_down_.load()) {
-      drain();
-      if (!failure.ok()) break;
+      if (absl::Status s = acks.Finish(); !s.ok()) return s;
       absl::StatusOr<storage::UploadStatusRow> status =
           db_->GetUploadStatus(name->robot_id, name->session_id);
       return absl::UnavailableError(absl::StrFormat(
@@ -129,7 +168,7 @@ absl::Status CalibServiceImpl::DoUpload(const Principal& who, UploadStream* stre
 
   // Everything queued before a failure is still committed or refused by
   // storage; wait for it and ack what committed.
-  drain();
+  absl::Status failure = acks.Finish();
   return failure.ok() ? rejected : failure;
 }
 
@@ -181,20 +220,31 @@ grpc::Status CalibServiceImpl::ReadSamples(grpc::ServerContext* context,
   absl::StatusOr<storage::SessionRow> session = db_->GetSession(name->robot_id, name->session_id);
   if (!session.ok()) return ToGrpcStatus(session.status());
 
-  absl::Status corrupt;
-  v1::SampleBatch batch;
-  absl::Status read = db_->ReadBatches(
-      name->robot_id, name->session_id, request->start_seq(), [&](storage::BatchRow& row) {
-        if (context->IsCancelled()) return false;
-        if (!batch.ParseFromString(row.payload)) {
-          corrupt = absl::DataLossError(absl::StrFormat("batch seq=%d: stored payload is corrupt",
-                                                        row.seq));
-          return false;
-        }
-        return writer->Write(batch);
-      });
-  if (!read.ok()) return ToGrpcStatus(read);
-  if (!corrupt.ok()) return ToGrpcStatus(corrupt);
+  // Read a few batches at a time and write them with no storage connection
+  // held, so slow clients cannot pin the reader pool or the WAL. Committed
+  // batches never change, so chunked reads see the same data one read would.
+  constexpr int kBatchesPerRead = 8;
+  int64_t next_seq = request->start_seq();
+  while (!context->IsCancelled()) {
+    std::vector<v1::SampleBatch> chunk;
+    absl::Status corrupt;
+    absl::Status read =
+        db_->ReadBatches(name->robot_id, name->session_id, next_seq, [&](storage::BatchRow& row) {
+          if (!chunk.emplace_back().ParseFromString(row.payload)) {
+            corrupt = absl::DataLossError(
+                absl::StrFormat("batch seq=%d: stored payload is corrupt", row.seq));
+            return false;
+          }
+          return static_cast<int>(chunk.size()) < kBatchesPerRead;
+        });
+    if (!read.ok()) return ToGrpcStatus(read);
+    if (!corrupt.ok()) return ToGrpcStatus(corrupt);
+    for (const v1::SampleBatch& batch : chunk) {
+      if (!writer->Write(batch)) return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
+    }
+    if (static_cast<int>(chunk.size()) < kBatchesPerRead) break;
+    next_seq = chunk.back().seq() + 1;
+  }
   if (context->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled");
   return grpc::Status::OK;
 }

@@ -108,6 +108,26 @@ TEST_F(UploadTest, AcksEveryBatchAndReadsBackIdentically) {
   }
 }
 
+TEST_F(UploadTest, EachAckArrivesWithoutTheClientSendingMore) {
+  // A client that waits for every ack before sending the next batch (window
+  // 1) must not stall: acks follow commits, not reads.
+  grpc::ClientContext context;
+  calibd_->Authorize(context);
+  auto stream = stub_->UploadSamples(&context);
+  std::vector<v1::SampleBatch> batches = Batches(0, 4);
+  for (size_t i = 0; i < batches.size(); ++i) {
+    v1::UploadSamplesRequest request;
+    if (i == 0) request.set_session(kSession);
+    *request.mutable_batch() = batches[i];
+    ASSERT_TRUE(stream->Write(request));
+    v1::UploadSamplesResponse ack;
+    ASSERT_TRUE(stream->Read(&ack));
+    EXPECT_EQ(ack.seq(), static_cast<int64_t>(i));
+  }
+  stream->WritesDone();
+  EXPECT_TRUE(stream->Finish().ok());
+}
+
 TEST_F(UploadTest, ResendingStoredBatchesIsANoOpAndResumeContinues) {
   ASSERT_TRUE(Upload(Batches(0, 5)).status.ok());
   // The client "lost" its acks and starts over from 2: 2..4 are duplicates.
