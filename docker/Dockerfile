@@ -32,10 +32,11 @@ RUN scripts/install-deps.sh && apt-get clean && rm -rf /var/lib/apt/lists/*
 # host build directory never leaks a foreign CMakeCache.txt into the image).
 COPY . .
 
-# The same build command as CI and the README (scripts/build.sh: Release, Ninja), two
+# The same build command as CI and the README (scripts/build.sh: Release, Ninja), limited
+# to the two shipped binaries (tests and benchmarks are ~40% of the compile time), two
 # jobs because the build machines have two cores shared with other work. install-deps.sh
 # inside it finds everything already installed and does nothing.
-RUN BUILD_DIR=/src/build JOBS=2 scripts/build.sh \
+RUN BUILD_DIR=/src/build JOBS=2 scripts/build.sh calibd calibctl \
  && strip --strip-unneeded /src/build/server/calibd /src/build/client/calibctl
 
 ########################################################################################

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs the packages (if missing) and builds calib into build/.
 # Used by demo.sh, test.sh, .ci/run and docker/Dockerfile: one build command.
-#   scripts/build.sh            # Release build in build/
+#   scripts/build.sh                 # everything (tests, bench) in build/
+#   scripts/build.sh calibd calibctl # only these targets (the Docker image)
 #   BUILD_DIR=/tmp/b scripts/build.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -9,4 +10,6 @@ scripts/install-deps.sh
 BUILD_DIR=${BUILD_DIR:-build}
 JOBS=${JOBS:-2}
 cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=${BUILD_TYPE:-Release} >/dev/null
-cmake --build "$BUILD_DIR" -j"$JOBS"
+targets=()
+for t in "$@"; do targets+=(--target "$t"); done
+cmake --build "$BUILD_DIR" -j"$JOBS" "${targets[@]}"

@@ -22,11 +22,13 @@ BUILD_PACKAGES=(
   # tests
   libgtest-dev libgmock-dev
   python3 python3-grpcio python3-protobuf
-  procps
+  procps openssl
 )
+# The binaries' shared libraries (the image checks them with ldd). libceres3
+# is for the calibration engine the server links.
 RUNTIME_PACKAGES=(
   ca-certificates libgrpc++1.51 libprotobuf32 libsqlite3-0 libmujoco2.2.2 libceres3
-  libyaml-cpp0.7 libfmt9 libtinyxml2-9 python3 python3-grpcio python3-protobuf procps
+  libyaml-cpp0.7 libtinyxml2-9 procps
 )
 
 packages=("${BUILD_PACKAGES[@]}")

@@ -20,8 +20,8 @@ google::protobuf::Timestamp FromMicros(int64_t us) { return TimeUtil::Microsecon
 
 absl::Status CheckRequestId(const std::string& request_id) {
   if (request_id.size() > 128) {
-    return absl::InvalidArgumentError(absl::StrFormat(
-        "request_id has %d characters; must have at most 128", request_id.size()));
+    return absl::InvalidArgumentError(
+        absl::StrFormat("request_id has %d characters; must have at most 128", request_id.size()));
   }
   return absl::OkStatus();
 }
@@ -31,8 +31,8 @@ absl::Status CheckRequestId(const std::string& request_id) {
 absl::Status ServiceOptions::Validate() const {
   if (models_dir.empty()) return absl::InvalidArgumentError("models_dir is empty");
   if (limits.max_batch_bytes < 1024) {
-    return absl::InvalidArgumentError(absl::StrFormat(
-        "max_batch_bytes is %d; must be >= 1024", limits.max_batch_bytes));
+    return absl::InvalidArgumentError(
+        absl::StrFormat("max_batch_bytes is %d; must be >= 1024", limits.max_batch_bytes));
   }
   if (upload_window < 1) {
     return absl::InvalidArgumentError(
@@ -44,9 +44,32 @@ absl::Status ServiceOptions::Validate() const {
 CalibServiceImpl::CalibServiceImpl(storage::Database* db, ServiceOptions options)
     : db_(db), options_(std::move(options)), auth_(db) {}
 
-absl::StatusOr<Principal> CalibServiceImpl::Authenticate(
-    const grpc::ServerContext* context) const {
+absl::StatusOr<Principal> CalibServiceImpl::Authenticate(const grpc::ServerContext* context) const {
   return auth_.Authenticate(context->client_metadata());
+}
+
+absl::StatusOr<std::string> CalibServiceImpl::AuthorizeRobot(const grpc::ServerContext* context,
+                                                             const std::string& name,
+                                                             const char* field,
+                                                             Action action) const {
+  absl::StatusOr<Principal> who = Authenticate(context);
+  if (!who.ok()) return who.status();
+  absl::StatusOr<std::string> robot_id = ParseRobotName(name, field);
+  if (!robot_id.ok()) return robot_id.status();
+  if (absl::Status s = Authorize(*who, action, *robot_id); !s.ok()) return s;
+  return robot_id;
+}
+
+absl::StatusOr<SessionName> CalibServiceImpl::AuthorizeSession(const grpc::ServerContext* context,
+                                                               const std::string& name,
+                                                               const char* field,
+                                                               Action action) const {
+  absl::StatusOr<Principal> who = Authenticate(context);
+  if (!who.ok()) return who.status();
+  absl::StatusOr<SessionName> session = ParseSessionName(name, field);
+  if (!session.ok()) return session.status();
+  if (absl::Status s = Authorize(*who, action, session->robot_id); !s.ok()) return s;
+  return session;
 }
 
 // --- Robots -----------------------------------------------------------------
@@ -58,8 +81,8 @@ absl::Status CalibServiceImpl::ResolveAndValidateModel(v1::Robot& robot) const {
       absl::StatusOr<BuiltinModelPaths> paths =
           FindBuiltinModel(options_.models_dir, robot.builtin_model());
       if (!paths.ok()) {
-        return absl::InvalidArgumentError(absl::StrFormat(
-            "robot.builtin_model: %s", std::string(paths.status().message())));
+        return absl::InvalidArgumentError(
+            absl::StrFormat("robot.builtin_model: %s", std::string(paths.status().message())));
       }
       model = Model::FromFile(paths->mjcf_path);
       // An empty config means "the built-in robot as shipped".
@@ -68,8 +91,8 @@ absl::Status CalibServiceImpl::ResolveAndValidateModel(v1::Robot& robot) const {
         if (!json.ok()) return absl::InternalError(json.status().message());
         auto parsed = google::protobuf::util::JsonStringToMessage(*json, robot.mutable_config());
         if (!parsed.ok()) {
-          return absl::InternalError(absl::StrFormat("%s: %s", paths->config_path,
-                                                     std::string(parsed.message())));
+          return absl::InternalError(
+              absl::StrFormat("%s: %s", paths->config_path, std::string(parsed.message())));
         }
       }
       break;
@@ -112,8 +135,8 @@ absl::StatusOr<v1::Robot> CalibServiceImpl::DoCreateRobot(const Principal& who,
   robot.clear_model_summary();
   if (absl::Status s = ResolveAndValidateModel(robot); !s.ok()) return s;
 
-  storage::RobotRow row{.id = robot_id, .request_id = request.request_id(),
-                        .body = robot.SerializeAsString()};
+  storage::RobotRow row{
+      .id = robot_id, .request_id = request.request_id(), .body = robot.SerializeAsString()};
   absl::StatusOr<storage::RobotRow> stored = db_->CreateRobot(std::move(row)).get();
   if (!stored.ok()) return stored.status();
   return LoadRobot(stored->id);
@@ -144,13 +167,9 @@ grpc::Status CalibServiceImpl::CreateRobot(grpc::ServerContext* context,
 
 grpc::Status CalibServiceImpl::GetRobot(grpc::ServerContext* context,
                                         const v1::GetRobotRequest* request, v1::Robot* response) {
-  absl::StatusOr<Principal> who = Authenticate(context);
-  if (!who.ok()) return ToGrpcStatus(who.status());
-  absl::StatusOr<std::string> robot_id = ParseRobotName(request->name(), "name");
+  absl::StatusOr<std::string> robot_id =
+      AuthorizeRobot(context, request->name(), "name", Action::kReadRobot);
   if (!robot_id.ok()) return ToGrpcStatus(robot_id.status());
-  if (absl::Status s = Authorize(*who, Action::kReadRobot, *robot_id); !s.ok()) {
-    return ToGrpcStatus(s);
-  }
   absl::StatusOr<v1::Robot> robot = LoadRobot(*robot_id);
   if (!robot.ok()) return ToGrpcStatus(robot.status());
   *response = std::move(*robot);
@@ -206,8 +225,8 @@ absl::StatusOr<v1::Session> CalibServiceImpl::ToSession(const storage::SessionRo
                                                         const v1::RobotConfig& config) const {
   v1::Session session;
   if (!session.ParseFromString(row.body)) {
-    return absl::DataLossError(absl::StrFormat("%s: stored record is corrupt",
-                                               SessionResourceName(row.robot_id, row.id)));
+    return absl::DataLossError(
+        absl::StrFormat("%s: stored record is corrupt", SessionResourceName(row.robot_id, row.id)));
   }
   session.set_name(SessionResourceName(row.robot_id, row.id));
   session.set_state(row.state == storage::SessionState::kSealed ? v1::Session::SEALED
@@ -273,8 +292,10 @@ absl::StatusOr<v1::Session> CalibServiceImpl::DoCreateSession(
   body.set_kind(in.kind());
   *body.mutable_loop_fingertips() = in.loop_fingertips();
   body.set_description(in.description());
-  storage::SessionRow row{.robot_id = *robot_id, .id = session_id,
-                          .request_id = request.request_id(), .body = body.SerializeAsString()};
+  storage::SessionRow row{.robot_id = *robot_id,
+                          .id = session_id,
+                          .request_id = request.request_id(),
+                          .body = body.SerializeAsString()};
   absl::StatusOr<storage::SessionRow> stored = db_->CreateSession(std::move(row)).get();
   if (!stored.ok()) return stored.status();
   return ToSession(*stored, robot->config());
@@ -294,13 +315,9 @@ grpc::Status CalibServiceImpl::CreateSession(grpc::ServerContext* context,
 grpc::Status CalibServiceImpl::GetSession(grpc::ServerContext* context,
                                           const v1::GetSessionRequest* request,
                                           v1::Session* response) {
-  absl::StatusOr<Principal> who = Authenticate(context);
-  if (!who.ok()) return ToGrpcStatus(who.status());
-  absl::StatusOr<SessionName> name = ParseSessionName(request->name(), "name");
+  absl::StatusOr<SessionName> name =
+      AuthorizeSession(context, request->name(), "name", Action::kReadRobot);
   if (!name.ok()) return ToGrpcStatus(name.status());
-  if (absl::Status s = Authorize(*who, Action::kReadRobot, name->robot_id); !s.ok()) {
-    return ToGrpcStatus(s);
-  }
   absl::StatusOr<v1::Robot> robot = LoadRobot(name->robot_id);
   if (!robot.ok()) return ToGrpcStatus(robot.status());
   absl::StatusOr<storage::SessionRow> row = db_->GetSession(name->robot_id, name->session_id);
@@ -314,13 +331,9 @@ grpc::Status CalibServiceImpl::GetSession(grpc::ServerContext* context,
 grpc::Status CalibServiceImpl::ListSessions(grpc::ServerContext* context,
                                             const v1::ListSessionsRequest* request,
                                             v1::ListSessionsResponse* response) {
-  absl::StatusOr<Principal> who = Authenticate(context);
-  if (!who.ok()) return ToGrpcStatus(who.status());
-  absl::StatusOr<std::string> robot_id = ParseRobotName(request->parent(), "parent");
+  absl::StatusOr<std::string> robot_id =
+      AuthorizeRobot(context, request->parent(), "parent", Action::kReadRobot);
   if (!robot_id.ok()) return ToGrpcStatus(robot_id.status());
-  if (absl::Status s = Authorize(*who, Action::kReadRobot, *robot_id); !s.ok()) {
-    return ToGrpcStatus(s);
-  }
   absl::StatusOr<int> page_size = NormalizePageSize(request->page_size());
   if (!page_size.ok()) return ToGrpcStatus(page_size.status());
   absl::StatusOr<std::string> after = DecodePageToken(request->page_token());
@@ -345,13 +358,9 @@ grpc::Status CalibServiceImpl::ListSessions(grpc::ServerContext* context,
 grpc::Status CalibServiceImpl::SealSession(grpc::ServerContext* context,
                                            const v1::SealSessionRequest* request,
                                            v1::Session* response) {
-  absl::StatusOr<Principal> who = Authenticate(context);
-  if (!who.ok()) return ToGrpcStatus(who.status());
-  absl::StatusOr<SessionName> name = ParseSessionName(request->name(), "name");
+  absl::StatusOr<SessionName> name =
+      AuthorizeSession(context, request->name(), "name", Action::kWriteSession);
   if (!name.ok()) return ToGrpcStatus(name.status());
-  if (absl::Status s = Authorize(*who, Action::kWriteSession, name->robot_id); !s.ok()) {
-    return ToGrpcStatus(s);
-  }
   absl::StatusOr<v1::Robot> robot = LoadRobot(name->robot_id);
   if (!robot.ok()) return ToGrpcStatus(robot.status());
   absl::StatusOr<storage::SessionRow> row =
@@ -366,13 +375,9 @@ grpc::Status CalibServiceImpl::SealSession(grpc::ServerContext* context,
 grpc::Status CalibServiceImpl::DeleteSession(grpc::ServerContext* context,
                                              const v1::DeleteSessionRequest* request,
                                              google::protobuf::Empty*) {
-  absl::StatusOr<Principal> who = Authenticate(context);
-  if (!who.ok()) return ToGrpcStatus(who.status());
-  absl::StatusOr<SessionName> name = ParseSessionName(request->name(), "name");
+  absl::StatusOr<SessionName> name =
+      AuthorizeSession(context, request->name(), "name", Action::kDeleteSession);
   if (!name.ok()) return ToGrpcStatus(name.status());
-  if (absl::Status s = Authorize(*who, Action::kDeleteSession, name->robot_id); !s.ok()) {
-    return ToGrpcStatus(s);
-  }
   return ToGrpcStatus(db_->DeleteSession(name->robot_id, name->session_id).get());
 }
 

@@ -23,6 +23,7 @@
 #include "absl/status/statusor.h"
 #include "calib/v1/calib_service.grpc.pb.h"
 #include "server/auth.h"
+#include "server/resource_names.h"
 #include "server/sample_batches.h"
 #include "storage/database.h"
 
@@ -55,8 +56,7 @@ class CalibServiceImpl final : public calib::v1::CalibService::Service {
   grpc::Status DeleteRobot(grpc::ServerContext* context, const v1::DeleteRobotRequest* request,
                            google::protobuf::Empty* response) override;
 
-  grpc::Status CreateSession(grpc::ServerContext* context,
-                             const v1::CreateSessionRequest* request,
+  grpc::Status CreateSession(grpc::ServerContext* context, const v1::CreateSessionRequest* request,
                              v1::Session* response) override;
   grpc::Status GetSession(grpc::ServerContext* context, const v1::GetSessionRequest* request,
                           v1::Session* response) override;
@@ -64,14 +64,12 @@ class CalibServiceImpl final : public calib::v1::CalibService::Service {
                             v1::ListSessionsResponse* response) override;
   grpc::Status SealSession(grpc::ServerContext* context, const v1::SealSessionRequest* request,
                            v1::Session* response) override;
-  grpc::Status DeleteSession(grpc::ServerContext* context,
-                             const v1::DeleteSessionRequest* request,
+  grpc::Status DeleteSession(grpc::ServerContext* context, const v1::DeleteSessionRequest* request,
                              google::protobuf::Empty* response) override;
 
-  grpc::Status UploadSamples(
-      grpc::ServerContext* context,
-      grpc::ServerReaderWriter<v1::UploadSamplesResponse, v1::UploadSamplesRequest>* stream)
-      override;
+  grpc::Status UploadSamples(grpc::ServerContext* context,
+                             grpc::ServerReaderWriter<v1::UploadSamplesResponse,
+                                                      v1::UploadSamplesRequest>* stream) override;
   grpc::Status GetUploadStatus(grpc::ServerContext* context,
                                const v1::GetUploadStatusRequest* request,
                                v1::UploadStatus* response) override;
@@ -88,6 +86,14 @@ class CalibServiceImpl final : public calib::v1::CalibService::Service {
       grpc::ServerReaderWriter<v1::UploadSamplesResponse, v1::UploadSamplesRequest>* stream);
 
   absl::StatusOr<Principal> Authenticate(const grpc::ServerContext* context) const;
+  // Authenticates the caller, parses the robot or session name in request
+  // field `field` and authorises `action` on it: the preamble of most calls.
+  absl::StatusOr<std::string> AuthorizeRobot(const grpc::ServerContext* context,
+                                             const std::string& name, const char* field,
+                                             Action action) const;
+  absl::StatusOr<SessionName> AuthorizeSession(const grpc::ServerContext* context,
+                                               const std::string& name, const char* field,
+                                               Action action) const;
   // The stored robot, with its output-only fields filled in.
   absl::StatusOr<v1::Robot> LoadRobot(const std::string& robot_id) const;
   absl::StatusOr<v1::Session> ToSession(const storage::SessionRow& row,

@@ -181,13 +181,9 @@ grpc::Status CalibServiceImpl::UploadSamples(grpc::ServerContext* context, Uploa
 grpc::Status CalibServiceImpl::GetUploadStatus(grpc::ServerContext* context,
                                                const v1::GetUploadStatusRequest* request,
                                                v1::UploadStatus* response) {
-  absl::StatusOr<Principal> who = Authenticate(context);
-  if (!who.ok()) return ToGrpcStatus(who.status());
-  absl::StatusOr<SessionName> name = ParseSessionName(request->session(), "session");
+  absl::StatusOr<SessionName> name =
+      AuthorizeSession(context, request->session(), "session", Action::kReadRobot);
   if (!name.ok()) return ToGrpcStatus(name.status());
-  if (absl::Status s = Authorize(*who, Action::kReadRobot, name->robot_id); !s.ok()) {
-    return ToGrpcStatus(s);
-  }
   absl::StatusOr<storage::UploadStatusRow> status =
       db_->GetUploadStatus(name->robot_id, name->session_id);
   if (!status.ok()) return ToGrpcStatus(status.status());
@@ -205,13 +201,9 @@ grpc::Status CalibServiceImpl::GetUploadStatus(grpc::ServerContext* context,
 grpc::Status CalibServiceImpl::ReadSamples(grpc::ServerContext* context,
                                            const v1::ReadSamplesRequest* request,
                                            grpc::ServerWriter<v1::SampleBatch>* writer) {
-  absl::StatusOr<Principal> who = Authenticate(context);
-  if (!who.ok()) return ToGrpcStatus(who.status());
-  absl::StatusOr<SessionName> name = ParseSessionName(request->session(), "session");
+  absl::StatusOr<SessionName> name =
+      AuthorizeSession(context, request->session(), "session", Action::kReadRobot);
   if (!name.ok()) return ToGrpcStatus(name.status());
-  if (absl::Status s = Authorize(*who, Action::kReadRobot, name->robot_id); !s.ok()) {
-    return ToGrpcStatus(s);
-  }
   if (request->start_seq() < 0) {
     return ToGrpcStatus(absl::InvalidArgumentError(
         absl::StrFormat("start_seq is %d; must be >= 0", request->start_seq())));

@@ -1,8 +1,9 @@
 // calibd's process lifecycle: health, crash (kill -9) and resume, SIGTERM.
-#include <sys/wait.h>
-
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <fstream>
 
 #include "grpc_health/v1/health.grpc.pb.h"
 #include "tests/calibd_process.h"
@@ -66,6 +67,22 @@ int64_t NextSeq(const CalibdProcess& calibd) {
   return status.next_seq();
 }
 
+using UploadStream = grpc::ClientReaderWriter<v1::UploadSamplesRequest, v1::UploadSamplesResponse>;
+
+// Streams every batch to the session on a thread of its own, so the test can
+// act on acks (kill or stop the server) while batches are still in flight.
+std::thread WriteInBackground(UploadStream* stream, const std::vector<v1::SampleBatch>& batches) {
+  return std::thread([stream, &batches] {
+    for (size_t i = 0; i < batches.size(); ++i) {
+      v1::UploadSamplesRequest request;
+      if (i == 0) request.set_session(kSession);
+      *request.mutable_batch() = batches[i];
+      if (!stream->Write(request)) return;
+    }
+    stream->WritesDone();
+  });
+}
+
 TEST(LifecycleTest, HealthServesWithoutAToken) {
   CalibdProcess calibd = CalibdProcess::StartOrDie(TempDir("life"));
   auto health = grpc::health::v1::Health::NewStub(calibd.Channel());
@@ -89,15 +106,7 @@ TEST(LifecycleTest, KillDashNineMidUploadLosesNoAcknowledgedBatch) {
     grpc::ClientContext context;
     CalibdProcess::AuthorizeWith(context, calibd.admin_token());
     auto stream = stub->UploadSamples(&context);
-    std::thread writer([&] {
-      for (size_t i = 0; i < batches.size(); ++i) {
-        v1::UploadSamplesRequest request;
-        if (i == 0) request.set_session(kSession);
-        *request.mutable_batch() = batches[i];
-        if (!stream->Write(request)) return;
-      }
-      stream->WritesDone();
-    });
+    std::thread writer = WriteInBackground(stream.get(), batches);
     v1::UploadSamplesResponse ack;
     while (stream->Read(&ack)) {
       EXPECT_EQ(ack.seq(), acked);
@@ -139,15 +148,7 @@ TEST(LifecycleTest, SigtermFinishesTheCurrentBatchAndExitsCleanly) {
     grpc::ClientContext context;
     CalibdProcess::AuthorizeWith(context, calibd.admin_token());
     auto stream = stub->UploadSamples(&context);
-    std::thread writer([&] {
-      for (size_t i = 0; i < batches.size(); ++i) {
-        v1::UploadSamplesRequest request;
-        if (i == 0) request.set_session(kSession);
-        *request.mutable_batch() = batches[i];
-        if (!stream->Write(request)) return;
-      }
-      stream->WritesDone();
-    });
+    std::thread writer = WriteInBackground(stream.get(), batches);
     int exit_status = -1;
     std::thread terminator;
     v1::UploadSamplesResponse ack;
@@ -169,6 +170,36 @@ TEST(LifecycleTest, SigtermFinishesTheCurrentBatchAndExitsCleanly) {
   CalibdProcess calibd = CalibdProcess::StartOrDie(dir);
   EXPECT_GE(NextSeq(calibd), acked);
   EXPECT_EQ(static_cast<int64_t>(ReadBack(calibd).size()), NextSeq(calibd));
+}
+
+TEST(LifecycleTest, ServesTlsWithTheGivenCertificate) {
+  // A self-signed certificate for localhost, made with the openssl CLI.
+  const std::string dir = TempDir("life");
+  const std::string cert = dir + "/cert.pem", key = dir + "/key.pem";
+  ASSERT_EQ(RunCommand({"openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", key,
+                        "-out", cert, "-days", "1", "-subj", "/CN=localhost", "-addext",
+                        "subjectAltName=DNS:localhost,IP:127.0.0.1"}),
+            0);
+  CalibdProcess calibd = CalibdProcess::StartOrDie(dir, {"--tls-cert", cert, "--tls-key", key});
+  std::ifstream in(cert);
+  grpc::SslCredentialsOptions tls;
+  tls.pem_root_certs.assign(std::istreambuf_iterator<char>(in), {});
+  grpc::ChannelArguments args;
+  args.SetSslTargetNameOverride("localhost");
+  auto channel = grpc::CreateCustomChannel("127.0.0.1:" + std::to_string(calibd.port()),
+                                           grpc::SslCredentials(tls), args);
+  auto health = grpc::health::v1::Health::NewStub(channel);
+  grpc::ClientContext context;
+  grpc::health::v1::HealthCheckResponse response;
+  grpc::Status status = health->Check(&context, {}, &response);
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(response.status(), grpc::health::v1::HealthCheckResponse::SERVING);
+
+  // Plaintext against the TLS port fails.
+  auto plain = grpc::health::v1::Health::NewStub(calibd.Channel());
+  grpc::ClientContext plain_context;
+  plain_context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  EXPECT_FALSE(plain->Check(&plain_context, {}, &response).ok());
 }
 
 TEST(LifecycleTest, RefusesPlaintextOnARemoteAddress) {
