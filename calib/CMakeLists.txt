@@ -5,9 +5,11 @@
 find_package(tinyxml2 CONFIG REQUIRED GLOBAL)
 
 add_library(calib_engine STATIC
-  model.cc)
+  model.cc
+  robot_spec.cc)
 target_link_libraries(calib_engine PUBLIC
   mujoco::mujoco
+  Eigen3::Eigen
   tinyxml2::tinyxml2
   absl::flat_hash_map
   absl::function_ref
@@ -16,3 +18,8 @@ target_link_libraries(calib_engine PUBLIC
   absl::strings)
 
 calib_test(model_test DEPS calib_engine Threads::Threads)
+
+# The one bridge between the wire's messages and the engine's RobotSpec.
+add_library(calib_spec_proto STATIC robot_spec_proto.cc)
+target_link_libraries(calib_spec_proto PUBLIC calib_engine calib_messages)
+calib_test(robot_spec_proto_test DEPS calib_spec_proto)

@@ -12,7 +12,8 @@ set(GEN_DIR ${CMAKE_BINARY_DIR}/gen)
 set(PY_DIR ${CMAKE_BINARY_DIR}/python)
 file(MAKE_DIRECTORY ${GEN_DIR} ${PY_DIR})
 
-set(PROTO_SRCS)
+set(MESSAGE_SRCS)
+set(SERVICE_SRCS)
 set(PY_OUTS)
 foreach(proto ${CALIB_PROTOS} ${CALIB_INTERNAL_PROTOS})
   get_filename_component(dir ${proto} DIRECTORY)
@@ -29,7 +30,8 @@ foreach(proto ${CALIB_PROTOS} ${CALIB_INTERNAL_PROTOS})
       ${proto}
     DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${proto}
     COMMENT "protoc (C++) ${proto}")
-  list(APPEND PROTO_SRCS ${GEN_DIR}/${dir}/${stem}.pb.cc ${GEN_DIR}/${dir}/${stem}.grpc.pb.cc)
+  list(APPEND MESSAGE_SRCS ${GEN_DIR}/${dir}/${stem}.pb.cc)
+  list(APPEND SERVICE_SRCS ${GEN_DIR}/${dir}/${stem}.grpc.pb.cc)
 endforeach()
 foreach(proto ${CALIB_PROTOS})
   get_filename_component(dir ${proto} DIRECTORY)
@@ -37,9 +39,14 @@ foreach(proto ${CALIB_PROTOS})
   list(APPEND PY_OUTS ${PY_DIR}/${dir}/${stem}_pb2.py ${PY_DIR}/${dir}/${stem}_pb2_grpc.py)
 endforeach()
 
-add_library(calib_proto STATIC ${PROTO_SRCS})
-target_include_directories(calib_proto PUBLIC ${GEN_DIR} ${Protobuf_INCLUDE_DIRS})
-target_link_libraries(calib_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+# Messages only (no gRPC): what the engine's proto adapter may link.
+add_library(calib_messages STATIC ${MESSAGE_SRCS})
+target_include_directories(calib_messages PUBLIC ${GEN_DIR} ${Protobuf_INCLUDE_DIRS})
+target_link_libraries(calib_messages PUBLIC protobuf::libprotobuf)
+target_compile_options(calib_messages PRIVATE -w)
+# Messages + service stubs.
+add_library(calib_proto STATIC ${SERVICE_SRCS})
+target_link_libraries(calib_proto PUBLIC calib_messages gRPC::grpc++)
 target_compile_options(calib_proto PRIVATE -w)
 
 # Python stubs: protoc + grpc_python_plugin (Debian's python3-grpc-tools is far
