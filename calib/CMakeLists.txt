@@ -28,3 +28,6 @@ calib_test(robot_spec_proto_test DEPS calib_spec_proto)
 add_library(calib_compose STATIC compose.cc)
 target_link_libraries(calib_compose PUBLIC calib_engine absl::flat_hash_map absl::str_format)
 calib_test(compose_test DEPS calib_compose calib_spec_proto)
+
+# The session simulator's observation side (true sensors, jig, mocap): calib/sim/CMakeLists.txt.
+add_subdirectory(sim)

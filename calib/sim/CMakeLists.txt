@@ -1,0 +1,16 @@
+# calib/sim: the session simulator (engine side: no gRPC, SQLite or server).
+# Shared file: append only.
+
+# True sensors, the simulated jig calibration, the mocap observation model
+# and the clocks.
+add_library(calib_sim_obs STATIC sensors.cc jig.cc mocap.cc)
+target_link_libraries(calib_sim_obs PUBLIC
+  calib_engine
+  Eigen3::Eigen
+  absl::status
+  absl::statusor
+  absl::strings
+  absl::str_format)
+calib_test(sensors_test DEPS calib_sim_obs calib_spec_proto)
+calib_test(jig_test DEPS calib_sim_obs calib_spec_proto)
+calib_test(mocap_test DEPS calib_sim_obs calib_spec_proto)
