@@ -107,8 +107,9 @@ struct MotionOptions {
   double slow_speed_rad_s = 0.25;
   // Shortest segment: bounds accelerations of small fast moves.
   double min_segment_s = 0.15;
-  // Keep <F>J1 <= <F>J2 for every pair of sensor joints named <F>J1, <F>J2,
-  // except <F> = TH (Shadow's thumb is not coupled).
+  // Keep <F>J1 <= <F>J2 for F in FF, MF, RF, LF (optionally with a ROS
+  // prefix such as rh_) when both are sensor joints. Shadow's thumb and wrist
+  // are not coupled.
   bool couple_j1_j2 = true;
 
   // OK, or INVALID_ARGUMENT naming the field, its value and the rule, e.g.
