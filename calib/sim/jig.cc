@@ -13,6 +13,7 @@ namespace {
 constexpr double kRadToDeg = 180.0 / M_PI;
 constexpr double kDegToRad = M_PI / 180.0;
 constexpr int kMaxRedraws = 100;
+constexpr double kMinSeparationShare = 0.1;
 
 absl::Status Bad(const char* field, double value, const char* rule) {
   return absl::InvalidArgumentError(absl::StrFormat("JigOptions.%s = %g: %s", field, value, rule));
@@ -100,12 +101,14 @@ absl::StatusOr<std::vector<JigCalibration>> SimulateJigCalibration(
     const int n = static_cast<int>(nominal.size());
     const double sigma = IsThumbJoint(sensor.joint()) ? options.thumb_placement_sigma_deg
                                                       : options.finger_placement_sigma_deg;
-    // Smallest gap between nominal points: true angles must keep a quarter of
-    // it so the table stays strictly monotonic in raw (a real technician
-    // would notice a reversed pair and redo it).
+    // Smallest gap between nominal points. A draw whose true angles come
+    // closer than a tenth of it, or whose raw readings are not strictly
+    // monotonic, is redrawn (a technician would notice a reversed pair and
+    // redo it). The share is small so the redraws barely trim the error
+    // distribution (about 1% low in RMS on the thumb's 22.5 deg grid).
     double gap = hi - lo;
     for (int i = 1; i < n; ++i) gap = std::min(gap, nominal[i] - nominal[i - 1]);
-    std::vector<double> truth(n);
+    std::vector<double> truth(n), raws(n);
     double shrink = 1.0;
     for (int attempt = 0;; ++attempt) {
       if (attempt >= kMaxRedraws) shrink *= 0.5;
@@ -114,28 +117,33 @@ absl::StatusOr<std::vector<JigCalibration>> SimulateJigCalibration(
         if (options.clamp_to_range) t = std::clamp(t, lo, hi);
         truth[i] = t;
       }
-      bool ordered = true;
-      for (int i = 1; i < n; ++i) ordered = ordered && truth[i] - truth[i - 1] >= 0.25 * gap;
-      if (ordered || shrink < 1e-6) break;
+      for (int i = 0; i < n; ++i) {
+        double sum = 0;
+        for (int k = 0; k < options.samples_per_point; ++k) {
+          // Through the true sensor with its noise; a spike is retaken.
+          bool spike = true;
+          int raw = 0;
+          for (int tries = 0; spike && tries < 16; ++tries) {
+            raw = sensor.Read(truth[i] * kDegToRad, rng, &spike);
+          }
+          sum += raw;
+        }
+        raws[i] = std::round(sum / options.samples_per_point);
+      }
+      bool ok = true;
+      const double dir = raws[n - 1] > raws[0] ? 1.0 : -1.0;
+      for (int i = 1; i < n; ++i) {
+        ok = ok && truth[i] - truth[i - 1] >= kMinSeparationShare * gap &&
+             dir * (raws[i] - raws[i - 1]) > 0;
+      }
+      if (ok || shrink < 1e-6) break;
     }
     JigCalibration jig;
     jig.joint = sensor.joint();
     for (int i = 0; i < n; ++i) {
-      double sum = 0;
-      for (int k = 0; k < options.samples_per_point; ++k) {
-        // Reads through the true sensor with its noise; spikes are ignored by
-        // redrawing (a technician retakes a wild reading).
-        bool spike = true;
-        int raw = 0;
-        for (int tries = 0; spike && tries < 16; ++tries) {
-          raw = sensor.Read(truth[i] * kDegToRad, rng, &spike);
-        }
-        sum += raw;
-      }
-      const double raw = std::round(sum / options.samples_per_point);
-      jig.table.push_back({raw, nominal[i]});
+      jig.table.push_back({raws[i], nominal[i]});
       jig.true_angle_deg.push_back(truth[i]);
-      jig.error_deg.push_back(nominal[i] - sensor.AngleFromRaw(raw) * kRadToDeg);
+      jig.error_deg.push_back(nominal[i] - sensor.AngleFromRaw(raws[i]) * kRadToDeg);
     }
     out.push_back(std::move(jig));
   }

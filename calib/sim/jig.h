@@ -17,8 +17,9 @@
 // technician would retake one). The row written is {raw, nominal angle}.
 //
 // Contract: tables come in increasing nominal angle with strictly monotonic
-// raw (placement errors that would reorder two points are redrawn, at most
-// 100 times, then shrunk), so they pass RobotSpec validation. Deterministic
+// raw (a draw that would bring two true angles within a tenth of the grid
+// step, or reorder the raws, is redrawn, at most 100 times, then shrunk), so
+// they pass RobotSpec validation. Deterministic
 // per seed; joint j draws from stream "jig/<joint>" only.
 //
 // Example:
