@@ -66,6 +66,13 @@ std::vector<uint8_t> OcclusionMask(int n, double fraction, int run_min, int run_
   return mask;
 }
 
+// A ghost in progress on one marker.
+struct GhostRun {
+  int remaining = 0;  // frames still to come, this one included
+  int partner = -1;   // swap: the marker whose position is reported
+  Eigen::Vector3d offset_mm = Eigen::Vector3d::Zero();  // far ghost
+};
+
 }  // namespace
 
 absl::Status SiteOptions::Validate() const {
@@ -136,6 +143,8 @@ absl::Status MocapOptions::Validate() const {
     return Bad(k, "ghost_min_offset_mm", ghost_min_offset_mm, "must be >= 0");
   if (!Finite(ghost_max_offset_mm) || ghost_max_offset_mm < ghost_min_offset_mm)
     return Bad(k, "ghost_max_offset_mm", ghost_max_offset_mm, "must be >= ghost_min_offset_mm");
+  if (ghost_run_max_frames < 1 || ghost_run_max_frames > 100000)
+    return Bad(k, "ghost_run_max_frames", ghost_run_max_frames, "must be in [1, 100000]");
   return absl::OkStatus();
 }
 
@@ -176,6 +185,11 @@ absl::StatusOr<MocapObservations> ObserveMarkers(
   obs.state.resize(n_frames);
   std::vector<int> seen;
   Eigen::Matrix3Xd true_mm(3, n_markers);
+  std::vector<GhostRun> runs(n_markers);
+  // Runs of mean length (1 + max) / 2 starting at this rate cover
+  // ghost_fraction of the visible samples (to first order in the rate).
+  const double start_probability =
+      options.ghost_fraction / (0.5 * (1.0 + options.ghost_run_max_frames));
   for (int f = 0; f < n_frames; ++f) {
     for (int m = 0; m < n_markers; ++m) {
       true_mm.col(m) = 1000.0 * model_to_mocap.Apply(model_positions_m[f].col(m));
@@ -198,30 +212,42 @@ absl::StatusOr<MocapObservations> ObserveMarkers(
       const Eigen::Vector3d dir = Gaussian3(g);
       const double u_dist = Uniform01(g);
       const double u_pick = Uniform01(g);
+      const double u_len = Uniform01(g);
+      GhostRun& run = runs[m];
       if (occluded[m][f]) {
         state[m] = MarkerState::kOccluded;
+        run.remaining = 0;
         continue;
       }
       out.col(m) = true_mm.col(m) + noise;
-      if (u_ghost >= options.ghost_fraction) continue;
-      state[m] = MarkerState::kGhost;
-      if (u_kind < options.ghost_swap_share && seen.size() > 1) {
-        // Another seen marker's position (the tracker mixed their ids up).
-        // Uniform over the seen markers other than m (seen is sorted).
-        const int n_others = static_cast<int>(seen.size()) - 1;
-        const int pick = std::min(static_cast<int>(u_pick * n_others), n_others - 1);
-        const int pos_m =
-            static_cast<int>(std::lower_bound(seen.begin(), seen.end(), m) - seen.begin());
-        const int other = seen[pick < pos_m ? pick : pick + 1];
-        out.col(m) = true_mm.col(other) + noise;
-      } else {
-        const double norm = dir.norm();
-        const Eigen::Vector3d unit =
-            norm > 1e-9 ? Eigen::Vector3d(dir / norm) : Eigen::Vector3d::UnitX();
-        const double dist = options.ghost_min_offset_mm +
-                            (options.ghost_max_offset_mm - options.ghost_min_offset_mm) * u_dist;
-        out.col(m) = true_mm.col(m) + dist * unit + noise;
+      if (run.remaining > 0 && run.partner >= 0 && occluded[run.partner][f]) run.remaining = 0;
+      if (run.remaining == 0) {
+        if (u_ghost >= start_probability) continue;
+        // A new ghost run.
+        run.remaining = 1 + std::min(static_cast<int>(u_len * options.ghost_run_max_frames),
+                                     options.ghost_run_max_frames - 1);
+        run.partner = -1;
+        if (u_kind < options.ghost_swap_share && seen.size() > 1) {
+          // Another seen marker (the tracker mixed their ids up), uniform
+          // over the seen markers other than m (seen is sorted).
+          const int n_others = static_cast<int>(seen.size()) - 1;
+          const int pick = std::min(static_cast<int>(u_pick * n_others), n_others - 1);
+          const int pos_m =
+              static_cast<int>(std::lower_bound(seen.begin(), seen.end(), m) - seen.begin());
+          run.partner = seen[pick < pos_m ? pick : pick + 1];
+        } else {
+          const double norm = dir.norm();
+          const Eigen::Vector3d unit =
+              norm > 1e-9 ? Eigen::Vector3d(dir / norm) : Eigen::Vector3d::UnitX();
+          run.offset_mm = (options.ghost_min_offset_mm +
+                           (options.ghost_max_offset_mm - options.ghost_min_offset_mm) * u_dist) *
+                          unit;
+        }
       }
+      --run.remaining;
+      state[m] = MarkerState::kGhost;
+      out.col(m) = run.partner >= 0 ? Eigen::Vector3d(true_mm.col(run.partner) + noise)
+                                    : Eigen::Vector3d(true_mm.col(m) + run.offset_mm + noise);
     }
   }
   return obs;

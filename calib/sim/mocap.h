@@ -106,6 +106,12 @@ struct MocapOptions {
   double ghost_swap_share = 0.3;
   double ghost_min_offset_mm = 30.0;
   double ghost_max_offset_mm = 300.0;
+  // A ghost lasts a uniform number of frames in [1, ghost_run_max_frames],
+  // keeping its kind and its partner or offset (a tracker that has swapped
+  // two ids stays swapped for a while); it ends early when the marker (or
+  // the swap partner) is occluded. Runs start at the rate that keeps
+  // ghost_fraction. 1: every ghost is a single sample.
+  int ghost_run_max_frames = 1;
 
   absl::Status Validate() const;
 };

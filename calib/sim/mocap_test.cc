@@ -219,6 +219,59 @@ TEST(ObserveMarkers, GhostRateAndKinds) {
   EXPECT_NEAR(swap_share, o.ghost_swap_share, 0.05);
 }
 
+TEST(ObserveMarkers, GhostRunsKeepTheRateAndStickToOneWrongPosition) {
+  const std::vector<Eigen::Matrix3Xd> truth = Motion(60000);
+  const RigidTransform t = RandomMocapToModel({}, 12);
+  MocapOptions o;
+  o.ghost_fraction = 0.01;
+  o.ghost_run_max_frames = 20;
+  auto obs = ObserveMarkers(Spec(), truth, t, o, 12);
+  ASSERT_TRUE(obs.ok()) << obs.status();
+  int64_t visible = 0, ghosts = 0, abutting = 0;
+  std::vector<int> lengths;
+  const int n_markers = static_cast<int>(truth[0].cols());
+  for (int m = 0; m < n_markers; ++m) {
+    int run = 0;
+    Eigen::Vector3d first_error;
+    for (size_t f = 0; f < truth.size(); ++f) {
+      const MarkerState s = obs->state[f][m];
+      if (s != MarkerState::kOccluded) ++visible;
+      // Where the ghost sits relative to the truth (far) or which marker it
+      // copies (swap) stays put within a run, up to noise.
+      const Eigen::Vector3d error =
+          1000.0 * (t.Apply(obs->position_mm[f].col(m) / 1000.0) - truth[f].col(m));
+      if (s == MarkerState::kGhost) {
+        ++ghosts;
+        // Motion moves the markers < 0.1 mm per frame relative to each
+        // other; a larger jump is a new run that abuts the last (rare).
+        if (run > 0 && (error - first_error).norm() > 10 * o.noise_mm + 0.1 * run) {
+          lengths.push_back(run);
+          run = 0;
+          ++abutting;
+        }
+        if (run == 0) first_error = error;
+        ++run;
+      } else if (run > 0) {
+        lengths.push_back(run);
+        run = 0;
+      }
+    }
+  }
+  const double rate = static_cast<double>(ghosts) / visible;
+  double mean = 0;
+  for (int l : lengths) {
+    EXPECT_LE(l, o.ghost_run_max_frames);
+    mean += l;
+  }
+  mean /= lengths.size();
+  std::printf(
+      "ghost runs: rate %.5f (configured %.3f), %zu runs (%lld abutting), mean %.2f frames\n", rate,
+      o.ghost_fraction, lengths.size(), static_cast<long long>(abutting), mean);
+  EXPECT_NEAR(rate, o.ghost_fraction, 0.1 * o.ghost_fraction);
+  EXPECT_GT(mean, 8.0);
+  EXPECT_LT(abutting, 0.01 * lengths.size() + 3);
+}
+
 TEST(ObserveMarkers, DeterministicAndKnobsDoNotReshuffle) {
   const std::vector<Eigen::Matrix3Xd> truth = Motion(20000);
   const RigidTransform t = RandomMocapToModel({}, 5);
