@@ -22,6 +22,10 @@ constexpr double kFingerWeight = 30;
 // Solver stops: residual (m) and iterations per sample.
 constexpr double kSolveTolerance_m = 1e-8;
 constexpr int kMaxIterations = 60;
+// Scale of the joint-limit weighting (dimensionless; see Solve).
+constexpr double kLimitWeightGain = 0.05;
+// Peak speed at which the thumb's redundancy steers a joint off its stop.
+constexpr double kLimitAvoidance_rad_s = 0.6;
 
 absl::Status FieldError(const char* field, double value, const char* rule) {
   return absl::InvalidArgumentError(
@@ -85,6 +89,23 @@ class ContactSolver {
 
   void set_weights(std::vector<double> weights) { weights_ = std::move(weights); }
 
+  // Moves the solved joints by `desired` (one entry per solved joint)
+  // projected onto the weighted null space of the contact Jacobian at *q, so
+  // the contact holds to first order; used to steer the redundant thumb away
+  // from its stops instead of letting it run into them.
+  void NullSpaceStep(Eigen::VectorXd* q, const Eigen::VectorXd& desired, const OffsetFn& offset) {
+    Residual(*q, offset);
+    Jacobian();
+    const int n = static_cast<int>(solved_.size());
+    Eigen::MatrixXd jw(3, n);
+    for (int k = 0; k < n; ++k) jw.col(k) = jac_.col(k) / weights_[k];
+    const Eigen::Matrix3d a = jw * jac_.transpose() + 1e-9 * Eigen::Matrix3d::Identity();
+    const Eigen::VectorXd step = desired - jw.transpose() * a.ldlt().solve(jac_ * desired);
+    for (int k = 0; k < n; ++k) {
+      (*q)[solved_[k]] = std::clamp((*q)[solved_[k]] + step[k], lo_[k], hi_[k]);
+    }
+  }
+
   // Solves in place; returns the final residual norm (m).
   double Solve(Eigen::VectorXd* q, const OffsetFn& offset) {
     Eigen::Vector3d e = Residual(*q, offset);
@@ -93,14 +114,25 @@ class ContactSolver {
     for (int iteration = 0; iteration < kMaxIterations && e.norm() > kSolveTolerance_m;
          ++iteration) {
       Jacobian();
+      // Weighted least norm (Chan & Dubey): a joint's weight grows with the
+      // gradient of a barrier on its range, so the solver leans on it less
+      // as it nears a stop and it slows down smoothly instead of hitting it.
+      std::vector<double> w(n);
+      for (int k = 0; k < n; ++k) {
+        const double qk = (*q)[solved_[k]], range = hi_[k] - lo_[k];
+        const double d_lo = std::max(qk - lo_[k], 1e-3 * range);
+        const double d_hi = std::max(hi_[k] - qk, 1e-3 * range);
+        const double gradient =
+            range * range * std::abs(2 * qk - hi_[k] - lo_[k]) / (4 * d_lo * d_lo * d_hi * d_hi);
+        w[k] = weights_[k] * (1 + kLimitWeightGain * gradient * range);
+      }
       std::vector<bool> free(n, true);
       Eigen::VectorXd step;
       for (int pass = 0; pass <= n; ++pass) {
         // dq = -W^-1 J^T (J W^-1 J^T + mu I)^-1 e over the free joints.
         Eigen::MatrixXd jw(3, n);
         for (int k = 0; k < n; ++k)
-          jw.col(k) =
-              free[k] ? Eigen::Vector3d(jac_.col(k) / weights_[k]) : Eigen::Vector3d::Zero();
+          jw.col(k) = free[k] ? Eigen::Vector3d(jac_.col(k) / w[k]) : Eigen::Vector3d::Zero();
         const Eigen::Matrix3d a = jw * jac_.transpose() + mu * Eigen::Matrix3d::Identity();
         step = -jw.transpose() * a.ldlt().solve(e);
         bool clamped = false;
@@ -391,6 +423,18 @@ absl::StatusOr<LoopClosureMotion> GenerateLoopClosureMotion(const ComposedModel&
         Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> r(dd.xmat + 9 * finger_body);
         return contact_m * (r * normal_local);
       };
+      // Steer the solved joints away from their stops (within the outer
+      // quarter of their range) through the contact's null space, then solve.
+      Eigen::VectorXd away(static_cast<Eigen::Index>(solved.size()));
+      for (size_t k = 0; k < solved.size(); ++k) {
+        const int i = solved[k];
+        const double margin = 0.25 * (hi[i] - lo[i]);
+        const double push =
+            std::max(0.0, lo[i] + margin - q[i]) - std::max(0.0, q[i] - (hi[i] - margin));
+        away[static_cast<Eigen::Index>(k)] = kLimitAvoidance_rad_s / options.sample_rate_hz * push *
+                                             std::abs(push) / (margin * margin);
+      }
+      if (k > 0) solver.NullSpaceStep(&q, away, offset);
       const double error = solver.Solve(&q, offset);
       // The distance error, not the 3-D one, is what the contact needs.
       double gap = std::abs(FingertipGap(composed, ti, fi, q, data));
@@ -418,7 +462,9 @@ absl::StatusOr<LoopClosureMotion> GenerateLoopClosureMotion(const ComposedModel&
     return absl::OkStatus();
   };
   absl::Status status;
+  double used_scale = 1;
   for (double scale : {1.0, 0.7, 0.5, 0.35}) {
+    used_scale = scale;
     status = attempt(scale);
     if (status.ok()) break;
   }
@@ -431,6 +477,7 @@ absl::StatusOr<LoopClosureMotion> GenerateLoopClosureMotion(const ComposedModel&
                                                    options.sample_rate_hz, std::move(coupled));
   motion.max_contact_error_m = max_error;
   motion.rms_contact_error_m = std::sqrt(sum_sq / samples);
+  motion.motion_scale = used_scale;
   return motion;
 }
 

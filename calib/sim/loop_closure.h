@@ -64,6 +64,9 @@ struct LoopClosureMotion {
   // Contact error |d - (r1 + r2)| over the solved samples (metres).
   double max_contact_error_m = 0;
   double rms_contact_error_m = 0;
+  // 1, or the factor by which finger_amplitude_fraction and normal_cone_rad
+  // were scaled down because the pair could not follow the full motion.
+  double motion_scale = 1;
 };
 
 // Generates the loop-closure motion for fingertips `thumb_tip` and

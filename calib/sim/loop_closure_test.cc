@@ -76,6 +76,22 @@ TEST_P(LoopClosureTest, KeepsTheFingertipsTouchingThroughVariedPoses) {
       finger.c_str(), max_gap * 1e3, loop->max_contact_error_m * 1e3,
       loop->rms_contact_error_m * 1e3);
   EXPECT_LT(max_gap, options.contact_tolerance_m);
+  // Smooth: speeds (from the interpolant) and accelerations (differenced at
+  // 1 kHz) stay those of a hand, not of a solver jumping between solutions.
+  double max_speed = 0, max_acceleration = 0;
+  Eigen::VectorXd v, v_previous = motion.VelocitiesAt(0);
+  for (double t = 1e-3; t <= options.duration_s; t += 1e-3) {
+    motion.VelocitiesAt(t, &v);
+    max_speed = std::max(max_speed, v.cwiseAbs().maxCoeff());
+    const double acc = (v - v_previous).cwiseAbs().maxCoeff() / 1e-3;
+    max_acceleration = std::max(max_acceleration, acc);
+    v_previous = v;
+  }
+  std::printf("  max joint speed %.2f rad/s, max acceleration %.1f rad/s^2\n", max_speed,
+              max_acceleration);
+  EXPECT_LT(max_speed, 3.0);
+  EXPECT_LT(max_acceleration, 60.0);
+  std::printf("  motion scale %.2f\n", loop->motion_scale);
   // The thumb moves through a meaningful part of its range.
   double covered_sum = 0;
   for (const char* name : {"THJ5", "THJ4", "THJ3", "THJ2", "THJ1"}) {

@@ -82,8 +82,11 @@ double JointTrajectory::SampleAngle(int joint, double t_s) const {
     const double s = x - static_cast<double>(k);
     const double h = 1 / rate_hz_;
     const double s2 = s * s, s3 = s2 * s;
-    return (2 * s3 - 3 * s2 + 1) * samples_(joint, k) + (s3 - 2 * s2 + s) * h * slopes_(joint, k) +
-           (-2 * s3 + 3 * s2) * samples_(joint, k + 1) + (s3 - s2) * h * slopes_(joint, k + 1);
+    const double a = samples_(joint, k), b = samples_(joint, k + 1);
+    const double value = (2 * s3 - 3 * s2 + 1) * a + (s3 - 2 * s2 + s) * h * slopes_(joint, k) +
+                         (-2 * s3 + 3 * s2) * b + (s3 - s2) * h * slopes_(joint, k + 1);
+    // PCHIP stays between its end samples; the clamp only removes rounding.
+    return std::clamp(value, std::min(a, b), std::max(a, b));
   }
   const Waypoints& w = waypoints_[joint];
   if (w.time_s.empty()) return 0;
