@@ -14,3 +14,16 @@ target_link_libraries(calib_sim_obs PUBLIC
 calib_test(sensors_test DEPS calib_sim_obs calib_spec_proto)
 calib_test(jig_test DEPS calib_sim_obs calib_spec_proto)
 calib_test(mocap_test DEPS calib_sim_obs calib_spec_proto)
+
+# Simulated joint motion: tracking trajectories and loop-closure motions
+# (calib/sim/motion.h, calib/sim/loop_closure.h).
+add_library(calib_sim_motion STATIC motion.cc loop_closure.cc)
+target_link_libraries(calib_sim_motion PUBLIC
+  calib_compose
+  Eigen3::Eigen
+  absl::status
+  absl::statusor
+  absl::strings
+  absl::str_format)
+calib_test(motion_test DEPS calib_sim_motion calib_spec_proto)
+calib_test(loop_closure_test DEPS calib_sim_motion calib_spec_proto)
