@@ -349,7 +349,9 @@ TEST(MakeSessionClocks, OffsetJitterAndCounts) {
       const double d = stream->stamp_s[i] - stream->true_time_s[i] - offset;
       sum += d;
       sum2 += d * d;
-      if (i > 0) ASSERT_GT(stream->stamp_s[i], stream->stamp_s[i - 1]);
+      if (i > 0) {
+        ASSERT_GT(stream->stamp_s[i], stream->stamp_s[i - 1]);
+      }
       ASSERT_LE(std::abs(d), 4 * jitter + 1e-12);
     }
     EXPECT_NEAR(sum / n, 0, 0.5e-6);

@@ -81,7 +81,9 @@ TEST(TrueSensor, CurvesStayInsideTheAdcAndAreStrictlyMonotonic) {
           ASSERT_GE(r, o.raw_margin_counts - 1e-6) << s.joint();
           ASSERT_LE(r, kRawMax - o.raw_margin_counts + 1e-6) << s.joint();
           ASSERT_GT(sign * s.SlopeCountsPerDeg(a), 0.5) << s.joint() << " at " << a;
-          if (i > 0) ASSERT_GT(sign * (r - prev), 0) << s.joint();
+          if (i > 0) {
+            ASSERT_GT(sign * (r - prev), 0) << s.joint();
+          }
           prev = r;
         }
       }
@@ -256,7 +258,9 @@ TEST(TrueSensor, RandomCurvesHaveShadowLikeSlopesOfBothSigns) {
       (k < 0 ? neg : pos)++;
       const double span_deg = (s.range().upper_rad - s.range().lower_rad) / kDeg;
       // 31 counts/deg unless the range would not fit in the ADC.
-      if (span_deg * 31 * 1.2 < kRawMax - 120) EXPECT_NEAR(std::abs(k), 31, 31 * 0.2) << s.joint();
+      if (span_deg * 31 * 1.2 < kRawMax - 120) {
+        EXPECT_NEAR(std::abs(k), 31, 31 * 0.2) << s.joint();
+      }
     }
   }
   EXPECT_GT(neg, 40);
