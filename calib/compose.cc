@@ -15,6 +15,7 @@
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/container/flat_hash_set.h"
+#include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -180,6 +181,7 @@ std::optional<std::filesystem::path> Composer::ResolveAsset(const char* file,
     std::filesystem::path dir = *base_dir_;
     for (XMLElement* compiler :
          CollectElements(const_cast<XMLElement*>(doc_.RootElement()), "compiler")) {
+      if (const char* d = compiler->Attribute("assetdir"); d != nullptr) dir = *base_dir_ / d;
       if (const char* d = compiler->Attribute(dir_attr); d != nullptr) dir = *base_dir_ / d;
     }
     path = dir / path;
@@ -196,32 +198,51 @@ std::string AssetName(const XMLElement* e) {
   return file != nullptr ? std::filesystem::path(file).stem().string() : "";
 }
 
+// The <compiler> directory attribute MuJoCo resolves an asset kind against.
+const char* AssetDirAttribute(absl::string_view kind) {
+  return kind == "mesh" || kind == "skin" ? "meshdir" : "texturedir";
+}
+
 absl::Status Composer::HandleAssets(std::vector<std::string>* dropped) {
   XMLElement* root = doc_.RootElement();
-  absl::flat_hash_set<std::string> dropped_meshes;
-  absl::flat_hash_set<std::string> dropped_textures;
+  // Dropped asset names by kind ("mesh", "texture", "hfield", "skin").
+  absl::flat_hash_map<std::string, absl::flat_hash_set<std::string>> dropped_assets;
   for (XMLElement* asset_block : CollectElements(root, "asset")) {
     for (XMLElement* e = asset_block->FirstChildElement(); e != nullptr;) {
       XMLElement* next = e->NextSiblingElement();
-      const absl::string_view kind = e->Name();
-      const char* file = e->Attribute("file");
-      const bool is_mesh = kind == "mesh";
-      if (file != nullptr && (is_mesh || kind == "texture")) {
+      const std::string kind = e->Name();
+      // Every attribute naming a file: file, and a cube texture's fileright,
+      // fileleft, ...
+      std::vector<const tinyxml2::XMLAttribute*> files;
+      for (const tinyxml2::XMLAttribute* a = e->FirstAttribute(); a != nullptr; a = a->Next()) {
+        if (absl::StartsWith(a->Name(), "file")) files.push_back(a);
+      }
+      std::string missing;
+      std::vector<std::pair<std::string, std::string>> resolved;
+      for (const tinyxml2::XMLAttribute* a : files) {
         std::optional<std::filesystem::path> path =
-            ResolveAsset(file, is_mesh ? "meshdir" : "texturedir");
-        if (path.has_value()) {
-          e->SetAttribute("file", path->string().c_str());
-          has_file_references_ = true;
-        } else if (!options_.drop_missing_assets) {
-          return absl::NotFoundError(
-              absl::StrCat(Where(e), ": ", kind, " file ", file, " not supplied"));
-        } else {
-          const std::string name = AssetName(e);
-          dropped->push_back(
-              absl::StrCat(kind, " \"", name, "\" (", Where(e), "): file ", file, " not supplied"));
-          (is_mesh ? dropped_meshes : dropped_textures).insert(name);
-          asset_block->DeleteChild(e);
+            ResolveAsset(a->Value(), AssetDirAttribute(kind));
+        if (!path.has_value()) {
+          missing = a->Value();
+          break;
         }
+        resolved.emplace_back(a->Name(), path->string());
+      }
+      if (files.empty()) {
+        // Built in or given inline: nothing to resolve.
+      } else if (missing.empty()) {
+        for (const auto& [attribute, path] : resolved)
+          e->SetAttribute(attribute.c_str(), path.c_str());
+        has_file_references_ = true;
+      } else if (!options_.drop_missing_assets) {
+        return absl::NotFoundError(
+            absl::StrCat(Where(e), ": ", kind, " file ", missing, " not supplied"));
+      } else {
+        const std::string name = AssetName(e);
+        dropped->push_back(absl::StrCat(kind, " \"", name, "\" (", Where(e), "): file ", missing,
+                                        " not supplied"));
+        dropped_assets[kind].insert(name);
+        asset_block->DeleteChild(e);
       }
       e = next;
     }
@@ -230,8 +251,12 @@ absl::Status Composer::HandleAssets(std::vector<std::string>* dropped) {
   for (XMLElement* compiler : CollectElements(root, "compiler")) {
     compiler->DeleteAttribute("meshdir");
     compiler->DeleteAttribute("texturedir");
+    compiler->DeleteAttribute("assetdir");
   }
-  if (dropped_meshes.empty() && dropped_textures.empty()) return absl::OkStatus();
+  if (dropped_assets.empty()) return absl::OkStatus();
+  const absl::flat_hash_set<std::string> dropped_meshes = dropped_assets["mesh"];
+  const absl::flat_hash_set<std::string> dropped_hfields = dropped_assets["hfield"];
+  const absl::flat_hash_set<std::string> dropped_textures = dropped_assets["texture"];
 
   absl::flat_hash_set<std::string> dropped_geoms;
   std::vector<XMLElement*> to_delete;
@@ -252,6 +277,15 @@ absl::Status Composer::HandleAssets(std::vector<std::string>* dropped) {
         if (name != nullptr) dropped_geoms.insert(name);
         to_delete.push_back(e);
       }
+    }
+    const char* hfield = e->Attribute("hfield");
+    if (kind == "geom" && hfield != nullptr && dropped_hfields.contains(hfield)) {
+      const char* name = e->Attribute("name");
+      dropped->push_back(absl::StrCat("geom",
+                                      name != nullptr ? absl::StrCat(" \"", name, "\"") : "", " (",
+                                      Where(e), "): uses dropped hfield \"", hfield, "\""));
+      if (name != nullptr) dropped_geoms.insert(name);
+      to_delete.push_back(e);
     }
     const char* texture = e->Attribute("texture");
     if (kind == "material" && texture != nullptr && dropped_textures.contains(texture)) {
@@ -362,12 +396,15 @@ absl::Status Composer::AddSpecElements(const RobotSpec& spec) {
 // composed document. Re-parsing it and walking it in step with doc_ finds the
 // element at that line, and from it the line in the user's file.
 std::string Composer::MapLoadError(const std::string& message, const std::string& printed) const {
-  const size_t at = message.rfind("line ");
-  int printed_line = 0;
+  // MuJoCo writes "line 12" (parser) or "line = 12" (compiler).
+  const size_t at = message.rfind("line");
   if (at == std::string::npos) return absl::StrCat(source_, ": ", message);
-  size_t end = at + 5;
+  size_t begin = at + 4;
+  while (begin < message.size() && (message[begin] == ' ' || message[begin] == '=')) ++begin;
+  size_t end = begin;
   while (end < message.size() && std::isdigit(static_cast<unsigned char>(message[end]))) ++end;
-  if (!absl::SimpleAtoi(absl::string_view(message).substr(at + 5, end - at - 5), &printed_line)) {
+  int printed_line = 0;
+  if (!absl::SimpleAtoi(absl::string_view(message).substr(begin, end - begin), &printed_line)) {
     return absl::StrCat(source_, ": ", message);
   }
   XMLDocument reparsed;

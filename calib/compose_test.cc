@@ -260,6 +260,29 @@ TEST(ComposeTest, MujocoRejectionNamesTheUsersLine) {
   EXPECT_THAT(std::string(c.status().message()), HasSubstr("frobnicate"));
 }
 
+TEST(ComposeTest, CompilerErrorsNameTheUsersLine) {
+  std::string xml = kMeshModel;
+  // Line 11 of the document: a geom naming a mesh that was never declared.
+  xml.replace(xml.find("      <body name=\"tip\""), 0,
+              "      <geom type=\"mesh\" mesh=\"nosuch\"/>\n");
+  absl::StatusOr<ComposedModel> c = ComposeModel(xml, SmallSpec(), Named("user.xml"));
+  ASSERT_FALSE(c.ok());
+  EXPECT_THAT(std::string(c.status().message()), HasSubstr("user.xml:11: "));
+  EXPECT_THAT(std::string(c.status().message()), HasSubstr("nosuch"));
+}
+
+TEST(ComposeTest, MissingTexturesAreDroppedFromTheirMaterials) {
+  std::string xml = kMeshModel;
+  xml.replace(xml.find("  </asset>"), 0,
+              "    <texture name=\"skin\" type=\"2d\" file=\"skin.png\"/>\n"
+              "    <material name=\"painted\" texture=\"skin\"/>\n");
+  absl::StatusOr<ComposedModel> c = ComposeModel(xml, SmallSpec(), {});
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_THAT(absl::StrJoin(c->dropped, "\n"), HasSubstr("texture \"skin\" (mjcf:5)"));
+  EXPECT_THAT(absl::StrJoin(c->dropped, "\n"), HasSubstr("material texture reference (mjcf:6)"));
+  EXPECT_EQ(c->model.mj().nmat, 1);
+}
+
 TEST(ComposeTest, UnknownBodyOrJointIsAClearError) {
   RobotSpec spec = SmallSpec();
   spec.markers[0].body = "linq";

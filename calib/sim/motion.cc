@@ -218,7 +218,11 @@ class GroupScheduler {
       stops_.push_back({static_cast<int>(m), false});
       stops_.push_back({static_cast<int>(m), true});
     }
-    std::shuffle(stops_.begin(), stops_.end(), rng_);
+    // Fisher-Yates with rng.h's draws: std::shuffle's algorithm differs
+    // between standard libraries, and the same seed must give the same motion.
+    for (size_t i = stops_.size(); i > 1; --i) {
+      std::swap(stops_[i - 1], stops_[static_cast<size_t>(UniformInt(rng_, 0, i - 1))]);
+    }
   }
 
   std::vector<JointTrajectory::Waypoints> Run() {
