@@ -68,7 +68,7 @@ TEST_F(MotionTest, ReferenceSessionCoversEveryRangeWithinLimitsSmoothlyAndCouple
     hi[i] = r.upper;
   }
   const double dt = 1e-3;  // the sensor stream's rate
-  double max_speed = 0, max_fd_error = 0;
+  double max_speed = 0, max_fd_error = 0, fast_s = 0;
   Eigen::VectorXd q, v, previous = motion->AnglesAt(0);
   for (double t = dt; t <= 600; t += dt) {
     motion->AnglesAt(t, &q);
@@ -82,6 +82,7 @@ TEST_F(MotionTest, ReferenceSessionCoversEveryRangeWithinLimitsSmoothlyAndCouple
     }
     for (const auto& [j1, j2] : coupled) ASSERT_LE(q[j1], q[j2]) << "t=" << t;
     max_speed = std::max(max_speed, v.cwiseAbs().maxCoeff());
+    fast_s += dt * (v.cwiseAbs().array() > 0.5 * options.max_speed_rad_s).count() / n;
     // The velocities are the angles' derivative (central difference).
     Eigen::VectorXd fd = (motion->AnglesAt(t + 1e-5) - motion->AnglesAt(t - 1e-5)) / 2e-5;
     max_fd_error = std::max(max_fd_error, (fd - v).cwiseAbs().maxCoeff());
@@ -96,6 +97,9 @@ TEST_F(MotionTest, ReferenceSessionCoversEveryRangeWithinLimitsSmoothlyAndCouple
     // Dwell: resting at a stop for a good part of the session.
     EXPECT_GT(at_limit_s[i], 0.5 * options.dwell_fraction * 600) << name;
   }
+  std::printf(
+      "mean time at a stop %.1f%%, above half the speed bound %.1f%%, peak speed %.2f rad/s\n",
+      100 * at_limit_s.mean() / 600, 100 * fast_s / 600, max_speed);
   EXPECT_LE(max_speed, options.max_speed_rad_s);
   EXPECT_GT(max_speed, 0.5 * options.max_speed_rad_s);  // there are fast segments
   EXPECT_LT(max_fd_error, 1e-3);
