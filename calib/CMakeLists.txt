@@ -24,10 +24,10 @@ add_library(calib_spec_proto STATIC robot_spec_proto.cc)
 target_link_libraries(calib_spec_proto PUBLIC calib_engine calib_messages)
 calib_test(robot_spec_proto_test DEPS calib_spec_proto)
 
+# The session simulator's observation side (true sensors, jig, mocap): calib/sim/CMakeLists.txt.
+add_subdirectory(sim)
+
 # Model composition: the user's MJCF plus the config's markers, extensions, fingertips.
 add_library(calib_compose STATIC compose.cc)
 target_link_libraries(calib_compose PUBLIC calib_engine absl::flat_hash_map absl::str_format)
 calib_test(compose_test DEPS calib_compose calib_spec_proto)
-
-# The session simulator's observation side (true sensors, jig, mocap): calib/sim/CMakeLists.txt.
-add_subdirectory(sim)

@@ -27,8 +27,11 @@ add_executable(calibctl
   progress.cc
   robot_commands.cc
   session_commands.cc
+  simulate_command.cc
   transfer_commands.cc)
-target_link_libraries(calibctl PRIVATE calib_client)
+# simulate runs the engine's simulator in the client (no server needed).
+target_link_libraries(calibctl PRIVATE calib_client calib_sim calib_spec_proto)
+target_compile_definitions(calibctl PRIVATE CALIB_DEFAULT_MODELS_DIR="${CALIB_MODELS_DIR}")
 if(TARGET CLI11::CLI11)
   target_link_libraries(calibctl PRIVATE CLI11::CLI11)
 endif()

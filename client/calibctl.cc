@@ -94,6 +94,7 @@ int Main(int argc, char** argv) {
   AddSessionCommands(app, ctx);
   AddTransferCommands(app, ctx);
   AddHealthCommand(app, ctx);
+  AddSimulateCommand(app, ctx);
 
   try {
     app.parse(argc, argv);

@@ -27,6 +27,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "client/batching.h"
 #include "client/client.h"
 
 namespace CLI {
@@ -77,6 +78,24 @@ void SetExample(CLI::App* command, const std::string& example);
 void AddRobotCommands(CLI::App& app, CommandContext& ctx);
 void AddSessionCommands(CLI::App& app, CommandContext& ctx);
 void AddTransferCommands(CLI::App& app, CommandContext& ctx);
+
+// What `calibctl upload` takes; also used by `calibctl simulate --upload`.
+struct UploadFlags {
+  std::string session;
+  std::string mocap_path;
+  std::string sensors_path;
+  std::string mocap_units = "mm";
+  int64_t batch_frames = client::kDefaultMocapFramesPerBatch;
+  bool resume = false;
+  bool seal = false;
+};
+
+// Reads, checks and uploads the CSV files as `calibctl upload` does,
+// printing its progress and summary.
+absl::Status UploadFiles(CommandContext& ctx, const UploadFlags& flags);
+
+// calibctl simulate (simulate_command.cc).
+void AddSimulateCommand(CLI::App& app, CommandContext& ctx);
 
 // Prints `message` as JSON with proto field names, fields with default values
 // included, to stdout.

@@ -19,16 +19,6 @@
 namespace calib::calibctl {
 namespace {
 
-struct UploadFlags {
-  std::string session;
-  std::string mocap_path;
-  std::string sensors_path;
-  std::string mocap_units = "mm";
-  int64_t batch_frames = client::kDefaultMocapFramesPerBatch;
-  bool resume = false;
-  bool seal = false;
-};
-
 struct DownloadFlags {
   std::string session;
   std::string mocap_path;
@@ -331,6 +321,10 @@ void AddTransferCommands(CLI::App& app, CommandContext& ctx) {
              "  calibctl download hand-1/s1 --mocap out-mocap.csv --sensors out-sensors.csv");
   download->callback(
       [&ctx, down] { ctx.action = [&ctx, down] { return RunDownload(ctx, *down); }; });
+}
+
+absl::Status UploadFiles(CommandContext& ctx, const UploadFlags& flags) {
+  return RunUpload(ctx, flags);
 }
 
 }  // namespace calib::calibctl

@@ -112,6 +112,24 @@ TEST_P(LoopClosureTest, KeepsTheFingertipsTouchingThroughVariedPoses) {
 
 INSTANTIATE_TEST_SUITE_P(Fingers, LoopClosureTest, ::testing::Values("ff", "mf", "rf", "lf"));
 
+TEST_F(LoopClosureTest, SeedSweep) {
+  LoopClosureOptions options;
+  auto data = composed_->model.MakeData();
+  for (const char* f : {"ff", "mf", "rf", "lf"}) {
+    double worst = 0, min_scale = 1;
+    int failures = 0;
+    for (uint64_t seed = 100; seed < 140; ++seed) {
+      auto loop = GenerateLoopClosureMotion(*composed_, "th", f, options, seed);
+      if (!loop.ok()) { ++failures; std::printf("%s seed %d: %s\n", f, (int)seed, std::string(loop.status().message()).c_str()); continue; }
+      min_scale = std::min(min_scale, loop->motion_scale);
+      for (double t = 0; t < 60; t += 0.0037) {
+        worst = std::max(worst, std::abs(FingertipGap(*composed_, composed_->spec.FingertipIndex("th"), composed_->spec.FingertipIndex(f), loop->trajectory.AnglesAt(t), data->get())));
+      }
+    }
+    std::printf("%s: failures %d, worst gap %.4f mm, min scale %.2f\n", f, failures, worst * 1e3, min_scale);
+  }
+}
+
 TEST_F(LoopClosureTest, IsDeterministicForASeed) {
   LoopClosureOptions options;
   options.duration_s = 10;
