@@ -4,7 +4,7 @@ add_library(calib_test_support STATIC calibd_process.cc test_data.cc)
 target_link_libraries(calib_test_support PUBLIC calib_proto gRPC::grpc++ protobuf::libprotobuf
   absl::strings GTest::gtest Threads::Threads)
 
-foreach(t api_test upload_test lifecycle_test auth_matrix_test)
+foreach(t api_test upload_test lifecycle_test auth_matrix_test simulate_e2e_test)
   calib_test(${t} DEPS calib_test_support LABELS integration)
 endforeach()
 
