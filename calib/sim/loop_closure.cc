@@ -22,6 +22,11 @@ constexpr double kFingerWeight = 30;
 // Solver stops: residual (m) and iterations per sample.
 constexpr double kSolveTolerance_m = 1e-8;
 constexpr int kMaxIterations = 60;
+// Largest contact error an attempt other than the last may reach (see
+// attempt in GenerateLoopClosureMotion).
+constexpr double kComfortableGap_m = 0.02e-3;
+// Weight of the contact's tangential error relative to its distance error.
+constexpr double kTangentialWeight = 0.1;
 // Scale of the joint-limit weighting (dimensionless; see Solve).
 constexpr double kLimitWeightGain = 0.05;
 // Peak speed at which the thumb's redundancy steers a joint off its stop.
@@ -164,9 +169,17 @@ class ContactSolver {
   }
 
  private:
+  // The residual with its tangential part scaled down: along the line
+  // between the tip centres it is the contact distance error, which must
+  // vanish; across it, where the contact sits on the spheres, which may give
+  // way when the pair cannot follow the wanted contact normal exactly.
   Eigen::Vector3d Residual(const Eigen::VectorXd& q, const OffsetFn& offset) {
     c_.SetPose(q, data_);
-    return Site(thumb_site_) - Site(finger_site_) - offset(*data_);
+    const Eigen::Vector3d between = Site(thumb_site_) - Site(finger_site_);
+    const Eigen::Vector3d u = between.normalized();
+    scale_ =
+        u * u.transpose() + kTangentialWeight * (Eigen::Matrix3d::Identity() - u * u.transpose());
+    return scale_ * (between - offset(*data_));
   }
   Eigen::Vector3d Site(int id) const {
     return Eigen::Map<const Eigen::Vector3d>(data_->site_xpos + 3 * id);
@@ -180,7 +193,8 @@ class ContactSolver {
     mj_jacSite(&m_, data_, jac_finger_.data(), nullptr, finger_site_);
     jac_.resize(3, static_cast<Eigen::Index>(solved_.size()));
     for (size_t k = 0; k < solved_.size(); ++k) {
-      jac_.col(static_cast<Eigen::Index>(k)) = jac_thumb_.col(dof_[k]) - jac_finger_.col(dof_[k]);
+      jac_.col(static_cast<Eigen::Index>(k)) =
+          scale_ * (jac_thumb_.col(dof_[k]) - jac_finger_.col(dof_[k]));
     }
   }
 
@@ -194,6 +208,7 @@ class ContactSolver {
   // MuJoCo writes row-major 3 x nv Jacobians.
   Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor> jac_thumb_, jac_finger_;
   Eigen::Matrix3Xd jac_;
+  Eigen::Matrix3d scale_ = Eigen::Matrix3d::Identity();  // of the last Residual
 };
 
 // Whether body `ancestor` is `body` or one of its ancestors.
@@ -356,7 +371,10 @@ absl::StatusOr<LoopClosureMotion> GenerateLoopClosureMotion(const ComposedModel&
   Eigen::MatrixXd out;
   double max_error = 0, sum_sq = 0;
   const int samples = static_cast<int>(std::ceil(options.duration_s * options.sample_rate_hz)) + 1;
-  auto attempt = [&](double scale) -> absl::Status {
+  // An attempt must keep the contact far tighter than the bound, except the
+  // last, tamest one: a motion that only just holds is one that scrapes the
+  // edge of the thumb's reach.
+  auto attempt = [&](double scale, double tolerance_m) -> absl::Status {
     // 2. Smooth targets about the pinch pose.
     std::mt19937_64 rng = MakeRng(seed, absl::StrCat("motion.loop/", pair_name));
     const double amplitude_fraction = scale * options.finger_amplitude_fraction;
@@ -438,7 +456,7 @@ absl::StatusOr<LoopClosureMotion> GenerateLoopClosureMotion(const ComposedModel&
       const double error = solver.Solve(&q, offset);
       // The distance error, not the 3-D one, is what the contact needs.
       double gap = std::abs(FingertipGap(composed, ti, fi, q, data));
-      if (gap > options.contact_tolerance_m) {
+      if (gap > tolerance_m) {
         // The thumb alone cannot hold it here: let the finger share the work
         // for this sample (warm-started, so the motion stays continuous).
         solver.set_weights(std::vector<double>(weights.size(), 1.0));
@@ -446,7 +464,7 @@ absl::StatusOr<LoopClosureMotion> GenerateLoopClosureMotion(const ComposedModel&
         solver.set_weights(weights);
         gap = std::abs(FingertipGap(composed, ti, fi, q, data));
       }
-      if (gap > options.contact_tolerance_m || !std::isfinite(error)) {
+      if (gap > tolerance_m || !std::isfinite(error)) {
         return absl::FailedPreconditionError(
             absl::StrFormat("loop closure %s: contact lost at t = %.2f s (fingertip gap %.3f mm > "
                             "%.3f mm); the pair "
@@ -463,9 +481,12 @@ absl::StatusOr<LoopClosureMotion> GenerateLoopClosureMotion(const ComposedModel&
   };
   absl::Status status;
   double used_scale = 1;
-  for (double scale : {1.0, 0.7, 0.5, 0.35}) {
+  constexpr double kScales[] = {1.0, 0.7, 0.5, 0.35, 0.25, 0.15};
+  for (double scale : kScales) {
     used_scale = scale;
-    status = attempt(scale);
+    const bool last = scale == kScales[std::size(kScales) - 1];
+    status = attempt(scale, last ? options.contact_tolerance_m
+                                 : std::min(options.contact_tolerance_m, kComfortableGap_m));
     if (status.ok()) break;
   }
   if (!status.ok()) return status;
