@@ -1,12 +1,12 @@
 // calibctl simulate: a robot's sessions with known ground truth, written as
 // the documented CSV files (plus the robot config with its jig calibration
 // and the truth record), and optionally uploaded to a calibd.
+#include <google/protobuf/util/json_util.h>
+
 #include <CLI/CLI.hpp>
 #include <filesystem>
 #include <iostream>
 #include <memory>
-
-#include <google/protobuf/util/json_util.h>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -132,8 +132,8 @@ absl::Status RunSimulate(CommandContext& ctx, SimulateFlags flags) {
     for (absl::string_view pair : absl::StrSplit(flags.loops, ',')) {
       std::vector<std::string> tips = absl::StrSplit(pair, '-');
       if (tips.size() != 2) {
-        return absl::InvalidArgumentError(absl::StrFormat(
-            "--loops: \"%s\" is not a pair like th-ff", std::string(pair)));
+        return absl::InvalidArgumentError(
+            absl::StrFormat("--loops: \"%s\" is not a pair like th-ff", std::string(pair)));
       }
       flags.options.loop_pairs.emplace_back(tips[0], tips[1]);
     }
@@ -180,8 +180,8 @@ absl::Status RunSimulate(CommandContext& ctx, SimulateFlags flags) {
       !s.ok()) {
     return s;
   }
-  if (absl::Status s = client::WriteFileAtomically((out / "truth.json").string(),
-                                                   sim::TruthToJson(*simulation));
+  if (absl::Status s =
+          client::WriteFileAtomically((out / "truth.json").string(), sim::TruthToJson(*simulation));
       !s.ok()) {
     return s;
   }
@@ -194,16 +194,16 @@ absl::Status RunSimulate(CommandContext& ctx, SimulateFlags flags) {
     std::cout << absl::StrFormat(
         "%-12s %7d mocap frames, %7d sensor samples, %.2f%% occluded, %d ghosts, %d spikes%s\n",
         session.id, session.mocap_timestamps_s.size(), session.sensor_timestamps_s.size(),
-        100.0 * session.occluded_samples /
-            std::max<double>(1, session.visible.size()),
+        100.0 * session.occluded_samples / std::max<double>(1, session.visible.size()),
         session.ghost_samples, session.sensor_spikes,
         session.loop_fingertips.empty()
             ? ""
             : absl::StrFormat(", max contact error %.3f mm", 1e3 * session.max_contact_error_m));
   }
-  std::cout << absl::StrFormat("simulated in %.1f s; wrote %s to %s (robot.json, truth.json, "
-                               "<session>.mocap.csv|.sensors.csv|.true_angles.csv)\n",
-                               simulate_s, FormatBytes(bytes), flags.out_dir);
+  std::cout << absl::StrFormat(
+      "simulated in %.1f s; wrote %s to %s (robot.json, truth.json, "
+      "<session>.mocap.csv|.sensors.csv|.true_angles.csv)\n",
+      simulate_s, FormatBytes(bytes), flags.out_dir);
   if (!flags.upload_robot.empty()) return Upload(ctx, flags, *simulation);
   return absl::OkStatus();
 }
@@ -216,8 +216,7 @@ void AddSimulateCommand(CLI::App& app, CommandContext& ctx) {
   if (const char* env = std::getenv("CALIB_MODELS_DIR")) flags->models_dir = env;
   sim::SimulatorOptions& o = flags->options;
   CLI::App* cmd = app.add_subcommand(
-      "simulate",
-      "Simulate a robot's tracking and loop-closure sessions with known ground truth.");
+      "simulate", "Simulate a robot's tracking and loop-closure sessions with known ground truth.");
   cmd->add_option("--out", flags->out_dir, "output directory")->required();
   cmd->add_option("--builtin", flags->builtin, "built-in model")->capture_default_str();
   cmd->add_option("--mjcf", flags->mjcf_path, "your robot's MJCF instead of a built-in one");
@@ -246,10 +245,26 @@ void AddSimulateCommand(CLI::App& app, CommandContext& ctx) {
       ->capture_default_str();
   cmd->add_option("--jig-error-deg", o.jig.finger_placement_sigma_deg, "finger jig error sigma")
       ->capture_default_str();
-  cmd->add_option("--thumb-jig-error-deg", o.jig.thumb_placement_sigma_deg,
-                  "thumb jig error sigma")
+  cmd->add_option("--thumb-jig-error-deg", o.jig.thumb_placement_sigma_deg, "thumb jig error sigma")
       ->capture_default_str();
   cmd->add_option("--sensor-noise-counts", o.sensors.noise_counts, "sensor noise sigma")
+      ->capture_default_str();
+  cmd->add_option("--spike-probability", o.sensors.spike_probability,
+                  "chance of a sensor spike per sample")
+      ->capture_default_str();
+  cmd->add_option("--ghost-run-frames", o.mocap.ghost_run_max_frames,
+                  "longest run of frames one ghost persists")
+      ->capture_default_str();
+  cmd->add_option("--occlusion-run-frames", o.mocap.occlusion_run_max_frames,
+                  "longest occlusion run, frames")
+      ->capture_default_str();
+  cmd->add_option("--clock-jitter-s", o.clocks.sensor_jitter_s, "sensor clock jitter sigma")
+      ->capture_default_str();
+  cmd->add_option("--dwell-fraction", o.motion.dwell_fraction,
+                  "share of the tracking session spent resting at joint limits")
+      ->capture_default_str();
+  cmd->add_option("--fast-fraction", o.motion.fast_segment_fraction,
+                  "share of the tracking session in fast segments")
       ->capture_default_str();
   cmd->add_option("--upload", flags->upload_robot,
                   "also create this robot on the server and upload every session (sealed)");

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The demo: start calibd on a fresh local database, create a robot from the
-# built-in hand, create a session, upload a generated session, print its stats.
+# The demo: start calibd on a fresh local database, simulate a robot (the
+# built-in hand) with known ground truth, upload its sessions through
+# calibctl, and print the sessions' stats.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/build.sh
@@ -21,12 +22,12 @@ export CALIB_SERVER=127.0.0.1:$(cat "$WORK/port")
 export CALIB_TOKEN=$(cat "$WORK/calib.db.admin-token")
 echo "== calibd serving on $CALIB_SERVER (admin token in $WORK/calib.db.admin-token)"
 
-# A 60-second generated session for the built-in hand (480 Hz mocap, 1 kHz sensors).
-python3 scripts/make_demo_session.py --config models/shadow_hand/robot.json \
-  --seconds 60 --out "$WORK"
-
-"$CALIBCTL" robot create demo-hand --builtin shadow_hand --display-name "Demo hand"
-"$CALIBCTL" session create demo-hand track-1 --kind tracking --description "generated demo"
-"$CALIBCTL" upload demo-hand/track-1 --mocap "$WORK/mocap.csv" --sensors "$WORK/sensors.csv" --seal
-"$CALIBCTL" session show demo-hand/track-1
+# The simulator plays the hand: a 60 s tracking session and two 20 s
+# loop-closure sessions with known ground truth (truth.json beside them),
+# uploaded through calibctl, which creates the robot from the built-in hand
+# with the simulated jig calibration.
+"$CALIBCTL" simulate --out "$WORK/sim" --seed 7 --duration-s 60 --loop-duration-s 20 \
+  --loops th-ff,th-mf --upload demo-hand
+"$CALIBCTL" session list demo-hand
+"$CALIBCTL" session show demo-hand/tracking
 echo "== done; calibd log: $WORK/calibd.log"

@@ -1,10 +1,10 @@
 // calibctl simulate end to end: files written as documented, and --upload
 // through a real calibd, with the stored sessions matching what was written.
-#include <filesystem>
-#include <fstream>
-
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
 
 #include "tests/calibd_process.h"
 
@@ -30,17 +30,17 @@ TEST(SimulateE2eTest, WritesSessionsAndUploadsThem) {
   CalibdProcess calibd = CalibdProcess::StartOrDie(dir);
   const std::string out = dir + "/sim";
   std::string stdout_text;
-  const int code = RunCommand(
-      {Calibctl(), "--server", "127.0.0.1:" + std::to_string(calibd.port()), "--token",
-       calibd.admin_token(), "simulate", "--out", out, "--seed", "5", "--duration-s", "10",
-       "--loop-duration-s", "4", "--loops", "th-ff,th-mf", "--upload", "sim-hand"},
-      &stdout_text);
+  const int code =
+      RunCommand({Calibctl(), "--server", "127.0.0.1:" + std::to_string(calibd.port()), "--token",
+                  calibd.admin_token(), "simulate", "--out", out, "--seed", "5", "--duration-s",
+                  "10", "--loop-duration-s", "4", "--loops", "th-ff,th-mf", "--upload", "sim-hand"},
+                 &stdout_text);
   ASSERT_EQ(code, 0) << stdout_text;
 
   // The documented files, with a header line plus one row per frame/sample.
-  for (const char* file : {"robot.json", "truth.json", "tracking.mocap.csv",
-                           "tracking.sensors.csv", "tracking.true_angles.csv",
-                           "loop-th-ff.mocap.csv", "loop-th-mf.sensors.csv"}) {
+  for (const char* file :
+       {"robot.json", "truth.json", "tracking.mocap.csv", "tracking.sensors.csv",
+        "tracking.true_angles.csv", "loop-th-ff.mocap.csv", "loop-th-mf.sensors.csv"}) {
     EXPECT_TRUE(std::filesystem::exists(out + "/" + file)) << file;
   }
   const int mocap_rows = CountLines(out + "/tracking.mocap.csv") - 1;

@@ -211,6 +211,14 @@ class ContactSolver {
   Eigen::Matrix3d scale_ = Eigen::Matrix3d::Identity();  // of the last Residual
 };
 
+// `normal` (a unit vector) turned by the rotation vector `tilt`, which is
+// perpendicular to it: through |tilt| radians toward tilt's direction.
+Eigen::Vector3d Tilted(const Eigen::Vector3d& normal, const Eigen::Vector3d& tilt) {
+  const double angle = tilt.norm();
+  if (angle == 0) return normal;
+  return (normal * std::cos(angle) + tilt * (std::sin(angle) / angle)).normalized();
+}
+
 // Whether body `ancestor` is `body` or one of its ancestors.
 bool IsAncestor(const mjModel& m, int ancestor, int body) {
   for (int b = body; b > 0; b = m.body_parentid[b]) {
@@ -432,11 +440,7 @@ absl::StatusOr<LoopClosureMotion> GenerateLoopClosureMotion(const ComposedModel&
       previous_target = target_q;
       const double a = cone_rad * tilt_a(t) * M_SQRT1_2;
       const double b = cone_rad * tilt_b(t) * M_SQRT1_2;
-      const Eigen::Vector3d normal_local =
-          (normal0 * std::cos(std::hypot(a, b)) +
-           (axis_a * a + axis_b * b) *
-               (std::hypot(a, b) > 0 ? std::sin(std::hypot(a, b)) / std::hypot(a, b) : 0))
-              .normalized();
+      const Eigen::Vector3d normal_local = Tilted(normal0, axis_a * a + axis_b * b);
       const ContactSolver::OffsetFn offset = [&](const mjData& dd) -> Eigen::Vector3d {
         Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> r(dd.xmat + 9 * finger_body);
         return contact_m * (r * normal_local);
@@ -444,12 +448,12 @@ absl::StatusOr<LoopClosureMotion> GenerateLoopClosureMotion(const ComposedModel&
       // Steer the solved joints away from their stops (within the outer
       // quarter of their range) through the contact's null space, then solve.
       Eigen::VectorXd away(static_cast<Eigen::Index>(solved.size()));
-      for (size_t k = 0; k < solved.size(); ++k) {
-        const int i = solved[k];
+      for (size_t j = 0; j < solved.size(); ++j) {
+        const int i = solved[j];
         const double margin = 0.25 * (hi[i] - lo[i]);
         const double push =
             std::max(0.0, lo[i] + margin - q[i]) - std::max(0.0, q[i] - (hi[i] - margin));
-        away[static_cast<Eigen::Index>(k)] = kLimitAvoidance_rad_s / options.sample_rate_hz * push *
+        away[static_cast<Eigen::Index>(j)] = kLimitAvoidance_rad_s / options.sample_rate_hz * push *
                                              std::abs(push) / (margin * margin);
       }
       if (k > 0) solver.NullSpaceStep(&q, away, offset);

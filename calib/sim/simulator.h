@@ -19,12 +19,11 @@
 #ifndef CALIB_CALIB_SIM_SIMULATOR_H_
 #define CALIB_CALIB_SIM_SIMULATOR_H_
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <string>
 #include <utility>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "absl/status/statusor.h"
 #include "calib/compose.h"
@@ -59,7 +58,7 @@ struct SimulatorOptions {
 
 // One simulated session in the upload's column layout.
 struct SimulatedSession {
-  std::string id;                           // "tracking", "loop-th-ff", ...
+  std::string id;                            // "tracking", "loop-th-ff", ...
   std::vector<std::string> loop_fingertips;  // empty for tracking
   // Mocap stream, mocap clock. positions_mm is [frame][marker][xyz] in
   // millimetres (like the real system); visible is [frame][marker] (ghosts
@@ -84,7 +83,7 @@ struct SimulatedSession {
 struct SimulationTruth {
   uint64_t seed = 0;
   RigidTransform mocap_to_model;
-  double sensor_clock_offset_s = 0;  // sensor clock - mocap clock
+  double sensor_clock_offset_s = 0;                 // sensor clock - mocap clock
   std::vector<Eigen::Vector3d> true_sites_in_body;  // spec.markers order
   std::vector<TrueSensor> sensors;                  // spec.sensors order
   std::vector<JigCalibration> jig;                  // spec.sensors order
@@ -100,8 +99,7 @@ struct Simulation {
 
 // INVALID_ARGUMENT for bad options or a loop pair naming an unknown
 // fingertip; the motion generators' errors otherwise.
-absl::StatusOr<Simulation> Simulate(const ComposedModel& composed,
-                                    const SimulatorOptions& options);
+absl::StatusOr<Simulation> Simulate(const ComposedModel& composed, const SimulatorOptions& options);
 
 // The truth record as JSON (documented in the body; stable key order, fixed
 // number formatting, so equal simulations give equal text). Per-frame angles
