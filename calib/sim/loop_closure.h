@@ -22,8 +22,10 @@
 // outside both chains rest at 0 (clamped to their range); the joints the two
 // chains share (the wrist) sway slowly, which does not affect the contact.
 //
-// Measured on the built-in hand (seed 5, defaults): contact error at most
-// 0.003 mm anywhere between samples; joint accelerations below 30 rad/s^2.
+// Measured on the built-in hand (defaults; loop_closure_test): contact error
+// at most 0.02 mm anywhere between samples over 40 seeds of th-ff, th-mf,
+// th-rf, th-lf; joint accelerations below 30 rad/s^2. The ring finger sits at
+// the edge of the thumb's reach, so its motions run at motion_scale 0.25-0.35.
 //
 // Example:
 //   LoopClosureOptions options;  // 60 s
