@@ -438,7 +438,7 @@ absl::StatusOr<Model> Composer::Load() {
   absl::StatusOr<Model> model = absl::UnknownError("not loaded");
   std::string label;
   if (!has_file_references_) {
-    label = "composed";
+    label = source_;  // the compiled Model is labelled with the user's source
     model = Model::FromXmlString(printed, label);
   } else {
     // Existing meshes must be read from disk: MuJoCo 2.2 loads them only

@@ -48,6 +48,7 @@ class BuiltinHandTest : public ::testing::Test {
 TEST_F(BuiltinHandTest, AddsSitesAndIndices) {
   const ComposedModel& c = *composed_;
   EXPECT_TRUE(c.dropped.empty());
+  EXPECT_EQ(c.model.source_name(), ModelsDir() + "/shadow_hand/hand.xml");
   ASSERT_EQ(c.marker_site_ids.size(), c.spec.markers.size());
   ASSERT_EQ(c.fingertip_site_ids.size(), c.spec.fingertips.size());
   ASSERT_EQ(c.num_sensors(), 24);
