@@ -31,3 +31,7 @@ add_subdirectory(sim)
 add_library(calib_compose STATIC compose.cc)
 target_link_libraries(calib_compose PUBLIC calib_engine absl::flat_hash_map absl::str_format)
 calib_test(compose_test DEPS calib_compose calib_spec_proto)
+
+# Test support shared by the engine's tests (the built-in hand, composed once).
+add_library(calib_test_hand STATIC testing/builtin_hand.cc)
+target_link_libraries(calib_test_hand PUBLIC calib_compose calib_spec_proto)

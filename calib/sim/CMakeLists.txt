@@ -25,11 +25,11 @@ target_link_libraries(calib_sim_motion PUBLIC
   absl::statusor
   absl::strings
   absl::str_format)
-calib_test(motion_test DEPS calib_sim_motion calib_spec_proto)
-calib_test(loop_closure_test DEPS calib_sim_motion calib_spec_proto)
+calib_test(motion_test DEPS calib_sim_motion calib_test_hand)
+calib_test(loop_closure_test DEPS calib_sim_motion calib_test_hand)
 
 # The simulator: motion and observation chained into sessions with their
 # truth record (calib/sim/simulator.h).
 add_library(calib_sim STATIC simulator.cc)
 target_link_libraries(calib_sim PUBLIC calib_sim_motion calib_sim_obs nlohmann_json::nlohmann_json)
-calib_test(simulator_test DEPS calib_sim calib_spec_proto)
+calib_test(simulator_test DEPS calib_sim calib_test_hand)

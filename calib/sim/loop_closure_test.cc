@@ -5,31 +5,19 @@
 #include <string>
 
 #include "calib/robot_spec_proto.h"
+#include "calib/testing/builtin_hand.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
 namespace calib::sim {
 namespace {
 
-std::string ModelsDir() {
-  const char* dir = std::getenv("CALIB_MODELS_DIR");
-  return dir != nullptr ? dir : "models";
-}
-
 class LoopClosureTest : public ::testing::TestWithParam<const char*> {
  protected:
-  static void SetUpTestSuite() {
-    absl::StatusOr<RobotSpec> spec = RobotSpecFromJsonFile(ModelsDir() + "/shadow_hand/robot.json");
-    ASSERT_TRUE(spec.ok()) << spec.status();
-    absl::StatusOr<ComposedModel> composed =
-        ComposeModelFromFile(ModelsDir() + "/shadow_hand/hand.xml", *spec, {});
-    ASSERT_TRUE(composed.ok()) << composed.status();
-    composed_ = new ComposedModel(std::move(*composed));
-  }
-  static void TearDownTestSuite() { delete composed_; }
-  static ComposedModel* composed_;
+  static void SetUpTestSuite() { composed_ = &::calib::testing::BuiltinHand(); }
+  static const ComposedModel* composed_;
 };
-ComposedModel* LoopClosureTest::composed_ = nullptr;
+const ComposedModel* LoopClosureTest::composed_ = nullptr;
 
 TEST_P(LoopClosureTest, KeepsTheFingertipsTouchingThroughVariedPoses) {
   const std::string finger = GetParam();
@@ -164,7 +152,8 @@ TEST_F(LoopClosureTest, RejectsAPairThatCannotTouch) {
   far.name = "far";
   far.position_m.z() = 1.0;
   spec.fingertips.push_back(far);
-  auto composed = ComposeModelFromFile(ModelsDir() + "/shadow_hand/hand.xml", spec, {});
+  auto composed =
+      ComposeModelFromFile(::calib::testing::ModelsDir() + "/shadow_hand/hand.xml", spec, {});
   ASSERT_TRUE(composed.ok()) << composed.status();
   auto loop = GenerateLoopClosureMotion(*composed, "th", "far", LoopClosureOptions(), 1);
   ASSERT_FALSE(loop.ok());

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "calib/robot_spec_proto.h"
+#include "calib/testing/builtin_hand.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
@@ -14,25 +15,12 @@ namespace {
 
 constexpr double kDeg = M_PI / 180;
 
-std::string ModelsDir() {
-  const char* dir = std::getenv("CALIB_MODELS_DIR");
-  return dir != nullptr ? dir : "models";
-}
-
 class MotionTest : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    absl::StatusOr<RobotSpec> spec = RobotSpecFromJsonFile(ModelsDir() + "/shadow_hand/robot.json");
-    ASSERT_TRUE(spec.ok()) << spec.status();
-    absl::StatusOr<ComposedModel> composed =
-        ComposeModelFromFile(ModelsDir() + "/shadow_hand/hand.xml", *spec, {});
-    ASSERT_TRUE(composed.ok()) << composed.status();
-    composed_ = new ComposedModel(std::move(*composed));
-  }
-  static void TearDownTestSuite() { delete composed_; }
-  static ComposedModel* composed_;
+  static void SetUpTestSuite() { composed_ = &::calib::testing::BuiltinHand(); }
+  static const ComposedModel* composed_;
 };
-ComposedModel* MotionTest::composed_ = nullptr;
+const ComposedModel* MotionTest::composed_ = nullptr;
 
 TEST_F(MotionTest, IsDeterministicForASeed) {
   MotionOptions options;

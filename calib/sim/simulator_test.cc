@@ -5,28 +5,12 @@
 
 #include <cmath>
 
-#include "calib/robot_spec_proto.h"
+#include "calib/testing/builtin_hand.h"
 
 namespace calib::sim {
 namespace {
 
-std::string ModelsDir() {
-  const char* env = std::getenv("CALIB_MODELS_DIR");
-  return env ? env : "models";
-}
-
-// The built-in hand composed from its measured config, shared by the tests.
-const ComposedModel& Hand() {
-  static const ComposedModel* hand = [] {
-    absl::StatusOr<RobotSpec> spec = RobotSpecFromJsonFile(ModelsDir() + "/shadow_hand/robot.json");
-    EXPECT_TRUE(spec.ok()) << spec.status();
-    absl::StatusOr<ComposedModel> composed =
-        ComposeModelFromFile(ModelsDir() + "/shadow_hand/hand.xml", *spec, {});
-    EXPECT_TRUE(composed.ok()) << composed.status();
-    return new ComposedModel(std::move(*composed));
-  }();
-  return *hand;
-}
+const ComposedModel& Hand() { return ::calib::testing::BuiltinHand(); }
 
 // Short sessions keep the test to seconds; the defaults are 600 s + 4 x 60 s.
 SimulatorOptions Short(uint64_t seed) {
