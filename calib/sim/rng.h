@@ -21,6 +21,9 @@
 //   "mocap.noise/<marker id>" per-sample marker noise
 //   "mocap.occlusion/<marker id>", "mocap.ghost/<marker id>"
 //   "clock.sensor", "clock.mocap"
+//   "motion.tracking/<joint>"  tracking motion schedule (motion.cc)
+//   "motion.loop/<thumb>-<finger>"  loop-closure poses (loop_closure.cc)
+//   "session/<id>"             a session's own seed (simulator.cc)
 //
 // Example:
 //   std::mt19937_64 rng = calib::sim::MakeRng(seed, "jig/FFJ3");
