@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <iostream>
 #include <random>
 #include <vector>
@@ -20,7 +21,11 @@ namespace calib::fit {
 namespace {
 
 constexpr double kDeg = M_PI / 180.0;
-constexpr uint64_t kSeed = 20261214;
+// CALIB_FIT_TEST_SEED overrides it (to measure the bounds on other hands).
+const uint64_t kSeed = [] {
+  const char* s = std::getenv("CALIB_FIT_TEST_SEED");
+  return s != nullptr && *s != '\0' ? std::strtoull(s, nullptr, 10) : uint64_t{20261214};
+}();
 constexpr int kSamples = 2000;
 constexpr double kAngleNoiseDeg = 0.1;  // a marker-based angle estimate
 
@@ -99,10 +104,12 @@ SensorFit FitOrDie(const sim::TrueSensor& s, const std::vector<double>& raw,
   return fit.ok() ? *fit : SensorFit{};
 }
 
-// The bound the rational model meets against a tanh + linear truth. Measured
-// on this hand and seed: the worst Hall joint is printed by the test; the
-// bound leaves ~2x headroom over it (see the table it prints).
-constexpr double kHallBoundDeg = 0.5;
+// Bounds on the RMS error against the true curve over the joint range. The
+// rational model cannot represent the simulator's tanh + linear Hall curve:
+// its misfit dominates (FFJ4: 0.185 deg residual vs 0.11 deg angle noise).
+// Measured worst Hall joint over seeds 1..8 and the default: 0.146 deg; the
+// bound keeps 2x headroom. Potentiometers are noise-limited (worst 0.007).
+constexpr double kHallBoundDeg = 0.3;
 constexpr double kPotBoundDeg = 0.15;
 
 TEST(FitSensor, EveryBuiltinJointMatchesTruthAndBeatsManual) {
@@ -168,8 +175,32 @@ TEST(FitSensor, SpikesDoNotBiasTheFit) {
     EXPECT_LT(e1, e0 + 0.05) << clean.joint();
     EXPECT_LT(e1, clean.kind() == SensorKind::kHall ? kHallBoundDeg : kPotBoundDeg)
         << clean.joint();
+    if (clean.kind() == SensorKind::kPotentiometer) {
+      // The same data by plain least squares (a loss scale no residual reaches):
+      // the spikes do bias that, so the robust loss is what keeps them out.
+      SensorFitOptions ls;
+      ls.loss_scale_deg = ls.outlier_threshold_deg = 1e6;
+      const SensorFit f2 = FitOrDie(spiky, raw1, angle1, &h.manual[i], ls);
+      const double e2 = ErrorVsTruthDeg(clean, [&](double r) { return f2.AngleRadFromRaw(r); });
+      EXPECT_GT(e2, 5 * e1) << clean.joint() << ": least squares " << e2 << " deg";
+    }
     EXPECT_LT(f1.inlier_fraction, 0.995) << clean.joint();  // the spikes were seen as outliers
     EXPECT_GT(f1.inlier_fraction, 0.97) << clean.joint();
+  }
+}
+
+TEST(FitSensor, CauchyLossAlsoRejectsSpikes) {
+  const Fixture& h = Hand();
+  SensorFitOptions o;
+  o.loss = RobustLoss::kCauchy;
+  for (size_t i = 0; i < h.sensors.size(); ++i) {
+    const sim::TrueSensor spiky = WithSpikes(h.sensors[i], 0.02);
+    std::vector<double> raw, angle;
+    Sample(spiky, kSeed + i, &raw, &angle);
+    const SensorFit f = FitOrDie(spiky, raw, angle, &h.manual[i], o);
+    EXPECT_LT(ErrorVsTruthDeg(spiky, [&](double r) { return f.AngleRadFromRaw(r); }),
+              spiky.kind() == SensorKind::kHall ? kHallBoundDeg : kPotBoundDeg)
+        << spiky.joint();
   }
 }
 
