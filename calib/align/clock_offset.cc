@@ -1,5 +1,6 @@
 #include "calib/align/clock_offset.h"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -23,21 +24,20 @@ double Percentile(std::vector<double> v, double p) {
   return v[k];
 }
 
-// Everything the cost needs, fixed before the search so every candidate
-// offset is scored on the same frames.
-class VelocityCorrelation {
+// The sensor stream (prefiltered) read at fixed frame times + d; fixed
+// before the search so every candidate offset is scored on the same frames.
+class SensorReader {
  public:
-  VelocityCorrelation(absl::Span<const double> sensor_t_s, std::vector<double> sensor_values,
-                      int joints, std::vector<double> query_base_s, int k)
+  SensorReader(absl::Span<const double> sensor_t_s, std::vector<double> sensor_values, int joints,
+               std::vector<double> query_base_s)
       : sensor_t_s_(sensor_t_s),
         sensor_(std::move(sensor_values)),
         joints_(joints),
         base_s_(std::move(query_base_s)),
-        k_(k),
         read_(base_s_.size() * static_cast<size_t>(joints)),
         q_(base_s_.size()) {}
 
-  // Sensor angles at base + d: [g][joint]. Valid until the next call.
+  // Sensor angles at base + d: [frame][joint]. Valid until the next call.
   const std::vector<double>& Read(double d) {
     for (size_t g = 0; g < base_s_.size(); ++g) q_[g] = base_s_[g] + d;
     internal::InterpolateSorted(sensor_t_s_, sensor_.data(), joints_, q_.data(), q_.size(),
@@ -45,22 +45,13 @@ class VelocityCorrelation {
     return read_;
   }
 
-  // Sensor velocity of joint j at velocity frame f (query index f + k).
-  double SensorVelocity(size_t f, int j, const std::vector<double>& read) const {
-    const size_t J = static_cast<size_t>(joints_);
-    const size_t lo = f, hi = f + 2 * static_cast<size_t>(k_);
-    return (read[hi * J + static_cast<size_t>(j)] - read[lo * J + static_cast<size_t>(j)]) /
-           (base_s_[hi] - base_s_[lo]);
-  }
-
-  size_t num_velocity_frames() const { return base_s_.size() - 2 * static_cast<size_t>(k_); }
+  size_t num_frames() const { return base_s_.size(); }
 
  private:
   absl::Span<const double> sensor_t_s_;
   std::vector<double> sensor_;
   int joints_;
   std::vector<double> base_s_;
-  int k_;
   std::vector<double> read_;
   std::vector<double> q_;
 };
@@ -78,18 +69,18 @@ absl::Status ClockOffsetOptions::Validate() const {
   if (!std::isfinite(refine_tolerance_s) || refine_tolerance_s <= 0 ||
       refine_tolerance_s > grid_step_s)
     return Bad("refine_tolerance_s", refine_tolerance_s, "must be in (0, grid_step_s]");
-  if (!std::isfinite(velocity_half_window_s) || velocity_half_window_s <= 0 ||
-      velocity_half_window_s > 1)
-    return Bad("velocity_half_window_s", velocity_half_window_s, "must be in (0, 1]");
+  if (mapping_knots < 2 || mapping_knots > 64)
+    return Bad("mapping_knots", mapping_knots, "must be in [2, 64]");
   if (median_window < 1 || median_window > 15 || median_window % 2 == 0)
     return Bad("median_window", median_window, "must be odd and in [1, 15]");
   if (!std::isfinite(min_motion_rad) || min_motion_rad < 0)
     return Bad("min_motion_rad", min_motion_rad, "must be >= 0");
   if (min_frames < 10) return Bad("min_frames", static_cast<double>(min_frames), "must be >= 10");
-  if (!std::isfinite(min_peak_correlation) || min_peak_correlation < -1 || min_peak_correlation > 1)
-    return Bad("min_peak_correlation", min_peak_correlation, "must be in [-1, 1]");
-  if (!std::isfinite(second_peak_exclusion_s) || second_peak_exclusion_s < 0)
-    return Bad("second_peak_exclusion_s", second_peak_exclusion_s, "must be >= 0");
+  if (!std::isfinite(max_residual_fraction) || max_residual_fraction <= 0 ||
+      max_residual_fraction > 1)
+    return Bad("max_residual_fraction", max_residual_fraction, "must be in (0, 1]");
+  if (!std::isfinite(second_best_exclusion_s) || second_best_exclusion_s < 0)
+    return Bad("second_best_exclusion_s", second_best_exclusion_s, "must be >= 0");
   return absl::OkStatus();
 }
 
@@ -136,66 +127,72 @@ absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
   const size_t g_end = static_cast<size_t>(
       std::upper_bound(mocap_timestamps_s.begin(), mocap_timestamps_s.end(), hi_s) -
       mocap_timestamps_s.begin());
-  // The difference's half width in frames, from the median frame interval.
-  std::vector<double> dt;
-  for (size_t g = g_lo + 1; g < g_end; ++g)
-    dt.push_back(mocap_timestamps_s[g] - mocap_timestamps_s[g - 1]);
-  const double median_dt = dt.empty() ? 0 : Percentile(dt, 0.5);
-  const int k =
-      median_dt > 0
-          ? std::max(1, static_cast<int>(std::lround(options.velocity_half_window_s / median_dt)))
-          : 1;
-  if (g_end <= g_lo + 2 * static_cast<size_t>(k) ||
-      g_end - g_lo - 2 * static_cast<size_t>(k) < static_cast<size_t>(options.min_frames)) {
+  if (g_end <= g_lo || g_end - g_lo < static_cast<size_t>(options.min_frames)) {
     return absl::FailedPreconditionError(absl::StrFormat(
         "the mocap frames overlapping the sensor stream over the whole search window [%g, %g] s "
-        "are too few (%d): need >= %d velocity frames",
+        "are too few (%d): need >= %d",
         options.search_min_s, options.search_max_s, g_end > g_lo ? g_end - g_lo : 0,
         options.min_frames));
   }
+  const size_t V = g_end - g_lo;
   std::vector<double> base(mocap_timestamps_s.begin() + static_cast<std::ptrdiff_t>(g_lo),
                            mocap_timestamps_s.begin() + static_cast<std::ptrdiff_t>(g_end));
-  VelocityCorrelation corr(sensor_timestamps_s,
-                           MedianPrefilter(sensor_angles_rad, J, options.median_window), J,
-                           std::move(base), k);
-  const size_t V = corr.num_velocity_frames();
-
-  // Marker velocities [f][j], NaN where either end is missing.
-  const double nan = std::numeric_limits<double>::quiet_NaN();
-  std::vector<double> vm(V * static_cast<size_t>(J), nan);
-  for (size_t f = 0; f < V; ++f) {
-    const size_t a = g_lo + f, b = g_lo + f + 2 * static_cast<size_t>(k);
-    const double span = mocap_timestamps_s[b] - mocap_timestamps_s[a];
-    if (!(span > 0)) continue;
-    for (int j = 0; j < J; ++j) {
-      const double x0 = marker_angles_rad(j, static_cast<Eigen::Index>(a));
-      const double x1 = marker_angles_rad(j, static_cast<Eigen::Index>(b));
-      if (std::isfinite(x0) && std::isfinite(x1)) vm[f * J + j] = (x1 - x0) / span;
-    }
-  }
+  SensorReader reader(sensor_timestamps_s,
+                      MedianPrefilter(sensor_angles_rad, J, options.median_window), J,
+                      std::move(base));
 
   // Joint selection: enough marker frames and a sensor angle that moves.
+  // Per used joint: its marker angles (centred) and the knots of the
+  // sensor-to-marker map, all fixed for the search.
+  struct Joint {
+    int index = 0;
+    std::vector<uint32_t> frames;  // into the frame window
+    std::vector<double> marker;    // centred marker angles at those frames
+    double sst = 0;
+    std::vector<double> knots;  // sensor-angle knots of the mapping, increasing
+  };
   ClockOffsetEstimate e;
-  const std::vector<double>& mid = corr.Read(0.5 * (options.search_min_s + options.search_max_s));
+  std::vector<Joint> used;
+  const std::vector<double>& mid = reader.Read(0.5 * (options.search_min_s + options.search_max_s));
   double best_spread = 0;
   int best_spread_joint = 0;
   std::vector<uint8_t> frame_used(V, 0);
   for (int j = 0; j < J; ++j) {
+    Joint joint;
+    joint.index = j;
     std::vector<double> angles;
-    int64_t valid = 0;
     for (size_t f = 0; f < V; ++f) {
-      if (std::isnan(vm[f * J + j])) continue;
-      ++valid;
-      angles.push_back(mid[(f + static_cast<size_t>(k)) * J + j]);
+      const double m = marker_angles_rad(j, static_cast<Eigen::Index>(g_lo + f));
+      if (!std::isfinite(m)) continue;
+      joint.frames.push_back(static_cast<uint32_t>(f));
+      joint.marker.push_back(m);
+      angles.push_back(mid[f * J + j]);
     }
-    if (valid < options.min_frames) continue;
+    if (static_cast<int64_t>(joint.frames.size()) < options.min_frames) continue;
     const double spread = Percentile(angles, 0.95) - Percentile(angles, 0.05);
     if (spread > best_spread) best_spread = spread, best_spread_joint = j;
     if (spread < options.min_motion_rad) continue;
+    double mean_m = 0;
+    for (double m : joint.marker) mean_m += m;
+    mean_m /= static_cast<double>(joint.marker.size());
+    for (double& m : joint.marker) {
+      m -= mean_m;
+      joint.sst += m * m;
+    }
+    if (!(joint.sst > 0)) continue;
+    // Knots at quantiles, so that every segment holds data.
+    std::sort(angles.begin(), angles.end());
+    for (int q = 0; q < options.mapping_knots; ++q) {
+      const double x = angles[static_cast<size_t>(q * static_cast<double>(angles.size() - 1) /
+                                                  (options.mapping_knots - 1))];
+      if (joint.knots.empty() || x > joint.knots.back() + 1e-9) joint.knots.push_back(x);
+    }
+    if (joint.knots.size() < 2) continue;
+    for (uint32_t f : joint.frames) frame_used[f] = 1;
     e.joints_used.push_back(j);
-    for (size_t f = 0; f < V; ++f) frame_used[f] |= !std::isnan(vm[f * J + j]);
+    used.push_back(std::move(joint));
   }
-  if (e.joints_used.empty()) {
+  if (used.empty()) {
     return absl::FailedPreconditionError(absl::StrFormat(
         "motion too small to estimate the clock offset: no joint with >= %d marker frames has a "
         "sensor-angle spread (5th-95th percentile) >= min_motion_rad = %g rad (largest: %g rad, "
@@ -203,28 +200,45 @@ absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
         options.min_frames, options.min_motion_rad, best_spread, best_spread_joint));
   }
   e.frames_used = std::count(frame_used.begin(), frame_used.end(), uint8_t{1});
-  std::vector<double> sxx(J, 0);
-  for (int j : e.joints_used)
-    for (size_t f = 0; f < V; ++f)
-      if (const double v = vm[f * J + j]; !std::isnan(v)) sxx[j] += v * v;
 
-  // Mean over the used joints of the normalised velocity correlation at d.
-  auto cost = [&](double d) {
+  // Mean over the used joints of the mapping fit's residual fraction at d;
+  // *sse_total (if given) gets the summed squared residual. The mapping is
+  // piecewise linear in the sensor angle (hat basis on the joint's knots, end
+  // segments extended), so its normal equations are tridiagonal.
+  auto cost = [&](double d, double* sse_total = nullptr) {
     ++e.evaluations;
-    const std::vector<double>& read = corr.Read(d);
-    double total = 0;
-    for (int j : e.joints_used) {
-      double sxy = 0, syy = 0;
-      for (size_t f = 0; f < V; ++f) {
-        const double x = vm[f * J + j];
-        if (std::isnan(x)) continue;
-        const double y = corr.SensorVelocity(f, j, read);
-        sxy += x * y;
-        syy += y * y;
+    const std::vector<double>& read = reader.Read(d);
+    double total = 0, sse_sum = 0;
+    for (const Joint& joint : used) {
+      const int K = static_cast<int>(joint.knots.size());
+      Eigen::MatrixXd ata = Eigen::MatrixXd::Zero(K, K);
+      Eigen::VectorXd atb = Eigen::VectorXd::Zero(K);
+      for (size_t i = 0; i < joint.frames.size(); ++i) {
+        const double x = read[joint.frames[i] * J + joint.index];
+        const int seg = std::clamp(
+            static_cast<int>(std::upper_bound(joint.knots.begin(), joint.knots.end(), x) -
+                             joint.knots.begin()) -
+                1,
+            0, K - 2);
+        const double w = (x - joint.knots[seg]) / (joint.knots[seg + 1] - joint.knots[seg]);
+        const double m = joint.marker[i];
+        ata(seg, seg) += (1 - w) * (1 - w);
+        ata(seg, seg + 1) += (1 - w) * w;
+        ata(seg + 1, seg + 1) += w * w;
+        atb[seg] += (1 - w) * m;
+        atb[seg + 1] += w * m;
       }
-      if (syy > 0 && sxx[j] > 0) total += sxy / std::sqrt(sxx[j] * syy);
+      ata.triangularView<Eigen::StrictlyLower>() = ata.transpose();
+      // A tiny ridge keeps a knot that the shifted data left empty solvable.
+      ata.diagonal().array() += 1e-12 * ata.trace();
+      const Eigen::VectorXd coef = ata.ldlt().solve(atb);
+      // SSE = sum m^2 - coef . A^T m at the least-squares solution.
+      const double sse = std::max(0.0, joint.sst - coef.dot(atb));
+      total += sse / joint.sst;
+      sse_sum += sse;
     }
-    return total / static_cast<double>(e.joints_used.size());
+    if (sse_total != nullptr) *sse_total = sse_sum;
+    return total / static_cast<double>(used.size());
   };
 
   const int n = static_cast<int>(std::floor(
@@ -235,22 +249,22 @@ absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
   for (int i = 0; i < n; ++i) {
     grid_d[i] = options.search_min_s + i * options.grid_step_s;
     grid_c[i] = cost(grid_d[i]);
-    if (grid_c[i] > grid_c[best]) best = i;
+    if (grid_c[i] < grid_c[best]) best = i;
   }
   if (best == 0 || best == n - 1) {
     return absl::FailedPreconditionError(absl::StrFormat(
         "the best clock offset lies on the edge of the search window [%g, %g] s (at %g s, "
-        "correlation %.3f): the offset is probably outside it; widen the window",
+        "residual fraction %.3g): the offset is probably outside it; widen the window",
         options.search_min_s, options.search_max_s, grid_d[best], grid_c[best]));
   }
 
-  // Golden-section search for the maximum in the bracket around the grid peak.
+  // Golden-section search for the minimum in the bracket around the grid one.
   const double phi = 0.5 * (std::sqrt(5.0) - 1);
   double a = grid_d[best - 1], b = grid_d[best + 1];
   double x1 = b - phi * (b - a), x2 = a + phi * (b - a);
   double c1 = cost(x1), c2 = cost(x2);
   while (b - a > options.refine_tolerance_s) {
-    if (c1 < c2) {
+    if (c1 > c2) {
       a = x1, x1 = x2, c1 = c2;
       x2 = a + phi * (b - a), c2 = cost(x2);
     } else {
@@ -259,22 +273,26 @@ absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
     }
   }
   e.offset_s = 0.5 * (a + b);
-  e.peak_correlation = cost(e.offset_s);
+  double sse = 0;
+  e.residual_fraction = cost(e.offset_s, &sse);
+  int64_t residuals = 0;
+  for (const Joint& joint : used) residuals += static_cast<int64_t>(joint.frames.size());
+  e.residual_rms_rad = std::sqrt(sse / static_cast<double>(residuals));
   const double h = 1e-3;
   e.curvature_per_s2 =
-      (2 * e.peak_correlation - cost(e.offset_s + h) - cost(e.offset_s - h)) / (h * h);
-  e.second_correlation = -1;
+      (cost(e.offset_s + h) + cost(e.offset_s - h) - 2 * e.residual_fraction) / (h * h);
+  e.second_residual_fraction = std::numeric_limits<double>::infinity();
   for (int i = 0; i < n; ++i) {
-    if (std::abs(grid_d[i] - e.offset_s) > options.second_peak_exclusion_s)
-      e.second_correlation = std::max(e.second_correlation, grid_c[i]);
+    if (std::abs(grid_d[i] - e.offset_s) > options.second_best_exclusion_s)
+      e.second_residual_fraction = std::min(e.second_residual_fraction, grid_c[i]);
   }
-  e.peak_ratio = e.second_correlation > 0 ? e.peak_correlation / e.second_correlation
-                                          : std::numeric_limits<double>::infinity();
-  if (e.peak_correlation < options.min_peak_correlation) {
+  e.sharpness_ratio = e.residual_fraction > 0 ? e.second_residual_fraction / e.residual_fraction
+                                              : std::numeric_limits<double>::infinity();
+  if (e.residual_fraction > options.max_residual_fraction) {
     return absl::FailedPreconditionError(absl::StrFormat(
-        "no clear clock offset: the mean velocity correlation peaks at %.3f (offset %g s), below "
-        "min_peak_correlation = %g",
-        e.peak_correlation, e.offset_s, options.min_peak_correlation));
+        "no clear clock offset: the best mean residual fraction is %.3g (offset %g s), above "
+        "max_residual_fraction = %g",
+        e.residual_fraction, e.offset_s, options.max_residual_fraction));
   }
   return e;
 }

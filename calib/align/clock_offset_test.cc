@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <utility>
 #include <vector>
 
 #include "calib/robot_spec.h"
@@ -72,10 +73,11 @@ Inputs MakeInputs(double sensor_offset_s, uint64_t seed) {
   return in;
 }
 
-class ClockOffsetRecoveryTest : public ::testing::TestWithParam<double> {};
+// (true offset, seed): each case its own motion and noise realisation.
+class ClockOffsetRecoveryTest : public ::testing::TestWithParam<std::pair<double, uint64_t>> {};
 
 TEST_P(ClockOffsetRecoveryTest, RecoversTheSimulatedOffsetWithinOneMillisecond) {
-  const Inputs in = MakeInputs(GetParam(), /*seed=*/11);
+  const Inputs in = MakeInputs(GetParam().first, GetParam().second);
   const sim::SimulatedSession& session = in.sim.sessions.front();
   absl::StatusOr<ClockOffsetEstimate> e =
       EstimateClockOffset(session.mocap_timestamps_s, in.marker_angles_rad,
@@ -84,17 +86,44 @@ TEST_P(ClockOffsetRecoveryTest, RecoversTheSimulatedOffsetWithinOneMillisecond) 
   const double truth_s = in.sim.truth.sensor_clock_offset_s;
   const double error_s = e->offset_s - truth_s;
   std::printf(
-      "clock offset: true %+.3f ms, estimated %+.4f ms, error %+.4f ms; peak correlation %.3f, "
-      "second %.3f (ratio %.2f), curvature %.3g /s^2, %zu joints, %lld frames, %d evaluations\n",
-      truth_s * 1e3, e->offset_s * 1e3, error_s * 1e3, e->peak_correlation, e->second_correlation,
-      e->peak_ratio, e->curvature_per_s2, e->joints_used.size(),
-      static_cast<long long>(e->frames_used), e->evaluations);
+      "clock offset: true %+.3f ms, estimated %+.4f ms, error %+.4f ms; residual fraction %.3g "
+      "(rms %.3f deg), second best %.3g (ratio %.3g), curvature %.3g /s^2, %zu joints, %lld "
+      "frames, %d evaluations\n",
+      truth_s * 1e3, e->offset_s * 1e3, error_s * 1e3, e->residual_fraction,
+      e->residual_rms_rad / kDegToRad, e->second_residual_fraction, e->sharpness_ratio,
+      e->curvature_per_s2, e->joints_used.size(), static_cast<long long>(e->frames_used),
+      e->evaluations);
   EXPECT_LT(std::abs(error_s), 1e-3);
-  EXPECT_GT(e->peak_ratio, 1.0);
+  EXPECT_GT(e->sharpness_ratio, 3.0);
   EXPECT_GT(e->joints_used.size(), 5u);
 }
 
-INSTANTIATE_TEST_SUITE_P(Offsets, ClockOffsetRecoveryTest, ::testing::Values(0.008, -0.020, 0.035));
+INSTANTIATE_TEST_SUITE_P(Offsets, ClockOffsetRecoveryTest,
+                         ::testing::Values(std::pair<double, uint64_t>{0.008, 11},
+                                           std::pair<double, uint64_t>{-0.020, 12},
+                                           std::pair<double, uint64_t>{0.035, 13}));
+
+// A calibration with another offset and gain gives the same estimate: the
+// per-joint polynomial absorbs any affine change of the sensor angles.
+TEST(ClockOffsetTest, InsensitiveToCalibrationOffsetAndGain) {
+  Inputs in = MakeInputs(0.008, /*seed=*/21);
+  const sim::SimulatedSession& session = in.sim.sessions.front();
+  absl::StatusOr<ClockOffsetEstimate> a =
+      EstimateClockOffset(session.mocap_timestamps_s, in.marker_angles_rad,
+                          session.sensor_timestamps_s, in.sensor_angles_rad);
+  for (double& x : in.sensor_angles_rad) x = 1.07 * x + 0.05;
+  absl::StatusOr<ClockOffsetEstimate> b =
+      EstimateClockOffset(session.mocap_timestamps_s, in.marker_angles_rad,
+                          session.sensor_timestamps_s, in.sensor_angles_rad);
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_TRUE(b.ok()) << b.status();
+  std::printf(
+      "clock offset (seed 21): error %+.4f ms; after a 7%% gain and 0.05 rad offset: %+.4f ms\n",
+      (a->offset_s - in.sim.truth.sensor_clock_offset_s) * 1e3,
+      (b->offset_s - in.sim.truth.sensor_clock_offset_s) * 1e3);
+  EXPECT_NEAR(a->offset_s, b->offset_s, 1e-5);
+  EXPECT_LT(std::abs(a->offset_s - in.sim.truth.sensor_clock_offset_s), 1e-3);
+}
 
 // All joints static (constant angles plus noise on both sides): a clear error.
 TEST(ClockOffsetTest, StaticMotionIsAClearError) {
