@@ -28,6 +28,10 @@
 // on the simulator). The residual's bias from a calibration shape error is a
 // path integral of a function of the angle, which telescopes to ~0.
 //
+// Limits: the fit is plain least squares, so marker angles from ghost
+// markers should be removed (NaN) first; the map is a function, so a sensor
+// with hysteresis fits worse (the residual_fraction grows).
+//
 // Example:
 //   absl::StatusOr<ClockOffsetEstimate> e = EstimateClockOffset(
 //       session.mocap_timestamps_s, marker_angles_rad,  // joints x frames
