@@ -35,3 +35,7 @@ calib_test(compose_test DEPS calib_compose calib_spec_proto)
 # Test support shared by the engine's tests (the built-in hand, composed once).
 add_library(calib_test_hand STATIC testing/builtin_hand.cc)
 target_link_libraries(calib_test_hand PUBLIC calib_compose calib_spec_proto)
+
+# Sensor calibration curves and their fits; time alignment of the streams.
+add_subdirectory(fit)
+add_subdirectory(align)
