@@ -11,8 +11,6 @@ target_link_libraries(calib_sim_obs PUBLIC
   absl::statusor
   absl::strings
   absl::str_format)
-calib_test(sensors_test DEPS calib_sim_obs calib_spec_proto)
-calib_test(jig_test DEPS calib_sim_obs calib_spec_proto)
 calib_test(mocap_test DEPS calib_sim_obs calib_spec_proto)
 
 # Simulated joint motion: tracking trajectories and loop-closure motions
@@ -33,3 +31,7 @@ calib_test(loop_closure_test DEPS calib_sim_motion calib_test_hand)
 add_library(calib_sim STATIC simulator.cc)
 target_link_libraries(calib_sim PUBLIC calib_sim_motion calib_sim_obs nlohmann_json::nlohmann_json)
 calib_test(simulator_test DEPS calib_sim calib_test_hand)
+
+# These two use the composed built-in hand and its joint ranges.
+calib_test(sensors_test DEPS calib_sim calib_test_hand)
+calib_test(jig_test DEPS calib_sim calib_test_hand)

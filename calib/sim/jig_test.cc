@@ -9,36 +9,23 @@
 
 #include "calib/model.h"
 #include "calib/robot_spec_proto.h"
+#include "calib/sim/simulator.h"
+#include "calib/testing/builtin_hand.h"
 
 namespace calib::sim {
 namespace {
 
 constexpr double kDeg = M_PI / 180.0;
 
-std::string ModelsDir() {
-  const char* d = std::getenv("CALIB_MODELS_DIR");
-  return d != nullptr && *d != '\0' ? d : "models";
-}
-
+// The built-in hand's config and its sensors' joint ranges from the MJCF.
 struct Hand {
   RobotSpec spec;
   std::vector<JointInterval> ranges;
 };
 
 const Hand& BuiltinHand() {
-  static const Hand* hand = [] {
-    auto* h = new Hand;
-    auto spec = RobotSpecFromJsonFile(ModelsDir() + "/shadow_hand/robot.json");
-    EXPECT_TRUE(spec.ok()) << spec.status();
-    auto model = Model::FromFile(ModelsDir() + "/shadow_hand/hand.xml");
-    EXPECT_TRUE(model.ok()) << model.status();
-    h->spec = *spec;
-    for (const SensorSpec& s : h->spec.sensors) {
-      const JointRange r = model->GetJointRange(*model->JointId(s.joint));
-      h->ranges.push_back({r.lower, r.upper});
-    }
-    return h;
-  }();
+  static const Hand* hand = new Hand{::calib::testing::BuiltinHand().spec,
+                                     SensorJointRanges(::calib::testing::BuiltinHand())};
   return *hand;
 }
 

@@ -95,6 +95,15 @@ nlohmann::ordered_json Vector(const Eigen::Vector3d& v) { return {v.x(), v.y(), 
 
 }  // namespace
 
+std::vector<JointInterval> SensorJointRanges(const ComposedModel& composed) {
+  std::vector<JointInterval> ranges;
+  for (int joint_id : composed.sensor_joint_ids) {
+    const JointRange range = composed.model.GetJointRange(joint_id);
+    ranges.push_back({range.lower, range.upper});
+  }
+  return ranges;
+}
+
 absl::Status SimulatorOptions::Validate() const {
   for (const absl::Status& s :
        {motion.Validate(), loop.Validate(), sensors.Validate(), jig.Validate(), sites.Validate(),
@@ -127,13 +136,8 @@ absl::StatusOr<Simulation> Simulate(const ComposedModel& composed,
   // The hand's hidden truth: sensor curves, jig tables, sites, transform.
   Simulation sim;
   sim.truth.seed = options.seed;
-  std::vector<JointInterval> ranges;
-  for (int joint_id : composed.sensor_joint_ids) {
-    const JointRange range = composed.model.GetJointRange(joint_id);
-    ranges.push_back({range.lower, range.upper});
-  }
   absl::StatusOr<std::vector<TrueSensor>> sensors =
-      MakeTrueSensors(spec, ranges, options.sensors, options.seed);
+      MakeTrueSensors(spec, SensorJointRanges(composed), options.sensors, options.seed);
   if (!sensors.ok()) return sensors.status();
   sim.truth.sensors = std::move(*sensors);
   absl::StatusOr<std::vector<JigCalibration>> jig =

@@ -97,6 +97,9 @@ struct Simulation {
   SimulationTruth truth;
 };
 
+// The range of each sensor joint (spec.sensors order), from the model.
+std::vector<JointInterval> SensorJointRanges(const ComposedModel& composed);
+
 // INVALID_ARGUMENT for bad options or a loop pair naming an unknown
 // fingertip; the motion generators' errors otherwise.
 absl::StatusOr<Simulation> Simulate(const ComposedModel& composed, const SimulatorOptions& options);
