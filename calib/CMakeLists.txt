@@ -39,3 +39,4 @@ target_link_libraries(calib_test_hand PUBLIC calib_compose calib_spec_proto)
 # Sensor calibration curves and their fits; time alignment of the streams.
 add_subdirectory(fit)
 add_subdirectory(align)
+add_subdirectory(pipeline)

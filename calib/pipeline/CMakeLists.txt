@@ -1,0 +1,30 @@
+# calib/pipeline: the paper's calibration pipeline (issue 4) on in-memory
+# sessions: kinematics, per-frame pose solves, site/transform estimation,
+# loop closure, sensor fits, the loop test.
+add_library(calib_pipeline STATIC
+  session_data.cc
+  joint_calibration.cc
+  hand_kinematics.cc
+  pose_solver.cc
+  bundle_adjust.cc
+  tracking_solve.cc)
+target_link_libraries(calib_pipeline PUBLIC
+  calib_compose
+  calib_fit
+  calib_align
+  absl::flat_hash_set
+  absl::status
+  absl::statusor
+  absl::str_format)
+
+# Simulator output as pipeline input, for tests and benchmarks.
+add_library(calib_test_sessions STATIC ${CMAKE_SOURCE_DIR}/calib/testing/simulated_session.cc)
+target_link_libraries(calib_test_sessions PUBLIC calib_pipeline calib_sim calib_test_hand)
+
+calib_test(hand_kinematics_test DEPS calib_pipeline calib_test_hand)
+calib_test(tracking_solve_test DEPS calib_test_sessions)
+
+# Loop closure (III-C) and the fingertip loop test (IV-A).
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/loop/CMakeLists.txt)
+  add_subdirectory(loop)
+endif()

@@ -1,0 +1,329 @@
+#include "calib/pipeline/bundle_adjust.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+#include <Eigen/SVD>
+#include <algorithm>
+#include <cmath>
+#include <utility>
+
+#include "absl/strings/str_format.h"
+#include "calib/check.h"
+
+namespace calib::pipeline {
+namespace {
+
+Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d s;
+  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return s;
+}
+
+// Shared unknowns: rotation increment, translation, then 3 per site.
+int SiteColumn(int m) { return 6 + 3 * m; }
+
+// One frame's normal-equation blocks (undamped) at the current point.
+struct FrameBlocks {
+  Eigen::MatrixXd hqq;        // n x n
+  Eigen::MatrixXd hqg;        // n x G
+  Eigen::VectorXd gq;         // n
+  std::vector<uint8_t> held;  // joints held at a bound this step
+};
+
+class Bundle {
+ public:
+  Bundle(const HandKinematics& kin, const SitePriors& priors, const BundleOptions& options,
+         mjData* data)
+      : kin_(kin), priors_(priors), options_(options), data_(data) {
+    shared_ = 6 + 3 * kin.num_markers();
+  }
+  int shared() const { return shared_; }
+
+  // The objective at (state, angles); with blocks non-null also the
+  // normal equations (IRLS weights at this point).
+  double Evaluate(const SiteTransformState& state, const AlignmentFrames& frames,
+                  const std::vector<Eigen::VectorXd>& angles, std::vector<FrameBlocks>* blocks,
+                  Eigen::MatrixXd* hgg, Eigen::VectorXd* gg) const {
+    const double c2 = options_.loss_scale_m * options_.loss_scale_m;
+    const double inv_noise2 = 1.0 / (options_.marker_noise_m * options_.marker_noise_m);
+    const int n = kin_.num_joints();
+    if (blocks != nullptr) {
+      blocks->resize(frames.size());
+      hgg->setZero(shared_, shared_);
+      gg->setZero(shared_);
+    }
+    double cost = 0;
+    Eigen::Matrix<double, 3, Eigen::Dynamic, 0, 3, 16> jq;
+    Eigen::Matrix<double, 3, 9> jg;
+    for (size_t f = 0; f < frames.size(); ++f) {
+      kin_.composed().SetPose(angles[f], data_);
+      FrameBlocks* b = blocks != nullptr ? &(*blocks)[f] : nullptr;
+      if (b != nullptr) {
+        b->hqq.setZero(n, n);
+        b->hqg.setZero(n, shared_);
+        b->gq.setZero(n);
+      }
+      for (int m = 0; m < kin_.num_markers(); ++m) {
+        if (!frames.visible[f][m]) continue;
+        const int body = kin_.marker_body(m);
+        const Eigen::Vector3d x = HandKinematics::Point(*data_, body, state.sites[m]);
+        const Eigen::Vector3d u = state.rotation * frames.mocap_m[f].col(m);
+        const Eigen::Vector3d r = u + state.translation_m - x;
+        const double s = r.squaredNorm();
+        cost += c2 * inv_noise2 * std::log1p(s / c2);
+        if (b == nullptr) continue;
+        // This residual touches its joints, the transform and its site.
+        const std::vector<int>& joints = kin_.marker_joints(m);
+        const int k = static_cast<int>(joints.size());
+        jq.resize(3, k);
+        for (int a = 0; a < k; ++a) jq.col(a) = -kin_.JacobianColumn(*data_, joints[a], x);
+        jg.block<3, 3>(0, 0) = -Skew(u);
+        jg.block<3, 3>(0, 3).setIdentity();
+        jg.block<3, 3>(0, 6) =
+            -Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(data_->xmat + 9 * body);
+        const double w = inv_noise2 / (1.0 + s / c2);
+        auto gcol = [m](int a) { return a < 6 ? a : SiteColumn(m) + a - 6; };
+        for (int a = 0; a < k; ++a) {
+          b->gq[joints[a]] += w * jq.col(a).dot(r);
+          for (int c = 0; c < k; ++c) b->hqq(joints[a], joints[c]) += w * jq.col(a).dot(jq.col(c));
+          for (int c = 0; c < 9; ++c) b->hqg(joints[a], gcol(c)) += w * jq.col(a).dot(jg.col(c));
+        }
+        for (int a = 0; a < 9; ++a) {
+          (*gg)[gcol(a)] += w * jg.col(a).dot(r);
+          for (int c = 0; c < 9; ++c) (*hgg)(gcol(a), gcol(c)) += w * jg.col(a).dot(jg.col(c));
+        }
+      }
+    }
+    // Site priors: each site at its measured position.
+    for (int m = 0; m < kin_.num_markers(); ++m) {
+      const double inv_s2 = 1.0 / (priors_.sigma_m[m] * priors_.sigma_m[m]);
+      const Eigen::Vector3d e = state.sites[m] - priors_.measured[m];
+      cost += inv_s2 * e.squaredNorm();
+      if (blocks == nullptr) continue;
+      for (int a = 0; a < 3; ++a) {
+        (*gg)[SiteColumn(m) + a] += inv_s2 * e[a];
+        (*hgg)(SiteColumn(m) + a, SiteColumn(m) + a) += inv_s2;
+      }
+    }
+    return cost;
+  }
+
+ private:
+  const HandKinematics& kin_;
+  const SitePriors& priors_;
+  const BundleOptions& options_;
+  mjData* data_;
+  int shared_ = 0;
+};
+
+SiteTransformState ApplyShared(const SiteTransformState& state, const Eigen::VectorXd& step) {
+  SiteTransformState out = state;
+  const Eigen::Vector3d theta = step.head<3>();
+  if (theta.norm() > 0) {
+    out.rotation =
+        Eigen::AngleAxisd(theta.norm(), theta.normalized()).toRotationMatrix() * state.rotation;
+  }
+  out.translation_m += step.segment<3>(3);
+  for (size_t m = 0; m < out.sites.size(); ++m) {
+    out.sites[m] += step.segment<3>(SiteColumn(static_cast<int>(m)));
+  }
+  return out;
+}
+
+}  // namespace
+
+absl::Status BundleOptions::Validate() const {
+  if (!(marker_noise_m > 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("marker_noise_m = %g: must be > 0", marker_noise_m));
+  }
+  if (!(loss_scale_m > 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("loss_scale_m = %g: must be > 0", loss_scale_m));
+  }
+  if (max_iterations < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("max_iterations = %d: must be >= 1", max_iterations));
+  }
+  if (!(limit_margin_rad >= 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("limit_margin_rad = %g: must be >= 0", limit_margin_rad));
+  }
+  if (!(shared_step_tolerance_m >= 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("shared_step_tolerance_m = %g: must be >= 0", shared_step_tolerance_m));
+  }
+  if (!(relative_tolerance >= 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("relative_tolerance = %g: must be >= 0", relative_tolerance));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SitePriors& priors,
+                                          const BundleOptions& options, AlignmentFrames* frames,
+                                          SiteTransformState* state) {
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  const int markers = kin.num_markers();
+  const int n = kin.num_joints();
+  if (static_cast<int>(priors.measured.size()) != markers ||
+      static_cast<int>(priors.sigma_m.size()) != markers ||
+      static_cast<int>(state->sites.size()) != markers) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("site priors / state: expected %d markers", markers));
+  }
+  for (int m = 0; m < markers; ++m) {
+    if (!(priors.sigma_m[m] > 0)) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("site prior sigma of marker %d = %g: must be > 0", m, priors.sigma_m[m]));
+    }
+  }
+  bool any_visible = false;
+  for (size_t f = 0; f < frames->size(); ++f) {
+    if (frames->angles_rad[f].size() != n || frames->mocap_m[f].cols() != markers ||
+        static_cast<int>(frames->visible[f].size()) != markers) {
+      return absl::InvalidArgumentError(absl::StrFormat("alignment frame %d: wrong sizes", f));
+    }
+    for (uint8_t v : frames->visible[f]) any_visible |= v != 0;
+  }
+  if (!any_visible) {
+    return absl::FailedPreconditionError("no marker is visible in any frame used for alignment");
+  }
+
+  absl::StatusOr<MjDataPtr> data = kin.composed().model.MakeData();
+  if (!data.ok()) return data.status();
+  Bundle bundle(kin, priors, options, data->get());
+  // The limits, widened so that joints resting at a stop scatter both ways
+  // (a clamp makes their residuals one-sided, and the sites absorb that).
+  std::vector<double> lower(n), upper(n);
+  for (int k = 0; k < n; ++k) {
+    lower[k] = kin.lower(k) - options.limit_margin_rad;
+    upper[k] = kin.upper(k) + options.limit_margin_rad;
+  }
+  for (Eigen::VectorXd& q : frames->angles_rad) {
+    for (int k = 0; k < n; ++k) q[k] = std::min(std::max(q[k], lower[k]), upper[k]);
+  }
+  const int shared = bundle.shared();
+
+  BundleSummary summary;
+  std::vector<FrameBlocks> blocks;
+  Eigen::MatrixXd hgg;
+  Eigen::VectorXd gg;
+  double cost = bundle.Evaluate(*state, *frames, frames->angles_rad, &blocks, &hgg, &gg);
+  summary.initial_cost = cost;
+  double lambda = 1e-4;
+  std::vector<Eigen::VectorXd> trial_angles(frames->size());
+  std::vector<Eigen::MatrixXd> x_shared(frames->size());
+  std::vector<Eigen::VectorXd> x_grad(frames->size());
+  Eigen::LDLT<Eigen::MatrixXd> ldlt;
+  bool held_valid = false;
+  while (summary.iterations < options.max_iterations) {
+    ++summary.iterations;
+    // Per frame: hold joints on a bound whose gradient points outward, then
+    // eliminate the frame's angles (Schur complement onto the shared block).
+    Eigen::MatrixXd schur = hgg;
+    schur.diagonal() += lambda * hgg.diagonal();
+    Eigen::VectorXd rhs = gg;
+    for (size_t f = 0; f < frames->size(); ++f) {
+      FrameBlocks& b = blocks[f];
+      const Eigen::VectorXd& q = frames->angles_rad[f];
+      if (!held_valid) {
+        b.held.assign(n, 0);
+        for (int k = 0; k < n; ++k) {
+          b.held[k] = (q[k] <= lower[k] && b.gq[k] > 0) || (q[k] >= upper[k] && b.gq[k] < 0);
+        }
+      }
+      Eigen::MatrixXd a = b.hqq;
+      Eigen::MatrixXd hqg = b.hqg;
+      Eigen::VectorXd gq = b.gq;
+      const double max_diag = std::max(a.diagonal().maxCoeff(), 1e-300);
+      for (int k = 0; k < n; ++k) {
+        if (b.held[k]) {
+          a.row(k).setZero(), a.col(k).setZero(), hqg.row(k).setZero(), gq[k] = 0;
+          a(k, k) = 1;
+        } else {
+          a(k, k) += lambda * a(k, k) + 1e-12 * max_diag;
+        }
+      }
+      ldlt.compute(a);
+      x_shared[f] = ldlt.solve(hqg);
+      x_grad[f] = ldlt.solve(gq);
+      schur.noalias() -= hqg.transpose() * x_shared[f];
+      rhs.noalias() -= hqg.transpose() * x_grad[f];
+    }
+    held_valid = true;
+    ldlt.compute(schur);
+    const Eigen::VectorXd step_shared = ldlt.solve(-rhs);
+    if (!step_shared.allFinite()) break;
+    for (size_t f = 0; f < frames->size(); ++f) {
+      trial_angles[f] = frames->angles_rad[f] - x_grad[f] - x_shared[f] * step_shared;
+      for (int k = 0; k < n; ++k) {
+        trial_angles[f][k] = std::min(std::max(trial_angles[f][k], lower[k]), upper[k]);
+      }
+    }
+    // Converged once the shared unknowns stop moving (the rotation's step
+    // counted at a 0.1 m lever): the per-frame angles are re-solved by the
+    // final pass anyway, and chasing their ill-conditioned valleys to the
+    // last digit would cost iterations for nothing.
+    double shared_step_m = 0.1 * step_shared.head<3>().norm();
+    for (int i = 3; i < shared; i += 3) {
+      shared_step_m = std::max(shared_step_m, step_shared.segment<3>(i).norm());
+    }
+    SiteTransformState trial = ApplyShared(*state, step_shared);
+    const double trial_cost =
+        bundle.Evaluate(trial, *frames, trial_angles, nullptr, nullptr, nullptr);
+    if (trial_cost < cost) {
+      const double decrease = cost - trial_cost;
+      *state = std::move(trial);
+      frames->angles_rad.swap(trial_angles);
+      cost = bundle.Evaluate(*state, *frames, frames->angles_rad, &blocks, &hgg, &gg);
+      held_valid = false;
+      summary.cost_history.push_back(cost);
+      lambda = std::max(lambda * 0.25, 1e-9);
+      if (decrease <= options.relative_tolerance * cost ||
+          shared_step_m < options.shared_step_tolerance_m) {
+        summary.converged = true;
+        break;
+      }
+    } else {
+      lambda *= 8;
+      if (lambda > 1e8) {
+        summary.converged = true;  // no descent left at machine precision
+        break;
+      }
+    }
+  }
+  summary.final_cost = cost;
+  return summary;
+}
+
+absl::Status Kabsch(const Eigen::Matrix3Xd& a, const Eigen::Matrix3Xd& b, const Eigen::VectorXd& w,
+                    Eigen::Matrix3d* rotation, Eigen::Vector3d* translation) {
+  CALIB_CHECK(a.cols() == b.cols() && a.cols() == w.size()) << "Kabsch: size mismatch";
+  const double total = w.sum();
+  int used = 0;
+  for (Eigen::Index i = 0; i < w.size(); ++i) used += w[i] > 0 ? 1 : 0;
+  if (used < 3 || !(total > 0)) {
+    return absl::FailedPreconditionError(
+        absl::StrFormat("Procrustes needs 3 weighted point pairs, got %d", used));
+  }
+  const Eigen::Vector3d ca = (a * w) / total;
+  const Eigen::Vector3d cb = (b * w) / total;
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (Eigen::Index i = 0; i < w.size(); ++i) {
+    cov += w[i] * (b.col(i) - cb) * (a.col(i) - ca).transpose();
+  }
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(cov, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::Vector3d sv = svd.singularValues();
+  if (!(sv[1] > 1e-12 * std::max(sv[0], 1e-300))) {
+    return absl::FailedPreconditionError(
+        "Procrustes: the markers are collinear, the rotation is undetermined");
+  }
+  Eigen::Matrix3d fix = Eigen::Matrix3d::Identity();
+  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) fix(2, 2) = -1;
+  *rotation = svd.matrixU() * fix * svd.matrixV().transpose();
+  *translation = cb - *rotation * ca;
+  return absl::OkStatus();
+}
+
+}  // namespace calib::pipeline

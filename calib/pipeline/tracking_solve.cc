@@ -1,0 +1,323 @@
+#include "calib/pipeline/tracking_solve.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+
+namespace calib::pipeline {
+namespace {
+
+// Procrustes is refined by reweighting with this Cauchy scale, so ghost
+// markers do not tilt the initial transform; wide because the initial
+// angles (manual calibration) are a few degrees off.
+constexpr double kKabschScaleM = 0.01;
+constexpr int kKabschRounds = 4;
+// How often long loops check the progress callback for a cancel.
+constexpr int64_t kProgressEveryFrames = 2000;
+
+// One frame's mocap positions and visibility in spec marker order.
+void FrameTargets(const TrackingInput& in, int64_t frame, Eigen::Matrix3Xd* mocap_m,
+                  std::vector<uint8_t>* visible) {
+  const SessionData& s = *in.session;
+  const int columns = s.num_markers();
+  const int markers = static_cast<int>(in.marker_columns.size());
+  mocap_m->resize(3, markers);
+  visible->assign(markers, 0);
+  for (int m = 0; m < markers; ++m) {
+    const int c = in.marker_columns[m];
+    if (c < 0) continue;
+    const size_t cell = static_cast<size_t>(frame) * columns + c;
+    if (!s.visible[cell]) continue;
+    (*visible)[m] = 1;
+    for (int a = 0; a < 3; ++a) (*mocap_m)(a, m) = s.positions_m[3 * cell + a];
+  }
+}
+
+int CountVisible(const TrackingInput& in, int64_t frame) {
+  const SessionData& s = *in.session;
+  int n = 0;
+  for (int c : in.marker_columns) {
+    if (c >= 0 && s.visible[static_cast<size_t>(frame) * s.num_markers() + c]) ++n;
+  }
+  return n;
+}
+
+// The initial angles of a frame, within the limits (0 or the nearest limit
+// where the sensor stream does not cover the frame).
+Eigen::VectorXd InitialAngles(const HandKinematics& kin, const TrackingInput& in, int64_t frame) {
+  Eigen::VectorXd q = in.initial_angles_rad.col(frame);
+  for (int k = 0; k < q.size(); ++k) {
+    if (!std::isfinite(q[k])) q[k] = 0;
+    q[k] = std::min(std::max(q[k], kin.lower(k)), kin.upper(k));
+  }
+  return q;
+}
+
+Eigen::Matrix3Xd ToModel(const SiteTransformState& state, const Eigen::Matrix3Xd& mocap_m) {
+  return (state.rotation * mocap_m).colwise() + state.translation_m;
+}
+
+absl::Status Cancelled(const std::string& stage) {
+  return absl::CancelledError(absl::StrFormat("calibration cancelled during %s", stage));
+}
+
+}  // namespace
+
+absl::Status TrackingOptions::Validate() const {
+  auto bad = [](const char* field, double v, const char* rule) {
+    return absl::InvalidArgumentError(absl::StrFormat("%s = %g: %s", field, v, rule));
+  };
+  if (!(marker_noise_m > 0)) return bad("marker_noise_m", marker_noise_m, "must be > 0");
+  if (!(loss_scale_m > 0)) return bad("loss_scale_m", loss_scale_m, "must be > 0");
+  if (max_alternation_frames < 50) {
+    return bad("max_alternation_frames", max_alternation_frames, "must be >= 50");
+  }
+  if (max_fit_frames_per_session < 50) {
+    return bad("max_fit_frames_per_session", max_fit_frames_per_session, "must be >= 50");
+  }
+  if (max_alternation_rounds < 1) {
+    return bad("max_alternation_rounds", max_alternation_rounds, "must be >= 1");
+  }
+  if (!(alternation_tolerance >= 0)) {
+    return bad("alternation_tolerance", alternation_tolerance, "must be >= 0");
+  }
+  if (!(max_angle_sigma_rad > 0)) {
+    return bad("max_angle_sigma_rad", max_angle_sigma_rad, "must be > 0");
+  }
+  if (min_visible_markers < 3) {
+    return bad("min_visible_markers", min_visible_markers, "must be >= 3");
+  }
+  if (!(outlier_threshold_m > 0)) {
+    return bad("outlier_threshold_m", outlier_threshold_m, "must be > 0");
+  }
+  if (!(limit_margin_rad >= 0)) {
+    return bad("limit_margin_rad", limit_margin_rad, "must be >= 0");
+  }
+  if (absl::Status s = pose.Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("pose.", s.message()));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
+                                             const std::vector<TrackingInput>& inputs,
+                                             const SitePriors& priors,
+                                             const TrackingOptions& options,
+                                             const ProgressFn& progress) {
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  const int markers = kin.num_markers();
+  const int n = kin.num_joints();
+  if (inputs.empty()) return absl::InvalidArgumentError("no tracking session given");
+  for (const TrackingInput& in : inputs) {
+    if (static_cast<int>(in.marker_columns.size()) != markers ||
+        in.initial_angles_rad.rows() != n ||
+        in.initial_angles_rad.cols() != in.session->num_frames()) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("session %s: tracking input has the wrong shape", in.session->id));
+    }
+  }
+
+  // Frames with enough markers to constrain the hand.
+  std::vector<std::pair<int, int64_t>> eligible;
+  for (size_t i = 0; i < inputs.size(); ++i) {
+    for (int64_t f = 0; f < inputs[i].session->num_frames(); ++f) {
+      if (CountVisible(inputs[i], f) >= options.min_visible_markers) {
+        eligible.emplace_back(static_cast<int>(i), f);
+      }
+    }
+  }
+  constexpr int64_t kMinFrames = 50;
+  if (static_cast<int64_t>(eligible.size()) < kMinFrames) {
+    return absl::FailedPreconditionError(absl::StrFormat(
+        "too few frames: %d tracking frames have at least %d visible markers, need %d",
+        eligible.size(), options.min_visible_markers, kMinFrames));
+  }
+
+  // The alternation's frames, evenly spread over all sessions.
+  AlignmentFrames frames;
+  std::vector<int> frame_inputs;       // input of each alignment frame
+  std::vector<int64_t> frame_indices;  // its frame in that session
+  const size_t stride = (eligible.size() + options.max_alternation_frames - 1) /
+                        static_cast<size_t>(options.max_alternation_frames);
+  for (size_t e = 0; e < eligible.size(); e += std::max<size_t>(stride, 1)) {
+    const TrackingInput& in = inputs[eligible[e].first];
+    frames.mocap_m.emplace_back();
+    frames.visible.emplace_back();
+    FrameTargets(in, eligible[e].second, &frames.mocap_m.back(), &frames.visible.back());
+    frames.angles_rad.push_back(InitialAngles(kin, in, eligible[e].second));
+    frame_inputs.push_back(eligible[e].first);
+    frame_indices.push_back(eligible[e].second);
+  }
+
+  TrackingResult result;
+  result.alternation_frames = static_cast<int>(frames.size());
+  result.state.sites = priors.measured;
+
+  // Initial transform: Procrustes between the model's markers at the initial
+  // angles and the mocap markers, reweighted against ghosts.
+  absl::StatusOr<MjDataPtr> data = kin.composed().model.MakeData();
+  if (!data.ok()) return data.status();
+  {
+    std::vector<Eigen::Vector3d> a, b;
+    for (size_t f = 0; f < frames.size(); ++f) {
+      kin.composed().SetPose(frames.angles_rad[f], data->get());
+      for (int m = 0; m < markers; ++m) {
+        if (!frames.visible[f][m]) continue;
+        a.push_back(frames.mocap_m[f].col(m));
+        b.push_back(HandKinematics::Point(**data, kin.marker_body(m), priors.measured[m]));
+      }
+    }
+    Eigen::Matrix3Xd pa(3, a.size()), pb(3, b.size());
+    for (size_t i = 0; i < a.size(); ++i) pa.col(i) = a[i], pb.col(i) = b[i];
+    Eigen::VectorXd w = Eigen::VectorXd::Ones(pa.cols());
+    for (int round = 0; round < kKabschRounds; ++round) {
+      if (absl::Status s = Kabsch(pa, pb, w, &result.state.rotation, &result.state.translation_m);
+          !s.ok()) {
+        return s;
+      }
+      const Eigen::Matrix3Xd r =
+          ((result.state.rotation * pa).colwise() + result.state.translation_m) - pb;
+      for (Eigen::Index i = 0; i < w.size(); ++i) {
+        w[i] = 1.0 / (1.0 + r.col(i).squaredNorm() / (kKabschScaleM * kKabschScaleM));
+      }
+    }
+  }
+
+  PoseSolverOptions pose_options = options.pose;
+  pose_options.limit_margin = options.limit_margin_rad;
+  absl::StatusOr<PoseSolver> solver = PoseSolver::Create(kin, pose_options);
+  if (!solver.ok()) return solver.status();
+  auto solve_alignment_frames = [&]() {
+    for (size_t f = 0; f < frames.size(); ++f) {
+      solver->Solve(ToModel(result.state, frames.mocap_m[f]), frames.visible[f].data(),
+                    result.state.sites, &frames.angles_rad[f]);
+    }
+  };
+
+  // Per-frame angles from the initial transform and measured sites, then
+  // everything together (bundle_adjust.h explains why not alternation).
+  solve_alignment_frames();
+  if (progress && !progress("alignment", 0.1)) return Cancelled("alignment");
+  BundleOptions bundle_options;
+  bundle_options.marker_noise_m = options.marker_noise_m;
+  bundle_options.loss_scale_m = options.loss_scale_m;
+  bundle_options.max_iterations = options.max_alternation_rounds;
+  bundle_options.relative_tolerance = options.alternation_tolerance;
+  bundle_options.limit_margin_rad = options.limit_margin_rad;
+  absl::StatusOr<BundleSummary> bundle =
+      SolveBundle(kin, priors, bundle_options, &frames, &result.state);
+  if (!bundle.ok()) return bundle.status();
+  result.rounds = bundle->iterations;
+  result.converged = bundle->converged;
+  result.cost_history = bundle->cost_history;
+
+  // How far the manual calibration's angles sit from the markers' (median
+  // over the alignment frames): the final pass starts from it where it has
+  // no previous frame to start from.
+  result.joint_offsets_rad.setZero(n);
+  for (int k = 0; k < n; ++k) {
+    std::vector<double> d;
+    for (size_t f = 0; f < frames.size(); ++f) {
+      const double q0 = inputs[frame_inputs[f]].initial_angles_rad(k, frame_indices[f]);
+      if (std::isfinite(q0)) d.push_back(frames.angles_rad[f][k] - q0);
+    }
+    if (d.empty()) continue;
+    std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
+    result.joint_offsets_rad[k] = d[d.size() / 2];
+  }
+
+  // Final pass: every frame the fit uses, warm-started from the previous one.
+  const auto start = std::chrono::steady_clock::now();
+  PoseSolverOptions final_options = options.pose;
+  final_options.limit_margin = options.limit_margin_rad;
+  absl::StatusOr<PoseSolver> final_solver = PoseSolver::Create(kin, final_options);
+  if (!final_solver.ok()) return final_solver.status();
+  result.markers.assign(markers, {});
+  std::vector<double> marker_ss(markers, 0.0);
+  int64_t total_frames = 0, done_frames = 0, total_iterations = 0, total_fk = 0;
+  for (const TrackingInput& in : inputs) {
+    total_frames += std::min<int64_t>(in.session->num_frames(), options.max_fit_frames_per_session);
+  }
+  Eigen::Matrix3Xd mocap_m;
+  std::vector<uint8_t> visible;
+  Eigen::VectorXd sigma(n);
+  for (const TrackingInput& in : inputs) {
+    TrackedSession out;
+    const int64_t frames_in = in.session->num_frames();
+    const int64_t step =
+        (frames_in + options.max_fit_frames_per_session - 1) / options.max_fit_frames_per_session;
+    for (int64_t f = 0; f < frames_in; f += std::max<int64_t>(step, 1)) out.frames.push_back(f);
+    const int64_t count = static_cast<int64_t>(out.frames.size());
+    out.angles_rad.resize(n, count);
+    out.sigma_rad.resize(n, count);
+    out.valid_flags.assign(static_cast<size_t>(count) * n, 0);
+    Eigen::VectorXd q;
+    bool have_previous = false;
+    for (int64_t i = 0; i < count; ++i) {
+      const int64_t f = out.frames[i];
+      if (++done_frames % kProgressEveryFrames == 0 && progress &&
+          !progress("poses", static_cast<double>(done_frames) / total_frames)) {
+        return Cancelled("poses");
+      }
+      FrameTargets(in, f, &mocap_m, &visible);
+      int seen = 0;
+      for (uint8_t v : visible) seen += v;
+      if (!have_previous || seen < options.min_visible_markers) {
+        q = InitialAngles(kin, in, f) + result.joint_offsets_rad;
+      }
+      if (seen < options.min_visible_markers) {
+        out.angles_rad.col(i) = q;
+        out.sigma_rad.col(i).setConstant(std::numeric_limits<double>::infinity());
+        have_previous = false;
+        continue;
+      }
+      const PoseSolveSummary s = final_solver->Solve(ToModel(result.state, mocap_m), visible.data(),
+                                                     result.state.sites, &q);
+      total_iterations += s.iterations;
+      total_fk += s.fk_evaluations;
+      have_previous = s.converged;
+      final_solver->AngleSigmas(options.marker_noise_m, &sigma);
+      out.angles_rad.col(i) = q;
+      out.sigma_rad.col(i) = sigma;
+      for (int k = 0; k < n; ++k) {
+        out.valid_flags[static_cast<size_t>(i) * n + k] =
+            s.converged && !final_solver->at_bound()[k] && sigma[k] <= options.max_angle_sigma_rad;
+      }
+      const Eigen::VectorXd& r = final_solver->residual_norms_m();
+      for (int m = 0; m < markers; ++m) {
+        if (!visible[m]) continue;
+        ++result.markers[m].visible_samples;
+        if (r[m] > options.outlier_threshold_m) {
+          ++result.markers[m].outlier_samples;
+        } else {
+          marker_ss[m] += r[m] * r[m];
+        }
+      }
+      ++result.final_frames;
+    }
+    result.sessions.push_back(std::move(out));
+  }
+  double all_ss = 0;
+  int64_t all_n = 0;
+  for (int m = 0; m < markers; ++m) {
+    const int64_t inliers = result.markers[m].visible_samples - result.markers[m].outlier_samples;
+    result.markers[m].rms_m = inliers > 0 ? std::sqrt(marker_ss[m] / inliers) : 0;
+    all_ss += marker_ss[m];
+    all_n += inliers;
+  }
+  result.residual_rms_m = all_n > 0 ? std::sqrt(all_ss / all_n) : 0;
+  if (result.final_frames > 0) {
+    result.mean_iterations = static_cast<double>(total_iterations) / result.final_frames;
+    result.mean_fk_evaluations = static_cast<double>(total_fk) / result.final_frames;
+  }
+  result.final_pass_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+}  // namespace calib::pipeline

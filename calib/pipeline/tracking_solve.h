@@ -1,0 +1,132 @@
+// Steps 3-4 of the pipeline (paper III-B) on the tracking sessions: the
+// initial transform by Procrustes, the joint estimation of sites, transform and
+// the per-frame angles (SolveBundle, which replaces the paper's alternation),
+// and a final pose pass (PoseSolver) over the frames the sensor fit uses.
+//
+// Frame selection, for speed: the joint solve estimates ~80 shared
+// unknowns (transform, sites), for which a few thousand frames
+// spread evenly over the sessions carry all the information; only the final
+// pass, whose per-frame angles feed the sensor fits, visits many frames.
+//
+// Validity: a frame's estimate of joint k is used downstream only when the
+// solve converged, k is not held at a joint limit, and its 1-sigma from the
+// markers (PoseSolver::AngleSigmas) is at most max_angle_sigma_rad. Occlusion
+// of the markers distal to k, or a ghost among them, raises that sigma, so
+// such frames drop out of k's fit without any joint-specific rule.
+//
+// Example:
+//   absl::StatusOr<TrackingResult> t = SolveTracking(kin, inputs, options, progress);
+//   const TrackedSession& s = t->sessions[0];
+//   if (s.valid(f, k)) pairs.push_back({raw, s.angles_rad(k, f)});
+#ifndef CALIB_CALIB_PIPELINE_TRACKING_SOLVE_H_
+#define CALIB_CALIB_PIPELINE_TRACKING_SOLVE_H_
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "calib/pipeline/bundle_adjust.h"
+#include "calib/pipeline/hand_kinematics.h"
+#include "calib/pipeline/pose_solver.h"
+#include "calib/pipeline/session_data.h"
+
+namespace calib::pipeline {
+
+// Reports progress of a stage in [0, 1]; returning false cancels the run.
+using ProgressFn = std::function<bool(const std::string& stage, double fraction)>;
+
+struct TrackingOptions {
+  // Mocap noise per axis, 1 sigma (> 0).
+  double marker_noise_m = 0.0005;
+  // Cauchy scale on a marker's 3D residual (> 0), in both steps.
+  double loss_scale_m = 0.003;
+  // Frames (over all sessions, evenly strided) the alternation uses (>= 50).
+  int max_alternation_frames = 4000;
+  // Frames per session of the final pass (>= 50): every frame up to this,
+  // else an even stride.
+  int max_fit_frames_per_session = 100000;
+  // Iterations of the joint solve of sites, transform and angles (>= 1;
+  // bundle_adjust.h); stops early when the objective falls by less than
+  // alternation_tolerance (relative, >= 0) in an iteration.
+  int max_alternation_rounds = 100;
+  double alternation_tolerance = 1e-7;
+  // A frame's angle is valid for the fit only at or below this 1-sigma (> 0):
+  // 3 deg: on the built-in hand a fully visible finger's J1/J2 have ~1.7 deg
+  // per frame (the middle marker sits 17 mm from J2's axis), J3/J4 less; a
+  // joint whose distal markers are occluded jumps to tens of degrees or
+  // infinity. Per-frame noise averages out in the fit; only bias matters.
+  double max_angle_sigma_rad = 3.0 * 3.14159265358979 / 180;
+  // A frame takes part only with at least this many visible markers (>= 3).
+  int min_visible_markers = 6;
+  // Residual above which a marker sample counts as an outlier (ghost) in the
+  // reported statistics (> 0).
+  double outlier_threshold_m = 0.01;
+  PoseSolverOptions pose;
+  // Limit margin of all solves (PoseSolverOptions::limit_margin, >= 0).
+  double limit_margin_rad = 0.1;
+  // OK, or INVALID_ARGUMENT naming the field, its value and the rule.
+  absl::Status Validate() const;
+};
+
+// One tracking session as the solver sees it.
+struct TrackingInput {
+  const SessionData* session = nullptr;
+  // Session marker column of each spec marker, or -1 when the session does
+  // not have it.
+  std::vector<int> marker_columns;
+  // Initial angles (joints x frames, spec.sensors order): the manual
+  // calibration of the resampled raw values; NaN where unknown.
+  Eigen::MatrixXd initial_angles_rad;
+};
+
+struct TrackedSession {
+  std::vector<int64_t> frames;       // session frame indices of the final pass
+  Eigen::MatrixXd angles_rad;        // joints x frames.size()
+  Eigen::MatrixXd sigma_rad;         // joints x frames.size(), 1-sigma (inf = unseen)
+  std::vector<uint8_t> valid_flags;  // [frame][joint]
+  bool valid(size_t i, int joint) const {
+    return valid_flags[i * static_cast<size_t>(angles_rad.rows()) + joint] != 0;
+  }
+};
+
+struct MarkerStats {
+  int64_t visible_samples = 0;  // in the final pass
+  int64_t outlier_samples = 0;  // residual above outlier_threshold_m
+  double rms_m = 0;             // over the non-outlier samples
+};
+
+struct TrackingResult {
+  SiteTransformState state;  // transform and sites
+  // Median of (marker angle - manual angle) per joint over the alignment
+  // frames: how far off the manual calibration's zero is.
+  Eigen::VectorXd joint_offsets_rad;
+  std::vector<TrackedSession> sessions;
+  int rounds = 0;  // iterations of the joint solve
+  bool converged = false;
+  std::vector<double> cost_history;  // objective after each accepted iteration
+  int alternation_frames = 0;
+  std::vector<MarkerStats> markers;  // spec order
+  double residual_rms_m = 0;         // all non-outlier samples
+  // Per-frame solve statistics of the final pass.
+  int64_t final_frames = 0;
+  double mean_iterations = 0;
+  double mean_fk_evaluations = 0;
+  double final_pass_seconds = 0;
+};
+
+// Errors: INVALID_ARGUMENT for bad options or inputs; FAILED_PRECONDITION
+// when too few frames have min_visible_markers markers, or Procrustes fails;
+// CANCELLED when progress returns false.
+absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
+                                             const std::vector<TrackingInput>& inputs,
+                                             const SitePriors& priors,
+                                             const TrackingOptions& options,
+                                             const ProgressFn& progress);
+
+}  // namespace calib::pipeline
+
+#endif  // CALIB_CALIB_PIPELINE_TRACKING_SOLVE_H_
