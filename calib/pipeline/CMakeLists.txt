@@ -25,6 +25,9 @@ calib_test(hand_kinematics_test DEPS calib_pipeline calib_test_hand)
 calib_test(tracking_solve_test DEPS calib_test_sessions)
 
 # Loop closure (III-C) and the fingertip loop test (IV-A).
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/loop/CMakeLists.txt)
-  add_subdirectory(loop)
-endif()
+add_subdirectory(loop)
+
+# The whole pipeline.
+add_library(calib_calibrate STATIC calibrate.cc)
+target_link_libraries(calib_calibrate PUBLIC calib_loop calib_pipeline)
+calib_test(calibrate_test DEPS calib_calibrate calib_test_sessions)

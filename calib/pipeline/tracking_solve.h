@@ -48,18 +48,23 @@ struct TrackingOptions {
   int max_alternation_frames = 4000;
   // Frames per session of the final pass (>= 50): every frame up to this,
   // else an even stride.
-  int max_fit_frames_per_session = 100000;
+  int max_fit_frames_per_session = 30000;
   // Iterations of the joint solve of sites, transform and angles (>= 1;
   // bundle_adjust.h); stops early when the objective falls by less than
   // alternation_tolerance (relative, >= 0) in an iteration.
   int max_alternation_rounds = 100;
   double alternation_tolerance = 1e-7;
   // A frame's angle is valid for the fit only at or below this 1-sigma (> 0):
-  // 3 deg: on the built-in hand a fully visible finger's J1/J2 have ~1.7 deg
-  // per frame (the middle marker sits 17 mm from J2's axis), J3/J4 less; a
-  // joint whose distal markers are occluded jumps to tens of degrees or
-  // infinity. Per-frame noise averages out in the fit; only bias matters.
-  double max_angle_sigma_rad = 3.0 * 3.14159265358979 / 180;
+  // 8 deg: on the built-in hand a fully visible finger's J1/J2 have ~2 deg
+  // per frame (the middle marker sits 17 mm from J2's axis, and with J1 near
+  // 0 the extension tip only sees J1 + J2), J3/J4 less; a joint whose distal
+  // markers are occluded jumps to tens of degrees or infinity. Per-frame
+  // noise averages out in the fit; what must not happen is selection by a
+  // sigma computed at the noisy estimate: at 3 deg the frames kept near J2's
+  // ill-conditioned poses were those whose noise happened to push away from
+  // them, and the J2 curves came out 1-6 deg off (measured; 0.07-0.3 deg at
+  // 8 deg).
+  double max_angle_sigma_rad = 8.0 * 3.14159265358979 / 180;
   // A frame takes part only with at least this many visible markers (>= 3).
   int min_visible_markers = 6;
   // Residual above which a marker sample counts as an outlier (ghost) in the

@@ -1,0 +1,145 @@
+// Calibrate: the whole calibration pipeline (paper III-A..E and the IV-A
+// loop test) on in-memory sessions. The server runs it as a job.
+//
+// Stages (progress names in quotes):
+//  1. time alignment: sensor raw values resampled at mocap timestamps, at a
+//     known clock offset or (first) at 0;
+//  2. initial guess: angles from the manual calibration, transform by
+//     Procrustes;
+//  3. "alignment": sites, transform and per-frame angles estimated together
+//     (bundle_adjust.h), then "poses": the per-frame angles of every frame
+//     the fit uses (tracking_solve.h);
+//  4. "clock_offset": estimated from marker angles vs manual sensor angles
+//     when not given (align/clock_offset.h), and the raw values resampled at
+//     it;
+//  5. "sensor_fit": per joint, affine (potentiometer) or rational (Hall)
+//     fitted to (raw, marker angle) pairs, started from the manual table;
+//  6. "loop_closure": affine corrections of the thumb base joints from the
+//     LOOP_CLOSURE sessions (loop/loop_closure_fit.h);
+//  7. "validation": the fingertip loop test, manual vs new, per session.
+//
+// Degenerate input: an error for what makes the whole run meaningless (no
+// tracking session, too few frames, a clock offset that cannot be
+// estimated); a per-joint status for what spoils one joint (its markers never
+// seen, it never moved, its fit diverged), in which case that joint keeps its
+// manual calibration and the result says why.
+//
+// Single-threaded: the caller (the job runner) owns the core budget.
+//
+// Example:
+//   absl::StatusOr<CalibrationResult> r = Calibrate(composed, sessions, {}, nullptr);
+//   for (const JointResult& j : r->joints) std::printf("%s %s\n", j.joint.c_str(),
+//   j.status.c_str());
+#ifndef CALIB_CALIB_PIPELINE_CALIBRATE_H_
+#define CALIB_CALIB_PIPELINE_CALIBRATE_H_
+
+#include <Eigen/Core>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "calib/align/clock_offset.h"
+#include "calib/compose.h"
+#include "calib/fit/sensor_fit.h"
+#include "calib/pipeline/joint_calibration.h"
+#include "calib/pipeline/loop/loop_closure_fit.h"
+#include "calib/pipeline/loop/loop_test.h"
+#include "calib/pipeline/session_data.h"
+#include "calib/pipeline/tracking_solve.h"
+
+namespace calib::pipeline {
+
+struct CalibrationOptions {
+  // Sensor clock minus mocap clock, seconds; estimated when absent.
+  std::optional<double> clock_offset_s;
+  TrackingOptions tracking;
+  align::ClockOffsetOptions clock;
+  // Per joint the loss scale and outlier threshold are raised to 1.5x and 5x
+  // the median per-frame angle sigma when that is larger (a finger's J1/J2
+  // are ~2 deg per frame on the built-in hand).
+  fit::SensorFitOptions sensor_fit;
+  // Loop closure runs when LOOP_CLOSURE sessions are given and this is true.
+  bool use_loop_closure = true;
+  LoopClosureOptions loop_closure;
+  // Frames per loop session in the validation (0 = all).
+  int loop_test_max_frames = 5000;
+  // OK, or INVALID_ARGUMENT naming the field (with its sub-struct), its
+  // value and the rule.
+  absl::Status Validate() const;
+};
+
+struct JointResult {
+  std::string joint;
+  SensorKind kind = SensorKind::kPotentiometer;
+  // "ok", or why the joint kept its manual calibration: "no_sensor_stream",
+  // "unobserved" (no frame gave a valid marker angle), "fit_failed".
+  std::string status = "ok";
+  std::string message;  // the reason in words, when status != "ok"
+  bool fitted = false;
+  // Fit quality (fitted joints): residual RMS over inliers (deg), samples,
+  // fraction of the joint range covered, raw range covered.
+  double residual_rms_deg = 0;
+  int num_samples = 0;
+  double covered_range_fraction = 0;
+  double raw_min = 0, raw_max = 0;
+  // Median per-frame 1-sigma of the marker angle over the samples (deg).
+  double median_angle_sigma_deg = 0;
+  // Fraction of the joint's raw samples outside the manual table's raw range
+  // (where the driver extrapolates).
+  double raw_outside_table_fraction = 0;
+  // Largest |new - manual| over the covered raw range (deg).
+  double max_change_vs_manual_deg = 0;
+  // Loop-closure correction (thumb base joints only).
+  bool loop_corrected = false;
+  double loop_offset_rad = 0, loop_gain = 1;
+  std::vector<std::string> warnings;
+};
+
+struct LoopValidation {
+  std::string session_id;
+  LoopTestStats manual;
+  LoopTestStats calibrated;
+};
+
+struct StageTime {
+  std::string stage;
+  double seconds = 0;
+};
+
+struct CalibrationResult {
+  std::vector<JointResult> joints;            // spec.sensors order
+  std::vector<JointCalibration> calibration;  // the new calibration, same order
+  // mocap -> model transform and the identified sites (body frames).
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d translation_m = Eigen::Vector3d::Zero();
+  std::vector<Eigen::Vector3d> sites;
+  std::vector<double> site_shift_m;  // |identified - measured| per marker
+  std::vector<MarkerStats> markers;  // residuals, spec.markers order
+  double residual_rms_m = 0;
+  // Clock offset used, and the estimate's details when it was estimated.
+  double clock_offset_s = 0;
+  bool clock_offset_estimated = false;
+  std::optional<align::ClockOffsetEstimate> clock_estimate;
+  // The tracking stage's figures and per-frame angles (for plots).
+  TrackingResult tracking;
+  std::optional<LoopClosureResult> loop_closure;
+  std::vector<LoopValidation> loop_test;
+  std::vector<std::string> warnings;
+  std::vector<StageTime> stage_times;
+};
+
+// Errors: INVALID_ARGUMENT for bad options or sessions (naming the session
+// and field) or a robot config the engine cannot use; FAILED_PRECONDITION
+// for no TRACKING session, too few usable frames, or a clock offset that
+// cannot be estimated (pass clock_offset_s); CANCELLED when progress returns
+// false.
+absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
+                                            const std::vector<SessionData>& sessions,
+                                            const CalibrationOptions& options,
+                                            const ProgressFn& progress);
+
+}  // namespace calib::pipeline
+
+#endif  // CALIB_CALIB_PIPELINE_CALIBRATE_H_

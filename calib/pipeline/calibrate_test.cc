@@ -1,0 +1,192 @@
+// The whole pipeline against the simulator's truth, on short sessions of the
+// built-in hand, and its answers to degenerate input.
+#include "calib/pipeline/calibrate.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "calib/sim/simulator.h"
+#include "calib/testing/builtin_hand.h"
+#include "calib/testing/simulated_session.h"
+
+namespace calib::pipeline {
+namespace {
+
+constexpr double kDeg = M_PI / 180;
+
+struct SimulatedRun {
+  sim::Simulation sim;
+  std::vector<SessionData> sessions;
+  absl::StatusOr<CalibrationResult> result;
+};
+
+sim::SimulatorOptions Short(uint64_t seed) {
+  sim::SimulatorOptions o;
+  o.seed = seed;
+  o.motion.duration_s = 60;
+  o.loop.duration_s = 20;
+  o.loop_pairs = {{"th", "ff"}, {"th", "mf"}, {"th", "lf"}};
+  return o;
+}
+
+CalibrationOptions Fast() {
+  CalibrationOptions o;
+  o.tracking.max_alternation_frames = 2000;
+  return o;
+}
+
+const SimulatedRun& Reference() {
+  static const SimulatedRun* run = [] {
+    auto* r = new SimulatedRun;
+    absl::StatusOr<sim::Simulation> sim = sim::Simulate(testing::BuiltinHand(), Short(31));
+    if (!sim.ok()) std::abort();
+    r->sim = *std::move(sim);
+    r->sessions = testing::SessionsFromSimulation(r->sim);
+    r->result = Calibrate(testing::BuiltinHand(), r->sessions, Fast(), nullptr);
+    return r;
+  }();
+  return *run;
+}
+
+// RMS over the joint's range of calibration(raw(theta)) - theta, degrees.
+double ErrorVsTruthDeg(const sim::TrueSensor& s, const JointCalibration& c) {
+  constexpr int kGrid = 200;
+  double ss = 0;
+  for (int i = 0; i < kGrid; ++i) {
+    const double a =
+        s.range().lower_rad + (s.range().upper_rad - s.range().lower_rad) * i / (kGrid - 1);
+    const double e = (c.AngleRadFromRaw(s.RawFromAngle(a)) - a) / kDeg;
+    ss += e * e;
+  }
+  return std::sqrt(ss / kGrid);
+}
+
+TEST(Calibrate, ShortSessionsMatchTruth) {
+  const SimulatedRun& run = Reference();
+  ASSERT_TRUE(run.result.ok()) << run.result.status();
+  const CalibrationResult& r = *run.result;
+  auto manual = ManualCalibrations(run.sim.robot);
+  ASSERT_TRUE(manual.ok());
+  std::printf("%-5s %-4s %8s %8s %8s %7s %6s %s\n", "joint", "kind", "manual", "new", "resid",
+              "samples", "cover", "status");
+  double worst_finger = 0;
+  for (size_t k = 0; k < r.joints.size(); ++k) {
+    const JointResult& j = r.joints[k];
+    const double before = ErrorVsTruthDeg(run.sim.truth.sensors[k], (*manual)[k]);
+    const double after = ErrorVsTruthDeg(run.sim.truth.sensors[k], r.calibration[k]);
+    std::printf("%-5s %-4s %8.3f %8.3f %8.3f %7d %6.2f %s%s\n", j.joint.c_str(),
+                j.kind == SensorKind::kHall ? "hall" : "pot", before, after, j.residual_rms_deg,
+                j.num_samples, j.covered_range_fraction, j.status.c_str(),
+                j.loop_corrected ? " +loop" : "");
+    EXPECT_EQ(j.status, "ok") << j.joint << ": " << j.message;
+    if (j.joint.rfind("TH", 0) != 0) worst_finger = std::max(worst_finger, after);
+  }
+  std::printf("clock offset %.3f ms (true %.3f), residual %.3f mm, %d iterations\n",
+              1e3 * r.clock_offset_s, 1e3 * run.sim.truth.sensor_clock_offset_s,
+              1e3 * r.residual_rms_m, r.tracking.rounds);
+  for (const StageTime& t : r.stage_times)
+    std::printf("  %-14s %.2f s\n", t.stage.c_str(), t.seconds);
+  for (const LoopValidation& v : r.loop_test) {
+    std::printf("loop %s-%s: manual mean %.2f p95 %.2f mm, new mean %.2f p95 %.2f mm\n",
+                v.manual.thumb.c_str(), v.manual.finger.c_str(), 1e3 * v.manual.mean_m,
+                1e3 * v.manual.p95_m, 1e3 * v.calibrated.mean_m, 1e3 * v.calibrated.p95_m);
+    EXPECT_LT(v.calibrated.mean_m, v.manual.mean_m) << v.session_id;
+  }
+  for (const std::string& w : r.warnings) std::printf("warning: %s\n", w.c_str());
+  EXPECT_TRUE(r.clock_offset_estimated);
+  EXPECT_NEAR(r.clock_offset_s, run.sim.truth.sensor_clock_offset_s, 1e-3);
+  double worst_site = 0;
+  for (size_t m = 0; m < r.sites.size(); ++m) {
+    worst_site = std::max(worst_site, (r.sites[m] - run.sim.truth.true_sites_in_body[m]).norm());
+  }
+  std::printf("worst site error %.3f mm, worst finger joint %.3f deg\n", 1e3 * worst_site,
+              worst_finger);
+  EXPECT_LT(worst_site, 1e-3);
+  EXPECT_LT(worst_finger, 0.5);
+}
+
+TEST(Calibrate, NeedsATrackingSession) {
+  const SimulatedRun& run = Reference();
+  std::vector<SessionData> loops(run.sessions.begin() + 1, run.sessions.end());
+  absl::StatusOr<CalibrationResult> r = Calibrate(testing::BuiltinHand(), loops, Fast(), nullptr);
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(r.status().message().find("TRACKING"), std::string::npos) << r.status();
+}
+
+// The first `frames` frames and the sensor samples up to their end.
+SessionData Truncated(const SessionData& s, int64_t frames) {
+  SessionData t = s;
+  const size_t m = s.marker_ids.size();
+  t.mocap_timestamps_s.resize(frames);
+  t.positions_m.resize(frames * m * 3);
+  t.visible.resize(frames * m);
+  return t;
+}
+
+TEST(Calibrate, TooFewFramesIsAnError) {
+  const SimulatedRun& run = Reference();
+  std::vector<SessionData> s = {Truncated(run.sessions[0], 30)};
+  CalibrationOptions o = Fast();
+  o.clock_offset_s = 0.008;
+  absl::StatusOr<CalibrationResult> r = Calibrate(testing::BuiltinHand(), s, o, nullptr);
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(r.status().message().find("too few frames"), std::string::npos) << r.status();
+}
+
+// A marker never visible: a warning naming it, and the joint only it
+// observes (FFJ1, whose one distal marker is ff_ext) is "unobserved" and
+// keeps its manual calibration. A joint that never moved fails its fit with
+// the reason. The rest still calibrates.
+TEST(Calibrate, DegenerateJointsAreFlaggedNotGarbage) {
+  const SimulatedRun& run = Reference();
+  SessionData s = Truncated(run.sessions[0], 9600);  // 20 s
+  const int ff_ext = 5;
+  ASSERT_EQ(s.marker_ids[ff_ext], "ff_ext");
+  for (int64_t f = 0; f < s.num_frames(); ++f) s.visible[f * s.num_markers() + ff_ext] = 0;
+  int mfj3 = -1;
+  for (int c = 0; c < s.num_joints(); ++c) mfj3 = s.joints[c] == "MFJ3" ? c : mfj3;
+  ASSERT_GE(mfj3, 0);
+  for (int64_t i = 0; i < s.num_samples(); ++i) s.raw[i * s.num_joints() + mfj3] = 2000;
+  CalibrationOptions o = Fast();
+  o.clock_offset_s = run.sim.truth.sensor_clock_offset_s;
+  absl::StatusOr<CalibrationResult> r = Calibrate(testing::BuiltinHand(), {s}, o, nullptr);
+  ASSERT_TRUE(r.ok()) << r.status();
+  bool warned = false;
+  for (const std::string& w : r->warnings) warned |= w.find("marker ff_ext was never visible") == 0;
+  EXPECT_TRUE(warned);
+  const RobotSpec& spec = testing::BuiltinHand().spec;
+  const JointResult& ffj1 = r->joints[spec.SensorIndex("FFJ1")];
+  EXPECT_EQ(ffj1.status, "unobserved") << ffj1.message;
+  EXPECT_EQ(r->calibration[spec.SensorIndex("FFJ1")].source(), JointCalibration::Source::kManual);
+  const JointResult& mf = r->joints[spec.SensorIndex("MFJ3")];
+  EXPECT_EQ(mf.status, "fit_failed");
+  EXPECT_NE(mf.message.find("never moved"), std::string::npos) << mf.message;
+  EXPECT_EQ(r->joints[spec.SensorIndex("RFJ3")].status, "ok");
+}
+
+TEST(Calibrate, ProgressCanCancel) {
+  const SimulatedRun& run = Reference();
+  std::vector<std::string> stages;
+  absl::StatusOr<CalibrationResult> r =
+      Calibrate(testing::BuiltinHand(), {Truncated(run.sessions[0], 4800)}, Fast(),
+                [&](const std::string& stage, double) {
+                  stages.push_back(stage);
+                  return stage != "poses";
+                });
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kCancelled) << r.status();
+  ASSERT_FALSE(stages.empty());
+  EXPECT_EQ(stages.front(), "alignment");
+}
+
+TEST(Calibrate, InvalidOptionsNameTheField) {
+  CalibrationOptions o;
+  o.tracking.marker_noise_m = -1;
+  absl::Status s = o.Validate();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("tracking.marker_noise_m = -1"), std::string::npos) << s;
+}
+
+}  // namespace
+}  // namespace calib::pipeline
