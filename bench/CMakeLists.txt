@@ -2,3 +2,7 @@
 #   build/bench/ingest_bench --minutes 10 --robots 4
 add_executable(ingest_bench ingest_bench.cc)
 target_link_libraries(ingest_bench PRIVATE calib_test_support SQLite::SQLite3)
+
+#   taskset -c 0 build/bench/engine_bench [--seed 7] [--minutes 10] [--no-ablations]
+add_executable(engine_bench engine_bench.cc)
+target_link_libraries(engine_bench PRIVATE calib_calibrate calib_test_sessions)

@@ -1,0 +1,233 @@
+// The calibration engine's accuracy and speed benchmark (issue 4).
+//
+// Workload: the simulator's defaults (the 10-minute reference tracking
+// session at 480 Hz, four 60 s loop-closure sessions) on the built-in hand,
+// calibrated on one thread. Prints, per joint, the RMS error over the
+// joint's range of the manual and the new calibration against the true
+// curve; the clock offset, site and transform errors; the paper's two claims
+// as ablations (the same session without extensions, i.e. the tip marker on
+// the distal link itself; and the thumb without loop closure); and the time
+// per stage beside the cost of MuJoCo's forward kinematics on this machine.
+//
+//   taskset -c 0 build/bench/engine_bench [--seed 7] [--minutes 10] [--no-ablations]
+#include <mujoco/mujoco.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "calib/compose.h"
+#include "calib/pipeline/calibrate.h"
+#include "calib/robot_spec_proto.h"
+#include "calib/sim/simulator.h"
+#include "calib/testing/builtin_hand.h"
+#include "calib/testing/simulated_session.h"
+
+namespace {
+
+using calib::pipeline::CalibrationResult;
+using calib::pipeline::JointCalibration;
+constexpr double kDeg = M_PI / 180;
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+double ErrorVsTruthDeg(const calib::sim::TrueSensor& s, const JointCalibration& c) {
+  constexpr int kGrid = 400;
+  double ss = 0;
+  for (int i = 0; i < kGrid; ++i) {
+    const double a =
+        s.range().lower_rad + (s.range().upper_rad - s.range().lower_rad) * i / (kGrid - 1);
+    const double e = (c.AngleRadFromRaw(s.RawFromAngle(a)) - a) / kDeg;
+    ss += e * e;
+  }
+  return std::sqrt(ss / kGrid);
+}
+
+struct Outcome {
+  calib::sim::Simulation sim;
+  CalibrationResult result;
+  std::vector<double> manual_deg, new_deg;
+  double simulate_s = 0, calibrate_s = 0;
+};
+
+Outcome RunOne(const calib::ComposedModel& hand, uint64_t seed, double minutes,
+               const calib::pipeline::CalibrationOptions& options) {
+  Outcome o;
+  calib::sim::SimulatorOptions so;
+  so.seed = seed;
+  so.motion.duration_s = 60 * minutes;
+  auto t0 = std::chrono::steady_clock::now();
+  absl::StatusOr<calib::sim::Simulation> sim = calib::sim::Simulate(hand, so);
+  if (!sim.ok()) {
+    std::fprintf(stderr, "simulate: %s\n", sim.status().ToString().c_str());
+    std::exit(1);
+  }
+  o.simulate_s = Seconds(t0);
+  o.sim = *std::move(sim);
+  std::vector<calib::pipeline::SessionData> sessions =
+      calib::testing::SessionsFromSimulation(o.sim);
+  t0 = std::chrono::steady_clock::now();
+  absl::StatusOr<CalibrationResult> r =
+      calib::pipeline::Calibrate(hand, sessions, options, nullptr);
+  o.calibrate_s = Seconds(t0);
+  if (!r.ok()) {
+    std::fprintf(stderr, "calibrate: %s\n", r.status().ToString().c_str());
+    std::exit(1);
+  }
+  o.result = *std::move(r);
+  auto manual = calib::pipeline::ManualCalibrations(o.sim.robot);
+  for (size_t k = 0; k < o.result.calibration.size(); ++k) {
+    o.manual_deg.push_back(ErrorVsTruthDeg(o.sim.truth.sensors[k], (*manual)[k]));
+    o.new_deg.push_back(ErrorVsTruthDeg(o.sim.truth.sensors[k], o.result.calibration[k]));
+  }
+  return o;
+}
+
+// The built-in hand with each extension removed and its marker on the
+// distal link where the rod would start (hand-placed, 2 mm prior).
+calib::ComposedModel WithoutExtensions() {
+  const std::string dir = calib::testing::ModelsDir() + "/shadow_hand/";
+  absl::StatusOr<calib::RobotSpec> spec = calib::RobotSpecFromJsonFile(dir + "robot.json");
+  if (!spec.ok()) std::exit(1);
+  for (calib::MarkerSpec& m : spec->markers) {
+    if (m.extension.empty()) continue;
+    const calib::ExtensionSpec& e = spec->extensions[spec->ExtensionIndex(m.extension)];
+    m.body = e.body;
+    m.position_m = e.base_m;
+    m.position_sigma_m = 0.002;
+    m.extension.clear();
+  }
+  spec->extensions.clear();
+  absl::StatusOr<calib::ComposedModel> c = calib::ComposeModelFromFile(dir + "hand.xml", *spec, {});
+  if (!c.ok()) {
+    std::fprintf(stderr, "compose: %s\n", c.status().ToString().c_str());
+    std::exit(1);
+  }
+  return *std::move(c);
+}
+
+bool IsThumbBase(const std::string& j) { return j == "THJ5" || j == "THJ4"; }
+bool IsDistal(const std::string& j) {
+  return j.size() == 4 && (j[3] == '1' || j[3] == '2') && j[0] != 'W';
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  uint64_t seed = 7;
+  double minutes = 10;
+  bool ablations = true;
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--seed") && i + 1 < argc)
+      seed = std::strtoull(argv[++i], nullptr, 10);
+    else if (!std::strcmp(argv[i], "--minutes") && i + 1 < argc)
+      minutes = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--no-ablations"))
+      ablations = false;
+    else {
+      std::fprintf(stderr, "usage: %s [--seed N] [--minutes M] [--no-ablations]\n", argv[0]);
+      return 2;
+    }
+  }
+  const calib::ComposedModel& hand = calib::testing::BuiltinHand();
+  calib::pipeline::CalibrationOptions options;
+
+  // The FK floor: mj_kinematics on the composed hand.
+  {
+    auto data = hand.model.MakeData();
+    Eigen::VectorXd q = Eigen::VectorXd::Zero(hand.num_sensors());
+    constexpr int kCalls = 200000;
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int i = 0; i < kCalls; ++i) {
+      q[i % q.size()] = 1e-6 * (i % 7);
+      hand.SetPose(q, data->get());
+    }
+    std::printf("FK floor: mj_kinematics (via SetPose) on the composed hand (%d bodies): %.2f us\n",
+                hand.model.num_bodies(), 1e6 * Seconds(t0) / kCalls);
+  }
+
+  std::printf(
+      "workload: seed %llu, %.0f-minute tracking session at 480 Hz + 4 loop sessions of 60 s\n",
+      static_cast<unsigned long long>(seed), minutes);
+  Outcome main = RunOne(hand, seed, minutes, options);
+  const CalibrationResult& r = main.result;
+  std::printf("simulate %.1f s, calibrate %.1f s (one thread)\n", main.simulate_s,
+              main.calibrate_s);
+  for (const auto& t : r.stage_times) std::printf("  %-14s %6.2f s\n", t.stage.c_str(), t.seconds);
+  std::printf(
+      "alignment: %d frames, %d iterations (converged %d); final pass %lld frames, %.2f "
+      "LM iterations and %.2f FK per frame, %.1f us per frame (all digits at once)\n",
+      r.tracking.alternation_frames, r.tracking.rounds, r.tracking.converged,
+      static_cast<long long>(r.tracking.final_frames), r.tracking.mean_iterations,
+      r.tracking.mean_fk_evaluations,
+      1e6 * r.tracking.final_pass_seconds / std::max<int64_t>(r.tracking.final_frames, 1));
+
+  Outcome no_loop;
+  Outcome no_ext;
+  if (ablations) {
+    calib::pipeline::CalibrationOptions nl = options;
+    nl.use_loop_closure = false;
+    no_loop = RunOne(hand, seed, minutes, nl);
+    static const calib::ComposedModel bare = WithoutExtensions();
+    no_ext = RunOne(bare, seed, minutes, options);
+  }
+
+  std::printf("\n%-5s %-4s %9s %9s %9s %9s %9s %8s %6s\n", "joint", "kind", "manual", "new",
+              ablations ? "no_loop" : "-", ablations ? "no_ext" : "-", "resid", "samples", "cover");
+  double worst_finger = 0, worst_ratio_thumb = 1e9;
+  std::vector<double> distal_ratio;
+  for (size_t k = 0; k < r.joints.size(); ++k) {
+    const auto& j = r.joints[k];
+    std::printf("%-5s %-4s %9.3f %9.3f %9.3f %9.3f %9.3f %8d %6.2f %s\n", j.joint.c_str(),
+                j.kind == calib::SensorKind::kHall ? "hall" : "pot", main.manual_deg[k],
+                main.new_deg[k], ablations ? no_loop.new_deg[k] : NAN,
+                ablations ? no_ext.new_deg[k] : NAN, j.residual_rms_deg, j.num_samples,
+                j.covered_range_fraction, j.status.c_str());
+    if (j.joint.rfind("TH", 0) != 0) worst_finger = std::max(worst_finger, main.new_deg[k]);
+    if (IsThumbBase(j.joint))
+      worst_ratio_thumb = std::min(worst_ratio_thumb, main.manual_deg[k] / main.new_deg[k]);
+    if (ablations && IsDistal(j.joint)) distal_ratio.push_back(no_ext.new_deg[k] / main.new_deg[k]);
+  }
+  std::printf("(deg RMS over each joint's range against the true curve)\n");
+  std::printf(
+      "worst finger joint %.3f deg (target 0.25); thumb base manual/new at least %.1fx (target "
+      "5x)\n",
+      worst_finger, worst_ratio_thumb);
+  if (!distal_ratio.empty()) {
+    std::sort(distal_ratio.begin(), distal_ratio.end());
+    std::printf(
+        "without extensions, J1/J2 error ratio (no_ext / ext): median %.1fx, min %.1fx, max "
+        "%.1fx\n",
+        distal_ratio[distal_ratio.size() / 2], distal_ratio.front(), distal_ratio.back());
+  }
+  double worst_site = 0;
+  for (size_t m = 0; m < r.sites.size(); ++m) {
+    worst_site = std::max(worst_site, (r.sites[m] - main.sim.truth.true_sites_in_body[m]).norm());
+  }
+  const Eigen::Matrix3d dr = r.rotation * main.sim.truth.mocap_to_model.rotation.transpose();
+  std::printf("sites: worst %.3f mm from truth (target 1 mm); transform %.4f deg, %.3f mm\n",
+              1e3 * worst_site, Eigen::AngleAxisd(dr).angle() / kDeg,
+              1e3 * (r.translation_m - main.sim.truth.mocap_to_model.translation_m).norm());
+  std::printf("clock offset: estimated %.3f ms, true %.3f ms, error %.3f ms (target 1 ms)\n",
+              1e3 * r.clock_offset_s, 1e3 * main.sim.truth.sensor_clock_offset_s,
+              1e3 * std::abs(r.clock_offset_s - main.sim.truth.sensor_clock_offset_s));
+  std::printf("marker residual RMS %.3f mm\n", 1e3 * r.residual_rms_m);
+  for (const auto& v : r.loop_test) {
+    std::printf(
+        "loop test %-10s manual mean %.2f median %.2f p95 %.2f max %.2f mm | new mean %.2f "
+        "median %.2f p95 %.2f max %.2f mm\n",
+        v.session_id.c_str(), 1e3 * v.manual.mean_m, 1e3 * v.manual.median_m, 1e3 * v.manual.p95_m,
+        1e3 * v.manual.max_m, 1e3 * v.calibrated.mean_m, 1e3 * v.calibrated.median_m,
+        1e3 * v.calibrated.p95_m, 1e3 * v.calibrated.max_m);
+  }
+  for (const std::string& w : r.warnings) std::printf("warning: %s\n", w.c_str());
+  return 0;
+}
