@@ -191,7 +191,9 @@ int main(int argc, char** argv) {
                 main.new_deg[k], ablations ? no_loop.new_deg[k] : NAN,
                 ablations ? no_ext.new_deg[k] : NAN, j.residual_rms_deg, j.num_samples,
                 j.covered_range_fraction, j.status.c_str());
-    if (j.joint.rfind("TH", 0) != 0) worst_finger = std::max(worst_finger, main.new_deg[k]);
+    if (j.joint.rfind("TH", 0) != 0 && j.joint.rfind("WR", 0) != 0) {
+      worst_finger = std::max(worst_finger, main.new_deg[k]);
+    }
     if (IsThumbBase(j.joint))
       worst_ratio_thumb = std::min(worst_ratio_thumb, main.manual_deg[k] / main.new_deg[k]);
     if (ablations && IsDistal(j.joint)) distal_ratio.push_back(no_ext.new_deg[k] / main.new_deg[k]);
