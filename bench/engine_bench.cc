@@ -39,22 +39,27 @@ double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
 }
 
-double ErrorVsTruthDeg(const calib::sim::TrueSensor& s, const JointCalibration& c) {
+// RMS over the joint's range of calibration(raw(theta)) - theta, degrees;
+// *mean_deg (if non-null) gets the mean signed error (the zero's share).
+double ErrorVsTruthDeg(const calib::sim::TrueSensor& s, const JointCalibration& c,
+                       double* mean_deg = nullptr) {
   constexpr int kGrid = 400;
-  double ss = 0;
+  double ss = 0, sum = 0;
   for (int i = 0; i < kGrid; ++i) {
     const double a =
         s.range().lower_rad + (s.range().upper_rad - s.range().lower_rad) * i / (kGrid - 1);
     const double e = (c.AngleRadFromRaw(s.RawFromAngle(a)) - a) / kDeg;
     ss += e * e;
+    sum += e;
   }
+  if (mean_deg != nullptr) *mean_deg = sum / kGrid;
   return std::sqrt(ss / kGrid);
 }
 
 struct Outcome {
   calib::sim::Simulation sim;
   CalibrationResult result;
-  std::vector<double> manual_deg, new_deg;
+  std::vector<double> manual_deg, new_deg, new_mean_deg;
   double simulate_s = 0, calibrate_s = 0;
 };
 
@@ -86,7 +91,9 @@ Outcome RunOne(const calib::ComposedModel& hand, uint64_t seed, double minutes,
   auto manual = calib::pipeline::ManualCalibrations(o.sim.robot);
   for (size_t k = 0; k < o.result.calibration.size(); ++k) {
     o.manual_deg.push_back(ErrorVsTruthDeg(o.sim.truth.sensors[k], (*manual)[k]));
-    o.new_deg.push_back(ErrorVsTruthDeg(o.sim.truth.sensors[k], o.result.calibration[k]));
+    double mean = 0;
+    o.new_deg.push_back(ErrorVsTruthDeg(o.sim.truth.sensors[k], o.result.calibration[k], &mean));
+    o.new_mean_deg.push_back(mean);
   }
   return o;
 }
@@ -180,17 +187,19 @@ int main(int argc, char** argv) {
     no_ext = RunOne(bare, seed, minutes, options);
   }
 
-  std::printf("\n%-5s %-4s %9s %9s %9s %9s %9s %8s %6s\n", "joint", "kind", "manual", "new",
-              ablations ? "no_loop" : "-", ablations ? "no_ext" : "-", "resid", "samples", "cover");
+  std::printf("\n%-5s %-4s %9s %9s %9s %9s %9s %9s %8s %6s\n", "joint", "kind", "manual", "new",
+              "new_mean", ablations ? "no_loop" : "-", ablations ? "no_ext" : "-", "resid",
+              "samples", "cover");
   double worst_finger = 0, worst_ratio_thumb = 1e9;
   std::vector<double> distal_ratio;
   for (size_t k = 0; k < r.joints.size(); ++k) {
     const auto& j = r.joints[k];
-    std::printf("%-5s %-4s %9.3f %9.3f %9.3f %9.3f %9.3f %8d %6.2f %s\n", j.joint.c_str(),
-                j.kind == calib::SensorKind::kHall ? "hall" : "pot", main.manual_deg[k],
-                main.new_deg[k], ablations ? no_loop.new_deg[k] : NAN,
-                ablations ? no_ext.new_deg[k] : NAN, j.residual_rms_deg, j.num_samples,
-                j.covered_range_fraction, j.status.c_str());
+    std::printf("%-5s %-4s %9.3f %9.3f %+9.3f %9.3f %9.3f %9.3f %8d %6.2f %6.2fs %4d %s\n",
+                j.joint.c_str(), j.kind == calib::SensorKind::kHall ? "hall" : "pot",
+                main.manual_deg[k], main.new_deg[k], main.new_mean_deg[k],
+                ablations ? no_loop.new_deg[k] : NAN, ablations ? no_ext.new_deg[k] : NAN,
+                j.residual_rms_deg, j.num_samples, j.covered_range_fraction, j.fit_seconds,
+                j.fit_iterations, j.status.c_str());
     if (j.joint.rfind("TH", 0) != 0 && j.joint.rfind("WR", 0) != 0) {
       worst_finger = std::max(worst_finger, main.new_deg[k]);
     }
@@ -230,6 +239,12 @@ int main(int argc, char** argv) {
         1e3 * v.manual.max_m, 1e3 * v.calibrated.mean_m, 1e3 * v.calibrated.median_m,
         1e3 * v.calibrated.p95_m, 1e3 * v.calibrated.max_m);
   }
+  std::printf("zero 1-sigma from the site priors (deg):");
+  for (const auto& j : r.joints) std::printf(" %s %.2f", j.joint.c_str(), j.zero_sigma_deg);
+  std::printf("\n");
   for (const std::string& w : r.warnings) std::printf("warning: %s\n", w.c_str());
+  for (const auto& j : r.joints) {
+    for (const std::string& w : j.warnings) std::printf("%s: %s\n", j.joint.c_str(), w.c_str());
+  }
   return 0;
 }

@@ -1,5 +1,6 @@
 #include "calib/pipeline/calibrate.h"
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -8,6 +9,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "calib/align/resample.h"
 #include "calib/pipeline/hand_kinematics.h"
 
@@ -51,25 +53,110 @@ class StageClock {
   std::chrono::steady_clock::time_point start_;
 };
 
-// The session's raw values of every spec joint resampled at its mocap
-// timestamps + offset; NaN where the session has no stream for the joint or
-// the frame is out of the stream's span.
-absl::StatusOr<Eigen::MatrixXd> ResampledRaw(const SessionData& s, const RobotSpec& spec,
-                                             double offset_s) {
-  Eigen::MatrixXd out =
-      Eigen::MatrixXd::Constant(static_cast<Eigen::Index>(spec.sensors.size()), s.num_frames(),
-                                std::numeric_limits<double>::quiet_NaN());
+// The session's raw values of every spec joint (prefiltered: `filtered`)
+// resampled at the mocap timestamps of `frames` (all frames when empty) +
+// offset: joints x frames, NaN where the session has no stream for the joint
+// or the frame is out of the stream's span.
+absl::StatusOr<Eigen::MatrixXd> ResampledRaw(const SessionData& s,
+                                             const std::vector<double>& filtered,
+                                             const RobotSpec& spec, double offset_s,
+                                             const std::vector<int64_t>& frames) {
+  std::vector<double> times;
+  if (frames.empty()) {
+    times = s.mocap_timestamps_s;
+  } else {
+    for (int64_t f : frames) times.push_back(s.mocap_timestamps_s[f]);
+  }
+  Eigen::MatrixXd out = Eigen::MatrixXd::Constant(static_cast<Eigen::Index>(spec.sensors.size()),
+                                                  static_cast<Eigen::Index>(times.size()),
+                                                  std::numeric_limits<double>::quiet_NaN());
   if (s.num_samples() == 0 || s.num_joints() == 0) return out;
+  align::ResampleOptions no_filter;
+  no_filter.median_window = 1;  // `filtered` is already
   absl::StatusOr<align::ResampledStream> r = align::ResampleStream(
-      s.sensor_timestamps_s, s.raw, s.num_joints(), s.mocap_timestamps_s, offset_s);
+      s.sensor_timestamps_s, filtered, s.num_joints(), times, offset_s, no_filter);
   if (!r.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("session ", s.id, ": ", r.status().message()));
   }
   for (size_t k = 0; k < spec.sensors.size(); ++k) {
     const int c = ColumnOf(s.joints, spec.sensors[k].joint);
     if (c < 0) continue;
-    for (int64_t f = 0; f < s.num_frames(); ++f) {
-      if (r->in_span[f]) out(static_cast<Eigen::Index>(k), f) = r->Value(f, c);
+    for (size_t i = 0; i < times.size(); ++i) {
+      if (r->in_span[i])
+        out(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(i)) = r->Value(i, c);
+    }
+  }
+  return out;
+}
+
+// How far only the site priors fix each joint's zero (DESIGN.md, the gauge).
+// Two motions leave every marker fit unchanged in every frame:
+//  - offset joint k by d and rotate the sites on k's own body by -d about
+//    k's axis: exact only when every marker k moves sits on that body (a
+//    site further down would need a compensation that depends on the joints
+//    in between, which move, so the data break the mode);
+//  - for a joint whose axis is fixed in the root body (no sensor joint above
+//    it): rotate the mocap transform by d about the axis, offset k by d and
+//    rotate every other site by d, exact when all those sites are on bodies
+//    no joint moves.
+// Each costs S d^2 in the priors, S = sum over the sites it moves of
+// |axis x (site - anchor)|^2 / sigma^2 (pose-independent for the sites it
+// moves); the cheaper mix of the two leaves variance 1/S_1 + 1/S_2. A joint
+// with neither mode has its zero fixed by the data: 0 is returned for it.
+struct ZeroSigma {
+  double sigma_rad = 0;
+  std::vector<std::string> markers;  // whose priors set it (the weaker mode's)
+};
+
+std::vector<ZeroSigma> ZeroSigmas(const HandKinematics& kin, const SitePriors& priors) {
+  const ComposedModel& composed = kin.composed();
+  const mjModel& m = composed.model.mj();
+  const int n = kin.num_joints();
+  std::vector<ZeroSigma> out(n);
+  absl::StatusOr<MjDataPtr> data = composed.model.MakeData();
+  if (!data.ok()) return out;
+  Eigen::VectorXd q(n);
+  for (int k = 0; k < n; ++k) {
+    q[k] = std::isfinite(kin.lower(k)) && std::isfinite(kin.upper(k))
+               ? 0.5 * (kin.lower(k) + kin.upper(k))
+               : 0.0;
+  }
+  composed.SetPose(q, data->get());
+  std::vector<Eigen::Vector3d> x;
+  for (int i = 0; i < kin.num_markers(); ++i) {
+    x.push_back(HandKinematics::Point(**data, kin.marker_body(i), priors.measured[i]));
+  }
+  for (int k = 0; k < n; ++k) {
+    const int jid = composed.sensor_joint_ids[k];
+    const Eigen::Map<const Eigen::Vector3d> axis((*data)->xaxis + 3 * jid);
+    const Eigen::Map<const Eigen::Vector3d> anchor((*data)->xanchor + 3 * jid);
+    const std::vector<int>& distal = kin.joint_markers(k);
+    std::vector<uint8_t> is_distal(kin.num_markers(), 0);
+    for (int i : distal) is_distal[i] = 1;
+    const int child = m.jnt_bodyid[jid];
+    bool own_body_mode = !distal.empty();
+    for (int i : distal) own_body_mode &= kin.marker_body(i) == child;
+    bool root_mode = kin.BodyJoints(m.body_parentid[child]).empty();
+    double s_own = 0, s_root = 0;
+    for (int i = 0; i < kin.num_markers(); ++i) {
+      const double lever2 = axis.cross(x[i] - anchor).squaredNorm();
+      const double w = lever2 / (priors.sigma_m[i] * priors.sigma_m[i]);
+      if (is_distal[i]) {
+        s_own += w;
+      } else {
+        s_root += w;
+        root_mode &= kin.marker_joints(i).empty();
+      }
+    }
+    double variance = 0;
+    if (own_body_mode) variance += 1.0 / s_own;
+    if (root_mode) variance += 1.0 / s_root;
+    out[k].sigma_rad = std::sqrt(variance);
+    const bool own_weaker = own_body_mode && (!root_mode || s_own < s_root);
+    for (int i = 0; i < kin.num_markers(); ++i) {
+      if ((own_weaker && is_distal[i]) || (!own_weaker && root_mode && !is_distal[i])) {
+        out[k].markers.push_back(composed.spec.markers[i].id);
+      }
     }
   }
   return out;
@@ -81,6 +168,18 @@ absl::Status CalibrationOptions::Validate() const {
   if (clock_offset_s.has_value() && !std::isfinite(*clock_offset_s)) {
     return absl::InvalidArgumentError(
         absl::StrFormat("clock_offset_s = %g: must be finite", *clock_offset_s));
+  }
+  if (median_window < 1 || median_window > 15 || median_window % 2 == 0) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("median_window = %d: must be odd and in [1, 15]", median_window));
+  }
+  if (max_fit_samples < 50) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("max_fit_samples = %d: must be >= 50", max_fit_samples));
+  }
+  if (!(max_zero_sigma_deg > 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("max_zero_sigma_deg = %g: must be > 0", max_zero_sigma_deg));
   }
   if (loop_test_max_frames < 0) {
     return absl::InvalidArgumentError(
@@ -129,6 +228,14 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
   }
   const double seed_offset_s = options.clock_offset_s.value_or(0.0);
   std::vector<TrackingInput> inputs;
+  // Each session's sensor stream is median-filtered once (align/resample.h:
+  // it removes single-sample spikes); every later read uses the result.
+  std::vector<std::vector<double>> filtered;
+  for (const SessionData* s : tracking) {
+    filtered.push_back(s->num_joints() > 0
+                           ? align::MedianPrefilter(s->raw, s->num_joints(), options.median_window)
+                           : std::vector<double>());
+  }
   for (const SessionData* s : tracking) {
     TrackingInput in;
     in.session = s;
@@ -140,7 +247,8 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
             "session %s: marker \"%s\" is not in the robot config and was ignored", s->id, id));
       }
     }
-    absl::StatusOr<Eigen::MatrixXd> raw = ResampledRaw(*s, spec, seed_offset_s);
+    absl::StatusOr<Eigen::MatrixXd> raw =
+        ResampledRaw(*s, filtered[inputs.size()], spec, seed_offset_s, {});
     if (!raw.ok()) return raw.status();
     in.initial_angles_rad = *raw;
     for (int k = 0; k < n; ++k) {
@@ -205,13 +313,17 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
         marker_angles.row(k).setConstant(std::numeric_limits<double>::quiet_NaN());
         continue;
       }
+      // The manual table is monotonic, so the angles of the median-filtered
+      // raw values are the median-filtered angles.
       for (int64_t i = 0; i < s.num_samples(); ++i) {
-        sensor_angles[i * n + k] =
-            (*manual)[k].AngleRadFromRaw(s.raw[static_cast<size_t>(i) * s.num_joints() + c]);
+        sensor_angles[i * n + k] = (*manual)[k].AngleRadFromRaw(
+            filtered.front()[static_cast<size_t>(i) * s.num_joints() + c]);
       }
     }
+    align::ClockOffsetOptions clock_options = options.clock;
+    clock_options.median_window = 1;
     absl::StatusOr<align::ClockOffsetEstimate> e = align::EstimateClockOffset(
-        times, marker_angles, s.sensor_timestamps_s, sensor_angles, options.clock);
+        times, marker_angles, s.sensor_timestamps_s, sensor_angles, clock_options);
     if (!e.ok()) {
       return absl::FailedPreconditionError(absl::StrCat(
           "the clock offset between the sensor and mocap streams could not be estimated (",
@@ -230,13 +342,14 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
   for (size_t si = 0; si < tracking.size(); ++si) {
     const SessionData& s = *tracking[si];
     const TrackedSession& t = tracked->sessions[si];
-    absl::StatusOr<Eigen::MatrixXd> raw = ResampledRaw(s, spec, result.clock_offset_s);
+    absl::StatusOr<Eigen::MatrixXd> raw =
+        ResampledRaw(s, filtered[si], spec, result.clock_offset_s, t.frames);
     if (!raw.ok()) return raw.status();
     for (int k = 0; k < n; ++k) {
       has_stream[k] = has_stream[k] || ColumnOf(s.joints, spec.sensors[k].joint) >= 0;
       const fit::PiecewiseLinearCalibration& table = (*manual)[k].table();
       for (size_t i = 0; i < t.frames.size(); ++i) {
-        const double r = (*raw)(k, t.frames[i]);
+        const double r = (*raw)(k, static_cast<Eigen::Index>(i));
         if (!std::isfinite(r)) continue;
         ++raw_total[k];
         if (r < table.raw_min() || r > table.raw_max()) ++raw_outside[k];
@@ -248,6 +361,7 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
     }
   }
   result.calibration = *manual;
+  const std::vector<ZeroSigma> zero_sigma = ZeroSigmas(*kin, priors);
   for (int k = 0; k < n; ++k) {
     if (progress && !progress("sensor_fit", static_cast<double>(k) / n)) {
       return absl::CancelledError("calibration cancelled during sensor_fit");
@@ -255,6 +369,13 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
     JointResult j;
     j.joint = spec.sensors[k].joint;
     j.kind = spec.sensors[k].kind;
+    j.zero_sigma_deg = zero_sigma[k].sigma_rad / kDeg;
+    if (j.zero_sigma_deg > options.max_zero_sigma_deg) {
+      j.warnings.push_back(absl::StrFormat(
+          "weak_zero: markers cannot tell this joint's zero from a shift of their sites, and "
+          "the priors of %s fix it only to %.2f deg (1 sigma); measure those more precisely",
+          absl::StrJoin(zero_sigma[k].markers, ", "), j.zero_sigma_deg));
+    }
     j.raw_outside_table_fraction =
         raw_total[k] > 0 ? static_cast<double>(raw_outside[k]) / raw_total[k] : 0;
     if (j.raw_outside_table_fraction > 0.01) {
@@ -275,8 +396,22 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
       fo.loss_scale_deg = std::max(fo.loss_scale_deg, 1.5 * j.median_angle_sigma_deg);
       fo.outlier_threshold_deg = std::max(fo.outlier_threshold_deg, 5 * j.median_angle_sigma_deg);
       const fit::FitJointRange range{kin->lower(k), kin->upper(k)};
+      // An even subset in time order when there are more pairs than needed:
+      // the fits' error is bias (model family, angle estimates), not noise.
+      std::vector<double> fit_raw, fit_angle;
+      const size_t count = raw_pairs[k].size();
+      const size_t step =
+          (count + options.max_fit_samples - 1) / static_cast<size_t>(options.max_fit_samples);
+      for (size_t i = 0; i < count; i += std::max<size_t>(step, 1)) {
+        fit_raw.push_back(raw_pairs[k][i]);
+        fit_angle.push_back(angle_pairs[k][i]);
+      }
+      const auto fit_start = std::chrono::steady_clock::now();
       absl::StatusOr<fit::SensorFit> f =
-          fit::FitSensor(j.kind, raw_pairs[k], angle_pairs[k], range, fo, &(*manual)[k].table());
+          fit::FitSensor(j.kind, fit_raw, fit_angle, range, fo, &(*manual)[k].table());
+      j.fit_seconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - fit_start).count();
+      if (f.ok()) j.fit_iterations = f->iterations;
       if (!f.ok()) {
         j.status = "fit_failed";
         j.message = std::string(f.status().message());

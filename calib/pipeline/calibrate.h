@@ -54,15 +54,28 @@ namespace calib::pipeline {
 struct CalibrationOptions {
   // Sensor clock minus mocap clock, seconds; estimated when absent.
   std::optional<double> clock_offset_s;
+  // Running median over each sensor stream's samples before any read (odd,
+  // in [1, 15]; align/resample.h): removes single-sample ADC spikes. The
+  // clock-offset search reads the filtered stream (clock.median_window is
+  // not applied again).
+  int median_window = 3;
   TrackingOptions tracking;
   align::ClockOffsetOptions clock;
   // Per joint the loss scale and outlier threshold are raised to 1.5x and 5x
   // the median per-frame angle sigma when that is larger (a finger's J1/J2
   // are ~2 deg per frame on the built-in hand).
   fit::SensorFitOptions sensor_fit;
+  // At most this many (raw, angle) pairs per joint go into its fit, evenly
+  // strided in time (>= 50). The fits' error is bias, not noise: measured on
+  // the reference session, 6000 pairs fit as well as 14000, and the rational
+  // (Hall) fits cost time in proportion.
+  int max_fit_samples = 6000;
   // Loop closure runs when LOOP_CLOSURE sessions are given and this is true.
   bool use_loop_closure = true;
   LoopClosureOptions loop_closure;
+  // A joint whose zero the site priors fix only to worse than this (1 sigma,
+  // > 0) carries the warning "weak_zero" (JointResult::zero_sigma_deg).
+  double max_zero_sigma_deg = 0.25;
   // Frames per loop session in the validation (0 = all).
   int loop_test_max_frames = 5000;
   // OK, or INVALID_ARGUMENT naming the field (with its sub-struct), its
@@ -84,11 +97,19 @@ struct JointResult {
   int num_samples = 0;
   double covered_range_fraction = 0;
   double raw_min = 0, raw_max = 0;
+  double fit_seconds = 0;  // wall time of the sensor fit
+  int fit_iterations = 0;  // its last pass's iterations
   // Median per-frame 1-sigma of the marker angle over the samples (deg).
   double median_angle_sigma_deg = 0;
   // Fraction of the joint's raw samples outside the manual table's raw range
   // (where the driver extrapolates).
   double raw_outside_table_fraction = 0;
+  // 1-sigma of the joint's zero where only the site priors determine it (an
+  // exact gauge, DESIGN.md; 0 when the data fix it), deg. On the built-in
+  // hand: 0.09 for each J1 (its extension tip's 0.2 mm), 0.5 for WRJ2 (only
+  // the four forearm markers' 2 mm priors fix the transform's rotation
+  // about its axis), 0 for the rest.
+  double zero_sigma_deg = 0;
   // Largest |new - manual| over the covered raw range (deg).
   double max_change_vs_manual_deg = 0;
   // Loop-closure correction (thumb base joints only).

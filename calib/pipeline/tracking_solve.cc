@@ -95,6 +95,7 @@ absl::Status TrackingOptions::Validate() const {
   if (!(outlier_threshold_m > 0)) {
     return bad("outlier_threshold_m", outlier_threshold_m, "must be > 0");
   }
+  if (!(wide_loss_scale_m > 0)) return bad("wide_loss_scale_m", wide_loss_scale_m, "must be > 0");
   if (!(limit_margin_rad >= 0)) {
     return bad("limit_margin_rad", limit_margin_rad, "must be >= 0");
   }
@@ -209,12 +210,23 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   bundle_options.max_iterations = options.max_alternation_rounds;
   bundle_options.relative_tolerance = options.alternation_tolerance;
   bundle_options.limit_margin_rad = options.limit_margin_rad;
+  // Graduated robustness: first with a loss scale wide enough that markers
+  // whose measured sites are centimetres off still count fully (at the
+  // final scale they would be taken for ghosts before their sites had moved,
+  // and the fit would settle without them), then at the final scale.
+  BundleOptions wide = bundle_options;
+  wide.loss_scale_m = std::max(options.wide_loss_scale_m, options.loss_scale_m);
+  absl::StatusOr<BundleSummary> coarse = SolveBundle(kin, priors, wide, &frames, &result.state);
+  if (!coarse.ok()) return coarse.status();
+  if (progress && !progress("alignment", 0.5)) return Cancelled("alignment");
   absl::StatusOr<BundleSummary> bundle =
       SolveBundle(kin, priors, bundle_options, &frames, &result.state);
   if (!bundle.ok()) return bundle.status();
-  result.rounds = bundle->iterations;
+  result.rounds = coarse->iterations + bundle->iterations;
   result.converged = bundle->converged;
-  result.cost_history = bundle->cost_history;
+  result.cost_history = coarse->cost_history;
+  result.cost_history.insert(result.cost_history.end(), bundle->cost_history.begin(),
+                             bundle->cost_history.end());
 
   // How far the manual calibration's angles sit from the markers' (median
   // over the alignment frames): the final pass starts from it where it has

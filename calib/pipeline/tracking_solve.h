@@ -44,11 +44,15 @@ struct TrackingOptions {
   double marker_noise_m = 0.0005;
   // Cauchy scale on a marker's 3D residual (> 0), in both steps.
   double loss_scale_m = 0.003;
+  // Scale of the first, coarse joint solve (> 0; tracking_solve.cc): 30 mm
+  // keeps markers whose measured sites are ~1 cm off at full weight while
+  // their sites move, and still discounts ghosts 30-300 mm away.
+  double wide_loss_scale_m = 0.03;
   // Frames (over all sessions, evenly strided) the alternation uses (>= 50).
-  int max_alternation_frames = 4000;
+  int max_alternation_frames = 3000;
   // Frames per session of the final pass (>= 50): every frame up to this,
   // else an even stride.
-  int max_fit_frames_per_session = 30000;
+  int max_fit_frames_per_session = 15000;
   // Iterations of the joint solve of sites, transform and angles (>= 1;
   // bundle_adjust.h); stops early when the objective falls by less than
   // alternation_tolerance (relative, >= 0) in an iteration.
