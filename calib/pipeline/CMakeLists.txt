@@ -7,7 +7,8 @@ add_library(calib_pipeline STATIC
   hand_kinematics.cc
   pose_solver.cc
   bundle_adjust.cc
-  tracking_solve.cc)
+  tracking_solve.cc
+  direct_refine.cc)
 target_link_libraries(calib_pipeline PUBLIC
   calib_compose
   calib_fit

@@ -11,6 +11,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "calib/align/resample.h"
+#include "calib/pipeline/direct_refine.h"
 #include "calib/pipeline/hand_kinematics.h"
 
 namespace calib::pipeline {
@@ -181,6 +182,13 @@ absl::Status CalibrationOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrFormat("max_zero_sigma_deg = %g: must be > 0", max_zero_sigma_deg));
   }
+  if (max_refine_frames < 50) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("max_refine_frames = %d: must be >= 50", max_refine_frames));
+  }
+  if (absl::Status s = refine.Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("refine.", s.message()));
+  }
   if (loop_test_max_frames < 0) {
     return absl::InvalidArgumentError(
         absl::StrFormat("loop_test_max_frames = %d: must be >= 0", loop_test_max_frames));
@@ -339,12 +347,14 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
   std::vector<std::vector<double>> raw_pairs(n), angle_pairs(n), sigma_pairs(n);
   std::vector<int64_t> raw_total(n, 0), raw_outside(n, 0);
   std::vector<bool> has_stream(n, false);
+  std::vector<Eigen::MatrixXd> fit_raw_by_session;  // joints x final-pass frames
   for (size_t si = 0; si < tracking.size(); ++si) {
     const SessionData& s = *tracking[si];
     const TrackedSession& t = tracked->sessions[si];
     absl::StatusOr<Eigen::MatrixXd> raw =
         ResampledRaw(s, filtered[si], spec, result.clock_offset_s, t.frames);
     if (!raw.ok()) return raw.status();
+    fit_raw_by_session.push_back(*raw);
     for (int k = 0; k < n; ++k) {
       has_stream[k] = has_stream[k] || ColumnOf(s.joints, spec.sensors[k].joint) >= 0;
       const fit::PiecewiseLinearCalibration& table = (*manual)[k].table();
@@ -431,6 +441,74 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
                                                 j.joint, j.status, j.message));
     }
     result.joints.push_back(std::move(j));
+  }
+
+  // 5b. Direct refinement: affine corrections of the fitted curves, the
+  // transform and the sites, from the markers with the sensors' angles.
+  clock.Next("refinement");
+  if (options.direct_refinement) {
+    if (progress && !progress("refinement", 0)) {
+      return absl::CancelledError("calibration cancelled during refinement");
+    }
+    std::vector<uint8_t> refine(n, 0);
+    for (int k = 0; k < n; ++k) refine[k] = result.joints[k].fitted ? 1 : 0;
+    int64_t total = 0;
+    for (const TrackedSession& t : tracked->sessions)
+      total += static_cast<int64_t>(t.frames.size());
+    const int64_t stride =
+        std::max<int64_t>(1, (total + options.max_refine_frames - 1) / options.max_refine_frames);
+    std::vector<RefineFrame> frames;
+    int64_t counter = 0;
+    for (size_t si = 0; si < tracking.size(); ++si) {
+      const TrackingInput& in = inputs[si];
+      const TrackedSession& t = tracked->sessions[si];
+      const SessionData& s = *tracking[si];
+      for (size_t i = 0; i < t.frames.size(); ++i) {
+        if (counter++ % stride != 0) continue;
+        RefineFrame rf;
+        rf.mocap_m.resize(3, markers);
+        rf.visible.assign(markers, 0);
+        int seen = 0;
+        for (int m = 0; m < markers; ++m) {
+          const int c = in.marker_columns[m];
+          if (c < 0) continue;
+          const size_t cell = static_cast<size_t>(t.frames[i]) * s.num_markers() + c;
+          if (!s.visible[cell]) continue;
+          rf.visible[m] = 1;
+          ++seen;
+          for (int a = 0; a < 3; ++a) rf.mocap_m(a, m) = s.positions_m[3 * cell + a];
+        }
+        rf.raw = fit_raw_by_session[si].col(static_cast<Eigen::Index>(i));
+        rf.fixed_angle_rad = t.angles_rad.col(static_cast<Eigen::Index>(i));
+        bool usable = seen >= options.tracking.min_visible_markers;
+        for (int k = 0; k < n && usable; ++k) usable = !refine[k] || std::isfinite(rf.raw[k]);
+        if (usable) frames.push_back(std::move(rf));
+      }
+    }
+    DirectRefineOptions ro = options.refine;
+    ro.marker_noise_m = options.tracking.marker_noise_m;
+    ro.loss_scale_m = options.tracking.loss_scale_m;
+    SiteTransformState state = tracked->state;
+    state.sites = result.sites;
+    absl::StatusOr<DirectRefineSummary> refined =
+        RefineOnMarkers(*kin, priors, frames, refine, ro, &state, &result.calibration);
+    if (!refined.ok()) {
+      result.warnings.push_back(
+          absl::StrCat("direct refinement skipped: ", refined.status().message()));
+    } else {
+      result.refinement_iterations = refined->iterations;
+      result.refinement_frames = static_cast<int>(frames.size());
+      result.rotation = state.rotation;
+      result.translation_m = state.translation_m;
+      result.sites = state.sites;
+      for (int m = 0; m < markers; ++m) {
+        result.site_shift_m[m] = (result.sites[m] - priors.measured[m]).norm();
+      }
+      for (int k = 0; k < n; ++k) {
+        result.joints[k].refine_offset_rad = refined->offset_rad[k];
+        result.joints[k].refine_gain = refined->gain[k];
+      }
+    }
   }
 
   // 6. Loop closure for the thumb base joints.

@@ -14,6 +14,9 @@
 //     it;
 //  5. "sensor_fit": per joint, affine (potentiometer) or rational (Hall)
 //     fitted to (raw, marker angle) pairs, started from the manual table;
+//     then "refinement": each fitted curve's affine correction, the
+//     transform and the sites, fitted to the markers with the angles the
+//     sensors give (direct_refine.h; removes the per-frame estimates' bias);
 //  6. "loop_closure": affine corrections of the thumb base joints from the
 //     LOOP_CLOSURE sessions (loop/loop_closure_fit.h);
 //  7. "validation": the fingertip loop test, manual vs new, per session.
@@ -43,6 +46,7 @@
 #include "calib/align/clock_offset.h"
 #include "calib/compose.h"
 #include "calib/fit/sensor_fit.h"
+#include "calib/pipeline/direct_refine.h"
 #include "calib/pipeline/joint_calibration.h"
 #include "calib/pipeline/loop/loop_closure_fit.h"
 #include "calib/pipeline/loop/loop_test.h"
@@ -70,6 +74,11 @@ struct CalibrationOptions {
   // the reference session, 6000 pairs fit as well as 14000, and the rational
   // (Hall) fits cost time in proportion.
   int max_fit_samples = 6000;
+  // Direct refinement (direct_refine.h) of every fitted joint, on at most
+  // max_refine_frames frames (>= 50) strided over the final pass's frames.
+  bool direct_refinement = true;
+  int max_refine_frames = 5000;
+  DirectRefineOptions refine;  // its noise and loss scale come from tracking
   // Loop closure runs when LOOP_CLOSURE sessions are given and this is true.
   bool use_loop_closure = true;
   LoopClosureOptions loop_closure;
@@ -112,6 +121,8 @@ struct JointResult {
   double zero_sigma_deg = 0;
   // Largest |new - manual| over the covered raw range (deg).
   double max_change_vs_manual_deg = 0;
+  // Direct refinement's correction of the fitted curve (0 / 1 if none).
+  double refine_offset_rad = 0, refine_gain = 1;
   // Loop-closure correction (thumb base joints only).
   bool loop_corrected = false;
   double loop_offset_rad = 0, loop_gain = 1;
@@ -145,6 +156,8 @@ struct CalibrationResult {
   std::optional<align::ClockOffsetEstimate> clock_estimate;
   // The tracking stage's figures and per-frame angles (for plots).
   TrackingResult tracking;
+  int refinement_iterations = 0;  // 0 when it did not run
+  int refinement_frames = 0;
   std::optional<LoopClosureResult> loop_closure;
   std::vector<LoopValidation> loop_test;
   std::vector<std::string> warnings;

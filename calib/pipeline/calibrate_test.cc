@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "calib/robot_spec_proto.h"
 #include "calib/sim/simulator.h"
 #include "calib/testing/builtin_hand.h"
 #include "calib/testing/simulated_session.h"
@@ -81,7 +82,9 @@ TEST(Calibrate, ShortSessionsMatchTruth) {
                 j.num_samples, j.covered_range_fraction, j.status.c_str(),
                 j.loop_corrected ? " +loop" : "");
     EXPECT_EQ(j.status, "ok") << j.joint << ": " << j.message;
-    if (j.joint.rfind("TH", 0) != 0) worst_finger = std::max(worst_finger, after);
+    if (j.joint.rfind("TH", 0) != 0 && j.joint.rfind("WR", 0) != 0) {
+      worst_finger = std::max(worst_finger, after);
+    }
   }
   std::printf("clock offset %.3f ms (true %.3f), residual %.3f mm, %d iterations\n",
               1e3 * r.clock_offset_s, 1e3 * run.sim.truth.sensor_clock_offset_s,
@@ -97,14 +100,84 @@ TEST(Calibrate, ShortSessionsMatchTruth) {
   for (const std::string& w : r.warnings) std::printf("warning: %s\n", w.c_str());
   EXPECT_TRUE(r.clock_offset_estimated);
   EXPECT_NEAR(r.clock_offset_s, run.sim.truth.sensor_clock_offset_s, 1e-3);
-  double worst_site = 0;
+  // Sites: within 1 mm, except the forearm's, which share the wrist's gauge
+  // (only their own 2 mm priors fix the transform's rotation about WRJ2's
+  // axis); the result says so with a weak_zero warning on WRJ2.
+  double worst_site = 0, worst_forearm = 0;
   for (size_t m = 0; m < r.sites.size(); ++m) {
-    worst_site = std::max(worst_site, (r.sites[m] - run.sim.truth.true_sites_in_body[m]).norm());
+    const double e = (r.sites[m] - run.sim.truth.true_sites_in_body[m]).norm();
+    if (run.sim.robot.markers[m].body == "forearm") {
+      worst_forearm = std::max(worst_forearm, e);
+    } else {
+      worst_site = std::max(worst_site, e);
+    }
   }
-  std::printf("worst site error %.3f mm, worst finger joint %.3f deg\n", 1e3 * worst_site,
-              worst_finger);
+  std::printf("worst site error %.3f mm (forearm %.3f mm), worst finger joint %.3f deg\n",
+              1e3 * worst_site, 1e3 * worst_forearm, worst_finger);
   EXPECT_LT(worst_site, 1e-3);
+  EXPECT_LT(worst_forearm, 5e-3);
   EXPECT_LT(worst_finger, 0.5);
+  const JointResult& wrj2 = r.joints[run.sim.robot.SensorIndex("WRJ2")];
+  ASSERT_FALSE(wrj2.warnings.empty());
+  EXPECT_EQ(wrj2.warnings.front().rfind("weak_zero", 0), 0u) << wrj2.warnings.front();
+  EXPECT_GT(wrj2.zero_sigma_deg, 0.25);
+  EXPECT_LT(r.joints[run.sim.robot.SensorIndex("FFJ3")].zero_sigma_deg, 1e-9);
+}
+
+// The built-in hand with the given prior sigma on its hand-placed markers
+// and on its extension-tip markers.
+ComposedModel HandWithPriors(double hand_placed_sigma_m, double extension_sigma_m) {
+  const std::string dir = testing::ModelsDir() + "/shadow_hand/";
+  absl::StatusOr<RobotSpec> spec = RobotSpecFromJsonFile(dir + "robot.json");
+  if (!spec.ok()) std::abort();
+  for (MarkerSpec& m : spec->markers) {
+    m.position_sigma_m = m.extension.empty() ? hand_placed_sigma_m : extension_sigma_m;
+  }
+  absl::StatusOr<ComposedModel> c = ComposeModelFromFile(dir + "hand.xml", *spec, {});
+  if (!c.ok()) std::abort();
+  return *std::move(c);
+}
+
+// The gauge test (DESIGN.md): hand-placed sites 8 mm off their measured
+// positions (3x the simulator's default; the priors say 8 mm), extension
+// tips within their machined 0.2 mm. The J1 zeros, which markers alone
+// cannot tell from a rotation of the extension tip's site, must still come
+// out right because the extension priors fix them. The control loosens the
+// extension priors to 8 mm too: then nothing fixes those zeros, and they
+// stay near the manual calibration's error, so the test can fail.
+TEST(Calibrate, ExtensionPriorsFixTheGaugeWhenSitesAreFarOff) {
+  sim::SimulatorOptions o = Short(23);
+  o.loop_pairs.clear();
+  o.sites.hand_placed_sigma_m = 0.008;
+  CalibrationOptions co = Fast();
+  co.clock_offset_s = o.clocks.sensor_offset_s;
+  auto worst_j1_offset_deg = [&](const ComposedModel& hand) -> double {
+    absl::StatusOr<sim::Simulation> sim = sim::Simulate(hand, o);
+    EXPECT_TRUE(sim.ok()) << sim.status();
+    if (!sim.ok()) return INFINITY;
+    absl::StatusOr<CalibrationResult> r =
+        Calibrate(hand, testing::SessionsFromSimulation(*sim), co, nullptr);
+    EXPECT_TRUE(r.ok()) << r.status();
+    if (!r.ok()) return INFINITY;
+    double worst = 0;
+    for (const char* joint : {"FFJ1", "MFJ1", "RFJ1", "LFJ1", "THJ1"}) {
+      const int k = hand.spec.SensorIndex(joint);
+      const sim::TrueSensor& truth = sim->truth.sensors[k];
+      const double mid = 0.5 * (truth.range().lower_rad + truth.range().upper_rad);
+      const double offset =
+          (r->calibration[k].AngleRadFromRaw(truth.RawFromAngle(mid)) - mid) / kDeg;
+      std::printf(" %s %+.3f", joint, offset);
+      worst = std::max(worst, std::abs(offset));
+    }
+    std::printf("\n");
+    return worst;
+  };
+  const double tight = worst_j1_offset_deg(HandWithPriors(0.008, 0.0002));
+  const double loose = worst_j1_offset_deg(HandWithPriors(0.008, 0.008));
+  std::printf("worst J1 zero error: %.3f deg with extension priors, %.3f deg without\n", tight,
+              loose);
+  EXPECT_LT(tight, 0.4);
+  EXPECT_GT(loose, 2 * tight);
 }
 
 TEST(Calibrate, NeedsATrackingSession) {

@@ -28,11 +28,10 @@ struct Fixture {
 
 // A 30 s tracking session; initial angles from the jig tables at the true
 // clock offset (the pipeline's own job, done here directly).
-Fixture Make(uint64_t seed, double hand_placed_sigma_m = 0.0025) {
+Fixture Make(uint64_t seed) {
   const ComposedModel& hand = testing::BuiltinHand();
   sim::SimulatorOptions options;
   options.seed = seed;
-  options.sites.hand_placed_sigma_m = hand_placed_sigma_m;
   options.motion.duration_s = 30;
   options.loop_pairs.clear();
   absl::StatusOr<sim::Simulation> sim = sim::Simulate(hand, options);
@@ -133,45 +132,6 @@ TEST(SolveTracking, RecoversAnglesSitesAndTransform) {
     EXPECT_GT(e.used[k], static_cast<int64_t>(r->sessions[0].frames.size() / 3))
         << fx.sim.robot.sensors[k].joint;
   }
-}
-
-// The gauge test (DESIGN.md): hand-placed sites 8 mm off their measured
-// positions (3x the simulator's default), priors saying so; the extension
-// tips, machined, stay within their 0.2 mm. The joint zeros must still come
-// out right, because the extension priors fix the one direction the markers
-// cannot see. The control loosens the extension priors to the same 8 mm:
-// then nothing fixes the J1 zeros and they stay near the manual calibration's
-// error, which shows the test can fail.
-TEST(SolveTracking, ExtensionPriorsFixTheGaugeWhenSitesAreFarOff) {
-  Fixture fx = Make(23, 0.008);
-  auto kin = HandKinematics::Create(testing::BuiltinHand());
-  ASSERT_TRUE(kin.ok());
-  const std::vector<int> distal = {5, 9, 13, 18, 23};  // FFJ1 MFJ1 RFJ1 LFJ1 THJ1
-  auto worst_distal_bias = [&](const SitePriors& priors) -> double {
-    absl::StatusOr<TrackingResult> r = SolveTracking(*kin, fx.inputs, priors, {}, nullptr);
-    EXPECT_TRUE(r.ok()) << r.status();
-    if (!r.ok()) return INFINITY;
-    const AngleErrors e = Compare(fx, *r);
-    std::printf("rounds %d converged %d:", r->rounds, r->converged);
-    for (int k : distal) std::printf(" %+.3f", e.mean_deg[k]);
-    std::printf("\n");
-    double worst = 0;
-    for (int k : distal) worst = std::max(worst, std::abs(e.mean_deg[k]));
-    return worst;
-  };
-  SitePriors tight = fx.priors;
-  for (size_t m = 0; m < tight.sigma_m.size(); ++m) {
-    if (fx.sim.robot.markers[m].extension.empty()) tight.sigma_m[m] = 0.008;
-  }
-  SitePriors loose = tight;
-  for (size_t m = 0; m < loose.sigma_m.size(); ++m) loose.sigma_m[m] = 0.008;
-  const double with_priors = worst_distal_bias(tight);
-  const double without = worst_distal_bias(loose);
-  std::printf("worst J1 zero bias: %.3f deg with extension priors, %.3f deg without\n", with_priors,
-              without);
-  // Measured 0.14 deg and 1.0 deg (seed 23).
-  EXPECT_LT(with_priors, 0.4);
-  EXPECT_GT(without, 2 * with_priors);
 }
 
 }  // namespace
