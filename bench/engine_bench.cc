@@ -28,6 +28,7 @@
 #include "calib/sim/simulator.h"
 #include "calib/testing/builtin_hand.h"
 #include "calib/testing/simulated_session.h"
+#include "calib/testing/truth_error.h"
 
 namespace {
 
@@ -39,21 +40,9 @@ double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
 }
 
-// RMS over the joint's range of calibration(raw(theta)) - theta, degrees;
-// *mean_deg (if non-null) gets the mean signed error (the zero's share).
 double ErrorVsTruthDeg(const calib::sim::TrueSensor& s, const JointCalibration& c,
                        double* mean_deg = nullptr) {
-  constexpr int kGrid = 400;
-  double ss = 0, sum = 0;
-  for (int i = 0; i < kGrid; ++i) {
-    const double a =
-        s.range().lower_rad + (s.range().upper_rad - s.range().lower_rad) * i / (kGrid - 1);
-    const double e = (c.AngleRadFromRaw(s.RawFromAngle(a)) - a) / kDeg;
-    ss += e * e;
-    sum += e;
-  }
-  if (mean_deg != nullptr) *mean_deg = sum / kGrid;
-  return std::sqrt(ss / kGrid);
+  return calib::testing::CurveErrorVsTruthDeg(s, c, mean_deg);
 }
 
 struct Outcome {
@@ -219,10 +208,16 @@ int main(int argc, char** argv) {
         "%.1fx\n",
         distal_ratio[distal_ratio.size() / 2], distal_ratio.front(), distal_ratio.back());
   }
-  double worst_site = 0;
+  double worst_site = 0, worst_off_forearm = 0;
+  size_t worst_marker = 0;
   for (size_t m = 0; m < r.sites.size(); ++m) {
-    worst_site = std::max(worst_site, (r.sites[m] - main.sim.truth.true_sites_in_body[m]).norm());
+    const double e = (r.sites[m] - main.sim.truth.true_sites_in_body[m]).norm();
+    if (e > worst_site) worst_site = e, worst_marker = m;
+    if (main.sim.robot.markers[m].body != "forearm")
+      worst_off_forearm = std::max(worst_off_forearm, e);
   }
+  std::printf("sites: worst %s; off the forearm (whose sites share WRJ2's gauge) worst %.3f mm\n",
+              main.sim.robot.markers[worst_marker].id.c_str(), 1e3 * worst_off_forearm);
   const Eigen::Matrix3d dr = r.rotation * main.sim.truth.mocap_to_model.rotation.transpose();
   std::printf("sites: worst %.3f mm from truth (target 1 mm); transform %.4f deg, %.3f mm\n",
               1e3 * worst_site, Eigen::AngleAxisd(dr).angle() / kDeg,

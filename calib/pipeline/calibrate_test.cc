@@ -11,6 +11,7 @@
 #include "calib/sim/simulator.h"
 #include "calib/testing/builtin_hand.h"
 #include "calib/testing/simulated_session.h"
+#include "calib/testing/truth_error.h"
 
 namespace calib::pipeline {
 namespace {
@@ -51,17 +52,8 @@ const SimulatedRun& Reference() {
   return *run;
 }
 
-// RMS over the joint's range of calibration(raw(theta)) - theta, degrees.
 double ErrorVsTruthDeg(const sim::TrueSensor& s, const JointCalibration& c) {
-  constexpr int kGrid = 200;
-  double ss = 0;
-  for (int i = 0; i < kGrid; ++i) {
-    const double a =
-        s.range().lower_rad + (s.range().upper_rad - s.range().lower_rad) * i / (kGrid - 1);
-    const double e = (c.AngleRadFromRaw(s.RawFromAngle(a)) - a) / kDeg;
-    ss += e * e;
-  }
-  return std::sqrt(ss / kGrid);
+  return testing::CurveErrorVsTruthDeg(s, c);
 }
 
 TEST(Calibrate, ShortSessionsMatchTruth) {

@@ -22,6 +22,7 @@
 #include "calib/sim/simulator.h"
 #include "calib/testing/builtin_hand.h"
 #include "calib/testing/simulated_session.h"
+#include "calib/testing/truth_error.h"
 
 namespace calib::pipeline {
 namespace {
@@ -108,15 +109,7 @@ std::vector<JointCalibration> StartCalibration(Start start) {
 // RMS (deg) of the calibration's angle minus the true angle over a 400-point
 // grid of the joint range (as in calib/fit/sensor_fit_test.cc).
 double ErrorVsTruthDeg(const sim::TrueSensor& s, const JointCalibration& c) {
-  constexpr int kGrid = 400;
-  double ss = 0;
-  for (int k = 0; k < kGrid; ++k) {
-    const double a =
-        s.range().lower_rad + (s.range().upper_rad - s.range().lower_rad) * k / (kGrid - 1);
-    const double e = (c.AngleRadFromRaw(s.RawFromAngle(a)) - a) / kDeg;
-    ss += e * e;
-  }
-  return std::sqrt(ss / kGrid);
+  return testing::CurveErrorVsTruthDeg(s, c);
 }
 
 LoopClosureOptions Aligned() {
