@@ -74,6 +74,11 @@ TEST(Calibrate, ShortSessionsMatchTruth) {
                 j.num_samples, j.covered_range_fraction, j.status.c_str(),
                 j.loop_corrected ? " +loop" : "");
     EXPECT_EQ(j.status, "ok") << j.joint << ": " << j.message;
+    // Raw values beyond the jig table (the driver would extrapolate) are
+    // reported: the simulated jig tables stop short of the joints' ranges.
+    bool warned = false;
+    for (const std::string& w : j.warnings) warned |= w.rfind("raw_outside_table", 0) == 0;
+    EXPECT_EQ(warned, j.raw_outside_table_fraction > 0.01) << j.joint;
     if (j.joint.rfind("TH", 0) != 0 && j.joint.rfind("WR", 0) != 0) {
       worst_finger = std::max(worst_finger, after);
     }
