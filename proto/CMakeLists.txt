@@ -4,6 +4,7 @@
 set(CALIB_PROTOS
   calib/v1/robot.proto
   calib/v1/session.proto
+  calib/v1/calibration.proto
   calib/v1/calib_service.proto
   grpc_health/v1/health.proto)
 # Server-internal records: C++ only.
