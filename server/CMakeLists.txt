@@ -2,6 +2,10 @@
 add_library(calib_server STATIC
   auth.cc
   calib_service.cc
+  calibration_handlers.cc
+  calibration_jobs.cc
+  calibration_result_proto.cc
+  calibration_runner.cc
   core_budget.cc
   resource_names.cc
   robot_validation.cc
@@ -9,7 +13,7 @@ add_library(calib_server STATIC
   sample_service.cc
   server.cc)
 target_link_libraries(calib_server PUBLIC
-  calib_proto calib_engine calib_storage
+  calib_proto calib_engine calib_storage calib_calibrate calib_spec_proto calib_export
   gRPC::grpc++ gRPC::grpc++_reflection protobuf::libprotobuf
   absl::status absl::statusor absl::strings absl::str_format absl::time absl::flat_hash_map
   absl::flat_hash_set absl::synchronization OpenSSL::Crypto Threads::Threads)
@@ -23,3 +27,10 @@ calib_test(core_budget_test DEPS calib_server)
 calib_test(resource_names_test DEPS calib_server)
 calib_test(sample_batches_test DEPS calib_server)
 calib_test(robot_validation_test DEPS calib_server)
+
+# Exporting a calibration result as files: JSON, Shadow calibration.yaml, paper form.
+add_library(calib_export STATIC calibration_export.cc)
+target_link_libraries(calib_export PUBLIC
+  calib_messages calib_fit nlohmann_json::nlohmann_json
+  absl::status absl::statusor absl::strings absl::str_format absl::flat_hash_set)
+calib_test(calibration_export_test DEPS calib_export yaml-cpp)

@@ -25,6 +25,8 @@ std::string ActionName(Action action) {
       return "creating, sealing or uploading to sessions";
     case Action::kDeleteSession:
       return "deleting sessions";
+    case Action::kCalibrate:
+      return "starting or cancelling calibrations";
   }
   return "this call";
 }
@@ -72,9 +74,8 @@ absl::StatusOr<NewToken> MakeToken(storage::Role role, const std::string& robot_
     return absl::InternalError("token: the system random generator failed");
   }
   NewToken token;
-  token.secret = absl::StrCat(
-      kSecretPrefix,
-      absl::BytesToHexString(absl::string_view(reinterpret_cast<char*>(random), sizeof(random))));
+  token.secret = absl::StrCat(kSecretPrefix, absl::BytesToHexString(absl::string_view(
+                                                 reinterpret_cast<char*>(random), sizeof(random))));
   token.row.hash = HashSecret(token.secret);
   token.row.id = absl::StrCat("tok-", token.row.hash.substr(0, 10));
   token.row.role = role;
@@ -93,15 +94,15 @@ absl::StatusOr<Principal> Authenticator::Authenticate(
   }
   absl::string_view value(it->second.data(), it->second.size());
   if (!absl::StartsWithIgnoreCase(value, "Bearer ")) {
-    return absl::UnauthenticatedError(
-        "\"authorization\" metadata must be \"Bearer <token>\"");
+    return absl::UnauthenticatedError("\"authorization\" metadata must be \"Bearer <token>\"");
   }
   std::string secret(absl::StripAsciiWhitespace(value.substr(7)));
   if (!absl::StartsWith(secret, kSecretPrefix)) {
     return absl::UnauthenticatedError("the bearer token is not a calib token");
   }
   absl::StatusOr<std::optional<storage::TokenRow>> row = db_->FindTokenByHash(HashSecret(secret));
-  if (!row.ok()) return absl::UnavailableError(absl::StrCat("token lookup failed: ", row.status().message()));
+  if (!row.ok())
+    return absl::UnavailableError(absl::StrCat("token lookup failed: ", row.status().message()));
   if (!row->has_value()) {
     return absl::UnauthenticatedError("the bearer token is unknown or revoked");
   }
@@ -126,8 +127,8 @@ absl::Status Authorize(const Principal& who, Action action, const std::string& r
       }
       if (robot_id.empty()) return deny("robot tokens are limited to their own robot");
       if (robot_id != who.robot_id) {
-        return deny(absl::StrFormat("it is bound to robots/%s, not robots/%s", who.robot_id,
-                                    robot_id));
+        return deny(
+            absl::StrFormat("it is bound to robots/%s, not robots/%s", who.robot_id, robot_id));
       }
       return absl::OkStatus();
   }

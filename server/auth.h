@@ -17,10 +17,10 @@
 #ifndef CALIB_SERVER_AUTH_H_
 #define CALIB_SERVER_AUTH_H_
 
+#include <grpcpp/support/string_ref.h>
+
 #include <map>
 #include <string>
-
-#include <grpcpp/support/string_ref.h>
 
 #include "absl/status/statusor.h"
 #include "storage/database.h"
@@ -38,6 +38,7 @@ enum class Action {
   kManageRobots,   // Create/Delete robots
   kWriteSession,   // Create/Seal sessions, upload samples
   kDeleteSession,  // Delete sessions
+  kCalibrate,      // Create/Cancel calibrations (admin; a robot token for its own robot)
 };
 
 // A new token: the secret to hand out, and the row to store (hash only).

@@ -40,9 +40,15 @@ struct ServiceOptions {
   absl::Status Validate() const;
 };
 
+class CalibrationJobs;
+
 class CalibServiceImpl final : public calib::v1::CalibService::Service {
  public:
   CalibServiceImpl(storage::Database* db, ServiceOptions options);
+
+  // The worker pool calibrations are queued to (calibration_jobs.h); must be
+  // set before serving. Not owned.
+  void AttachJobs(CalibrationJobs* jobs) { jobs_ = jobs; }
 
   // Uploads finish their current batch and end; new uploads are refused.
   void BeginShutdown() { shutting_down_.store(true); }
@@ -76,7 +82,45 @@ class CalibServiceImpl final : public calib::v1::CalibService::Service {
   grpc::Status ReadSamples(grpc::ServerContext* context, const v1::ReadSamplesRequest* request,
                            grpc::ServerWriter<v1::SampleBatch>* writer) override;
 
+  // Calibrations (calibration_handlers.cc).
+  grpc::Status CreateCalibration(grpc::ServerContext* context,
+                                 const v1::CreateCalibrationRequest* request,
+                                 v1::Calibration* response) override;
+  grpc::Status GetCalibration(grpc::ServerContext* context,
+                              const v1::GetCalibrationRequest* request,
+                              v1::Calibration* response) override;
+  grpc::Status ListCalibrations(grpc::ServerContext* context,
+                                const v1::ListCalibrationsRequest* request,
+                                v1::ListCalibrationsResponse* response) override;
+  grpc::Status CancelCalibration(grpc::ServerContext* context,
+                                 const v1::CancelCalibrationRequest* request,
+                                 v1::Calibration* response) override;
+  grpc::Status WatchCalibration(grpc::ServerContext* context,
+                                const v1::WatchCalibrationRequest* request,
+                                grpc::ServerWriter<v1::Calibration>* writer) override;
+  grpc::Status GetCalibrationResult(grpc::ServerContext* context,
+                                    const v1::GetCalibrationResultRequest* request,
+                                    v1::CalibrationResult* response) override;
+  grpc::Status ValidateCalibration(grpc::ServerContext* context,
+                                   const v1::ValidateCalibrationRequest* request,
+                                   v1::LoopTestResult* response) override;
+  grpc::Status ExportCalibration(grpc::ServerContext* context,
+                                 const v1::ExportCalibrationRequest* request,
+                                 v1::ExportCalibrationResponse* response) override;
+
  private:
+  // The absl-status bodies of the calibration handlers.
+  absl::StatusOr<v1::Calibration> DoCreateCalibration(const grpc::ServerContext* context,
+                                                      const v1::CreateCalibrationRequest& r);
+  absl::StatusOr<v1::Calibration> ToCalibration(const storage::CalibrationRow& row) const;
+  // The stored result of a SUCCEEDED calibration.
+  absl::StatusOr<v1::CalibrationResult> LoadResult(const std::string& robot_id,
+                                                   const std::string& id) const;
+  absl::StatusOr<v1::LoopTestResult> DoValidate(const grpc::ServerContext* context,
+                                                const v1::ValidateCalibrationRequest& r) const;
+  absl::StatusOr<v1::ExportCalibrationResponse> DoExport(
+      const grpc::ServerContext* context, const v1::ExportCalibrationRequest& r) const;
+
   // The absl-status bodies of the handlers above.
   absl::StatusOr<v1::Robot> DoCreateRobot(const Principal& who, const v1::CreateRobotRequest& r);
   absl::StatusOr<v1::Session> DoCreateSession(const Principal& who,
@@ -106,6 +150,7 @@ class CalibServiceImpl final : public calib::v1::CalibService::Service {
   ServiceOptions options_;
   Authenticator auth_;
   std::atomic<bool> shutting_down_{false};
+  CalibrationJobs* jobs_ = nullptr;
 };
 
 }  // namespace calib::server

@@ -46,11 +46,9 @@ std::optional<int> ReadCgroupQuotaCores(const std::string& cgroup_root) {
 
 }  // namespace internal
 
-absl::StatusOr<CoreBudget> CoreBudget::Detect(int requested_cores,
-                                              const std::string& cgroup_root) {
+absl::StatusOr<CoreBudget> CoreBudget::Detect(int requested_cores, const std::string& cgroup_root) {
   if (requested_cores < 1) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("cores is ", requested_cores, "; must be >= 1"));
+    return absl::InvalidArgumentError(absl::StrCat("cores is ", requested_cores, "; must be >= 1"));
   }
   int cores = requested_cores;
   std::string why = absl::StrCat("requested ", requested_cores);
@@ -75,7 +73,7 @@ absl::StatusOr<CoreBudget> CoreBudget::Detect(int requested_cores,
 }
 
 void CoreBudget::ApplyToEnvironment() const {
-  std::string n = std::to_string(cores_);
+  const std::string n = "1";
   for (const char* var : {"OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"}) {
     setenv(var, n.c_str(), /*overwrite=*/1);
   }

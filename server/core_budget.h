@@ -32,8 +32,10 @@ class CoreBudget {
   // Human-readable account of how the budget was chosen, for the start-up log.
   const std::string& explanation() const { return explanation_; }
 
-  // Pins BLAS/OpenMP pools to the budget by environment, before any library
-  // reads it. Call once, before threads start.
+  // Pins BLAS/OpenMP pools to ONE thread each by environment, before any
+  // library reads it: the budget is spent as cores() calibration workers
+  // (calibration_jobs.h), each running a single-threaded engine, so a BLAS
+  // pool per worker would multiply it. Call once, before threads start.
   void ApplyToEnvironment() const;
 
  private:

@@ -15,8 +15,8 @@ constexpr absl::string_view kPageTokenPrefix = "after:";
 
 absl::Status ValidateId(absl::string_view id, absl::string_view field) {
   if (id.empty() || id.size() > 63) {
-    return absl::InvalidArgumentError(absl::StrFormat(
-        "%s: \"%s\" has %d characters; must have 1 to 63", field, id, id.size()));
+    return absl::InvalidArgumentError(
+        absl::StrFormat("%s: \"%s\" has %d characters; must have 1 to 63", field, id, id.size()));
   }
   if (id.front() < 'a' || id.front() > 'z') {
     return absl::InvalidArgumentError(
@@ -26,8 +26,8 @@ absl::Status ValidateId(absl::string_view id, absl::string_view field) {
     bool ok = (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '-';
     if (!ok) {
       return absl::InvalidArgumentError(absl::StrFormat(
-          "%s: \"%s\" contains '%c'; only lowercase letters, digits and '-' are allowed", field,
-          id, c));
+          "%s: \"%s\" contains '%c'; only lowercase letters, digits and '-' are allowed", field, id,
+          c));
     }
   }
   if (id.back() == '-') {
@@ -60,7 +60,25 @@ absl::StatusOr<SessionName> ParseSessionName(absl::string_view name, absl::strin
   return SessionName{std::string(parts[1]), std::string(parts[3])};
 }
 
+absl::StatusOr<CalibrationName> ParseCalibrationName(absl::string_view name,
+                                                     absl::string_view field) {
+  std::vector<absl::string_view> parts = absl::StrSplit(name, '/');
+  if (parts.size() != 4 || parts[0] != "robots" || parts[2] != "calibrations") {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("%s: \"%s\" is not a calibration name; expected "
+                        "\"robots/{robot}/calibrations/{calibration}\"",
+                        field, name));
+  }
+  if (absl::Status s = ValidateId(parts[1], field); !s.ok()) return s;
+  if (absl::Status s = ValidateId(parts[3], field); !s.ok()) return s;
+  return CalibrationName{std::string(parts[1]), std::string(parts[3])};
+}
+
 std::string RobotName(absl::string_view robot_id) { return absl::StrCat("robots/", robot_id); }
+
+std::string CalibrationResourceName(absl::string_view robot_id, absl::string_view calibration_id) {
+  return absl::StrCat("robots/", robot_id, "/calibrations/", calibration_id);
+}
 
 std::string SessionResourceName(absl::string_view robot_id, absl::string_view session_id) {
   return absl::StrCat("robots/", robot_id, "/sessions/", session_id);

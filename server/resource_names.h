@@ -27,7 +27,16 @@ absl::Status ValidateId(absl::string_view id, absl::string_view field);
 absl::StatusOr<std::string> ParseRobotName(absl::string_view name, absl::string_view field);
 absl::StatusOr<SessionName> ParseSessionName(absl::string_view name, absl::string_view field);
 
+// "robots/{robot}/calibrations/{calibration}".
+struct CalibrationName {
+  std::string robot_id;
+  std::string calibration_id;
+};
+absl::StatusOr<CalibrationName> ParseCalibrationName(absl::string_view name,
+                                                     absl::string_view field);
+
 std::string RobotName(absl::string_view robot_id);
+std::string CalibrationResourceName(absl::string_view robot_id, absl::string_view calibration_id);
 std::string SessionResourceName(absl::string_view robot_id, absl::string_view session_id);
 
 // Page tokens are opaque to clients: they encode the last id returned.

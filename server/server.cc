@@ -1,17 +1,16 @@
 #include "server/server.h"
 
 #include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
-#include <cstdio>
-#include <fstream>
-
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/resource_quota.h>
 #include <grpcpp/security/server_credentials.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <fstream>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_format.h"
@@ -116,6 +115,12 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   server->db_ = std::move(*db);
   if (absl::Status s = BootstrapAdminToken(*server->db_, options.db_path); !s.ok()) return s;
   server->service_ = std::make_unique<CalibServiceImpl>(server->db_.get(), options.service);
+  // Calibration workers: the whole core budget, one single-threaded job each.
+  server->jobs_ = std::make_unique<CalibrationJobs>(
+      server->db_.get(),
+      JobsOptions{.workers = budget->cores(), .models_dir = options.service.models_dir});
+  if (absl::Status s = server->jobs_->Start(); !s.ok()) return s;
+  server->service_->AttachJobs(server->jobs_.get());
 
   // Credentials: TLS when configured, else plaintext (loopback-only unless
   // allowed above).
@@ -137,15 +142,13 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   builder.RegisterService(server->service_.get());
   // gRPC's own size check sits above ours so that clients get calib's
   // clearer RESOURCE_EXHAUSTED message naming the limit.
-  builder.SetMaxReceiveMessageSize(
-      static_cast<int>(std::min<int64_t>(2 * options.service.limits.max_batch_bytes + (1 << 20),
-                                         INT32_MAX)));
+  builder.SetMaxReceiveMessageSize(static_cast<int>(
+      std::min<int64_t>(2 * options.service.limits.max_batch_bytes + (1 << 20), INT32_MAX)));
   grpc::ResourceQuota quota("calibd");
   quota.SetMaxThreads(budget->cores() * kGrpcThreadsPerCore);
   builder.SetResourceQuota(quota);
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::NUM_CQS, budget->cores());
-  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS,
-                              budget->cores());
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS, budget->cores());
   server->grpc_server_ = builder.BuildAndStart();
   if (!server->grpc_server_ || server->port_ == 0) {
     return absl::UnavailableError(
@@ -154,8 +157,8 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   server->grpc_server_->GetHealthCheckService()->SetServingStatus(true);
 
   if (!options.port_file.empty()) {
-    if (absl::Status s = WriteFileAtomically(options.port_file,
-                                             absl::StrCat(server->port_, "\n"), 0644);
+    if (absl::Status s =
+            WriteFileAtomically(options.port_file, absl::StrCat(server->port_, "\n"), 0644);
         !s.ok()) {
       return s;
     }
@@ -180,6 +183,9 @@ void Server::Shutdown() {
   grpc_server_->Shutdown(std::chrono::system_clock::now() +
                          std::chrono::milliseconds(static_cast<int64_t>(shutdown_grace_s_ * 1000)));
   grpc_server_->Wait();
+  // Running calibrations are interrupted and stay RUNNING: the next start
+  // re-queues them.
+  jobs_->Shutdown();
   // Every acknowledged batch was committed before its ack; drain the rest.
   db_->Flush();
   db_.reset();

@@ -15,14 +15,14 @@
 #ifndef CALIB_SERVER_SERVER_H_
 #define CALIB_SERVER_SERVER_H_
 
+#include <grpcpp/grpcpp.h>
+
 #include <memory>
 #include <string>
 
-#include <grpcpp/grpcpp.h>
-
 #include "absl/status/statusor.h"
-
 #include "server/calib_service.h"
+#include "server/calibration_jobs.h"
 #include "server/core_budget.h"
 
 namespace calib::server {
@@ -67,6 +67,7 @@ class Server {
   CoreBudget budget_;
   std::unique_ptr<storage::Database> db_;
   std::unique_ptr<CalibServiceImpl> service_;
+  std::unique_ptr<CalibrationJobs> jobs_;
   std::unique_ptr<grpc::Server> grpc_server_;
   double shutdown_grace_s_ = 10;
   int port_ = 0;

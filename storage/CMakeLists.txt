@@ -1,7 +1,9 @@
-# calib_storage: the SQLite store (robots, sessions, sample batches, tokens).
+# calib_storage: the SQLite store (robots, sessions, sample batches, tokens,
+# calibration jobs and results).
 # Public interface: storage/database.h. The other headers are internal.
 add_library(calib_storage STATIC
   batch_ops.cc
+  calibration_ops.cc
   database.cc
   migrations.cc
   reader_pool.cc
@@ -26,3 +28,4 @@ calib_test(database_test DEPS calib_storage)
 calib_test(migrations_test DEPS calib_storage)
 calib_test(writer_test DEPS calib_storage)
 calib_test(batch_ops_test DEPS calib_storage)
+calib_test(calibration_ops_test DEPS calib_storage)

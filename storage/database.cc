@@ -273,4 +273,106 @@ std::future<absl::Status> Database::RevokeToken(const std::string& id) {
                                 [id](Connection& conn) { return internal::DeleteToken(conn, id); });
 }
 
+// --- Calibrations -----------------------------------------------------------
+
+std::future<absl::StatusOr<CalibrationRow>> Database::CreateCalibration(CalibrationRow row) {
+  absl::Status valid = CheckId("calibration robot_id", row.robot_id);
+  if (valid.ok()) valid = CheckId("calibration id", row.id);
+  if (!valid.ok()) return Ready<absl::StatusOr<CalibrationRow>>(valid);
+  const int64_t bytes = static_cast<int64_t>(row.body.size());
+  return impl_->writer().Submit(bytes, [row = std::move(row)](Connection& conn) {
+    return internal::InsertCalibration(conn, row);
+  });
+}
+
+absl::StatusOr<CalibrationRow> Database::GetCalibration(const std::string& robot_id,
+                                                        const std::string& id) {
+  return impl_->Read(
+      [&](Connection& conn) { return internal::GetCalibration(conn, robot_id, id); });
+}
+
+absl::StatusOr<std::vector<CalibrationRow>> Database::ListCalibrations(
+    const std::string& robot_id, const std::string& after_id, int limit,
+    std::optional<CalibrationState> state) {
+  CALIB_STORAGE_RETURN_IF_ERROR(CheckLimit(limit));
+  if (state.has_value()) {
+    CALIB_STORAGE_RETURN_IF_ERROR(internal::ValidateCalibrationState("state filter", *state));
+  }
+  // The robot check and the listing share one snapshot.
+  absl::StatusOr<std::vector<CalibrationRow>> rows;
+  CALIB_STORAGE_RETURN_IF_ERROR(impl_->readers().InSnapshot([&](Connection& conn) {
+    rows = internal::ListCalibrations(conn, robot_id, after_id, limit, state);
+    return rows.status();
+  }));
+  return rows;
+}
+
+absl::StatusOr<std::vector<CalibrationRow>> Database::ListCalibrationsInState(
+    CalibrationState state) {
+  CALIB_STORAGE_RETURN_IF_ERROR(internal::ValidateCalibrationState("state", state));
+  return impl_->Read(
+      [&](Connection& conn) { return internal::ListCalibrationsInState(conn, state); });
+}
+
+std::future<absl::StatusOr<CalibrationRow>> Database::StartCalibration(const std::string& robot_id,
+                                                                       const std::string& id) {
+  return impl_->writer().Submit(0, [robot_id, id](Connection& conn) {
+    return internal::StartCalibration(conn, robot_id, id);
+  });
+}
+
+std::future<absl::StatusOr<bool>> Database::UpdateCalibrationProgress(const std::string& robot_id,
+                                                                      const std::string& id,
+                                                                      const std::string& stage,
+                                                                      double progress) {
+  if (absl::Status s = internal::ValidateProgress(robot_id, id, stage, progress); !s.ok()) {
+    return Ready<absl::StatusOr<bool>>(s);
+  }
+  return impl_->writer().Submit(0, [robot_id, id, stage, progress](Connection& conn) {
+    return internal::UpdateCalibrationProgress(conn, robot_id, id, stage, progress);
+  });
+}
+
+std::future<absl::Status> Database::FinishCalibration(const std::string& robot_id,
+                                                      const std::string& id,
+                                                      CalibrationState final_state, int error_code,
+                                                      const std::string& error_message,
+                                                      const std::string& result,
+                                                      const std::string& summary) {
+  if (absl::Status s = internal::ValidateFinish(robot_id, id, final_state, error_code); !s.ok()) {
+    return Ready<absl::Status>(s);
+  }
+  const bool succeeded = final_state == CalibrationState::kSucceeded;
+  const bool failed = final_state == CalibrationState::kFailed;
+  // Copy only what will be stored: a result can be megabytes.
+  internal::FinishFields fields{.state = final_state,
+                                .error_code = failed ? error_code : 0,
+                                .error_message = failed ? error_message : std::string(),
+                                .result = succeeded ? result : std::string(),
+                                .summary = succeeded ? summary : std::string()};
+  const int64_t bytes = static_cast<int64_t>(fields.result.size() + fields.summary.size());
+  return impl_->writer().Submit(bytes,
+                                [robot_id, id, fields = std::move(fields)](Connection& conn) {
+                                  return internal::FinishCalibration(conn, robot_id, id, fields);
+                                });
+}
+
+std::future<absl::StatusOr<CalibrationRow>> Database::CancelCalibration(const std::string& robot_id,
+                                                                        const std::string& id) {
+  return impl_->writer().Submit(0, [robot_id, id](Connection& conn) {
+    return internal::CancelCalibration(conn, robot_id, id);
+  });
+}
+
+std::future<absl::StatusOr<int>> Database::RequeueInterruptedCalibrations() {
+  return impl_->writer().Submit(
+      0, [](Connection& conn) { return internal::RequeueInterruptedCalibrations(conn); });
+}
+
+absl::StatusOr<std::string> Database::GetCalibrationResult(const std::string& robot_id,
+                                                           const std::string& id) {
+  return impl_->Read(
+      [&](Connection& conn) { return internal::GetCalibrationResult(conn, robot_id, id); });
+}
+
 }  // namespace calib::storage

@@ -1,5 +1,5 @@
-// calib's durable store: robots, sessions, sample batches and API tokens in
-// one SQLite file.
+// calib's durable store: robots, sessions, sample batches, API tokens and
+// calibration jobs with their results, in one SQLite file.
 //
 // Design:
 //  * WAL mode, synchronous=FULL: a commit that returned is on disk.
@@ -14,8 +14,9 @@
 //  * Samples are stored as one BLOB per batch (the serialized column-layout
 //    batch), never a row per marker or frame.
 //
-// The store knows nothing of protobuf: robot and session bodies, batch
-// payloads and batch summaries are opaque bytes owned by the server.
+// The store knows nothing of protobuf: robot, session and calibration bodies,
+// batch payloads and summaries, and calibration results are opaque bytes
+// owned by the server.
 //
 // Example:
 //   auto db = calib::storage::Database::Open({.path = "/var/lib/calib/calib.db"});
@@ -55,9 +56,9 @@ struct Options {
 };
 
 struct RobotRow {
-  std::string id;           // "hand-1" (the {robot} of robots/{robot})
-  std::string request_id;   // idempotency key of the create, may be empty
-  std::string body;         // serialized calib.v1.Robot, opaque here
+  std::string id;              // "hand-1" (the {robot} of robots/{robot})
+  std::string request_id;      // idempotency key of the create, may be empty
+  std::string body;            // serialized calib.v1.Robot, opaque here
   int64_t create_time_us = 0;  // set by CreateRobot
 };
 
@@ -78,8 +79,8 @@ struct BatchRow {
   std::string robot_id;
   std::string session_id;
   int64_t seq = 0;
-  std::string payload;   // serialized batch, opaque here
-  std::string summary;   // small per-batch stats record, opaque here
+  std::string payload;        // serialized batch, opaque here
+  std::string summary;        // small per-batch stats record, opaque here
   uint64_t content_hash = 0;  // of the payload: tells a duplicate from a clash
   int64_t mocap_frames = 0;
   int64_t sensor_samples = 0;
@@ -111,12 +112,42 @@ struct UploadStatusRow {
 enum class Role : int { kAdmin = 1, kRobot = 2, kReader = 3 };
 
 struct TokenRow {
-  std::string id;          // short public id, e.g. "tok-3f9a1c"
-  std::string hash;        // hex SHA-256 of the secret; the secret is never stored
+  std::string id;    // short public id, e.g. "tok-3f9a1c"
+  std::string hash;  // hex SHA-256 of the secret; the secret is never stored
   Role role = Role::kReader;
-  std::string robot_id;    // for Role::kRobot: the only robot it may touch
-  std::string label;       // free text
+  std::string robot_id;  // for Role::kRobot: the only robot it may touch
+  std::string label;     // free text
   int64_t create_time_us = 0;
+};
+
+enum class CalibrationState : int {
+  kQueued = 1,
+  kRunning = 2,
+  kSucceeded = 3,  // terminal
+  kFailed = 4,     // terminal
+  kCancelled = 5,  // terminal
+};
+
+// A calibration job. Its lifecycle:
+//   QUEUED --Start--> RUNNING --Finish--> SUCCEEDED | FAILED | CANCELLED
+//   QUEUED --Cancel--> CANCELLED
+//   RUNNING --RequeueInterrupted (start-up, after a crash)--> QUEUED
+struct CalibrationRow {
+  std::string robot_id;
+  std::string id;
+  std::string request_id;  // idempotency key of the create, may be empty
+  std::string body;        // serialized calib.v1.Calibration (sessions, options), opaque
+  CalibrationState state = CalibrationState::kQueued;
+  std::string stage;    // e.g. "queued", "alignment"
+  double progress = 0;  // [0, 1]
+  int64_t create_time_us = 0, start_time_us = 0, finish_time_us = 0;
+  int error_code = 0;  // gRPC code number when FAILED
+  std::string error_message;
+  int attempts = 0;  // times a worker started it
+  bool cancel_requested = false;
+  // Small digest of the result (a serialized calib.v1.CalibrationSummary),
+  // set with SUCCEEDED, opaque; lets lists show it without the whole result.
+  std::string summary;
 };
 
 class Database {
@@ -145,8 +176,9 @@ class Database {
   // Robots with id > after_id in id order, at most `limit` (INVALID_ARGUMENT
   // when negative).
   absl::StatusOr<std::vector<RobotRow>> ListRobots(const std::string& after_id, int limit);
-  // NOT_FOUND when absent; FAILED_PRECONDITION when it has sessions and !force;
-  // with force, its sessions and batches go too.
+  // NOT_FOUND when absent; FAILED_PRECONDITION when it has sessions or
+  // calibrations and !force; with force, its sessions, batches, calibrations
+  // and results go too.
   std::future<absl::Status> DeleteRobot(const std::string& id, bool force);
 
   // --- Sessions -------------------------------------------------------------
@@ -202,6 +234,78 @@ class Database {
   absl::StatusOr<std::vector<TokenRow>> ListTokens();
   // NOT_FOUND when absent.
   std::future<absl::Status> RevokeToken(const std::string& id);
+
+  // --- Calibrations ---------------------------------------------------------
+  // Calibration ids are scoped to their robot. Unless stated otherwise, the
+  // mutations are NOT_FOUND naming the calibration when it is absent, and a
+  // transition from a state that does not allow it is FAILED_PRECONDITION
+  // naming the calibration and its state (the row is left unchanged).
+
+  // Stores a QUEUED job: only robot_id, id, request_id and body are taken from
+  // `row`; stage is "queued" and create_time_us is set by the store, the rest
+  // zero. INVALID_ARGUMENT for an empty robot_id or id; NOT_FOUND if the robot
+  // is absent; ALREADY_EXISTS if the id is taken, unless the stored row has
+  // the same non-empty request_id: then the stored row, as it is now, is
+  // returned (idempotent retry).
+  std::future<absl::StatusOr<CalibrationRow>> CreateCalibration(CalibrationRow row);
+  // NOT_FOUND naming the calibration when absent.
+  absl::StatusOr<CalibrationRow> GetCalibration(const std::string& robot_id, const std::string& id);
+  // The robot's calibrations with id > after_id in id order, at most `limit`
+  // (INVALID_ARGUMENT when negative), only those in `state` unless nullopt.
+  // NOT_FOUND if the robot is absent; INVALID_ARGUMENT for an unknown state.
+  absl::StatusOr<std::vector<CalibrationRow>> ListCalibrations(
+      const std::string& robot_id, const std::string& after_id, int limit,
+      std::optional<CalibrationState> state);
+  // Every calibration in `state` over all robots, oldest create_time first
+  // (ties in creation order): the scheduler's queue view. INVALID_ARGUMENT
+  // for an unknown state.
+  absl::StatusOr<std::vector<CalibrationRow>> ListCalibrationsInState(CalibrationState state);
+  // A worker takes the job: QUEUED -> RUNNING, attempts += 1, start_time now,
+  // stage "loading", progress 0. Returns the updated row. FAILED_PRECONDITION
+  // when not QUEUED (e.g. cancelled meanwhile, or another worker took it).
+  std::future<absl::StatusOr<CalibrationRow>> StartCalibration(const std::string& robot_id,
+                                                               const std::string& id);
+  // Records a RUNNING job's stage and progress and returns whether a cancel
+  // was requested, so the worker learns it with the write it makes anyway.
+  // INVALID_ARGUMENT at once for an empty stage or a progress outside [0, 1];
+  // FAILED_PRECONDITION when not RUNNING.
+  std::future<absl::StatusOr<bool>> UpdateCalibrationProgress(const std::string& robot_id,
+                                                              const std::string& id,
+                                                              const std::string& stage,
+                                                              double progress);
+  // Ends a RUNNING job (FAILED_PRECONDITION otherwise) with finish_time now:
+  //  * SUCCEEDED: stage "done", progress 1; `result` goes to the results table
+  //    and `summary` to the row, in the same transaction as the state change,
+  //    so a reader never sees SUCCEEDED without its result.
+  //  * FAILED: error_code (a gRPC code, 1..16) and error_message are stored;
+  //    stage and progress stay where the job failed.
+  //  * CANCELLED: stage and progress stay where the worker stopped.
+  // Error fields are ignored unless FAILED, result and summary unless
+  // SUCCEEDED. A pending cancel request does not prevent SUCCEEDED or FAILED
+  // (the worker may have finished before noticing it). INVALID_ARGUMENT at
+  // once for a non-terminal final_state, or FAILED with error_code outside
+  // 1..16.
+  std::future<absl::Status> FinishCalibration(const std::string& robot_id, const std::string& id,
+                                              CalibrationState final_state, int error_code,
+                                              const std::string& error_message,
+                                              const std::string& result,
+                                              const std::string& summary = "");
+  // QUEUED -> CANCELLED at once (finish_time now); RUNNING -> stays RUNNING
+  // with cancel_requested (its worker learns it from UpdateCalibrationProgress
+  // and finishes it as CANCELLED); terminal -> unchanged. Idempotent. Returns
+  // the row after the change.
+  std::future<absl::StatusOr<CalibrationRow>> CancelCalibration(const std::string& robot_id,
+                                                                const std::string& id);
+  // Start-up recovery after a crash, before any worker runs (it takes every
+  // RUNNING row as orphaned): each RUNNING row with cancel_requested becomes
+  // CANCELLED (finish_time now); every other RUNNING row goes back to QUEUED
+  // (stage "queued", progress 0, start_time 0; attempts kept, so the next
+  // start counts the retry). Returns how many were re-queued.
+  std::future<absl::StatusOr<int>> RequeueInterruptedCalibrations();
+  // The stored result bytes of a SUCCEEDED calibration. NOT_FOUND naming the
+  // calibration when it is absent or has no result (any other state).
+  absl::StatusOr<std::string> GetCalibrationResult(const std::string& robot_id,
+                                                   const std::string& id);
 
   // Every mutation's future: its own error if it was rejected; else, if the
   // shared transaction's COMMIT failed, SQLite's error (nothing was stored).

@@ -14,6 +14,7 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "storage/migrations.h"
 #include "storage/test_util.h"
 
 namespace calib::storage {
@@ -96,7 +97,7 @@ TEST(OpenTest, FileIsWalWithFullSchema) {
   RawDb raw(path);
   EXPECT_EQ(raw.QueryText("PRAGMA journal_mode"), "wal");
   EXPECT_EQ(raw.QueryText("PRAGMA page_size"), "16384");
-  EXPECT_EQ(raw.QueryText("PRAGMA user_version"), "1");
+  EXPECT_EQ(raw.QueryText("PRAGMA user_version"), std::to_string(internal::LatestSchemaVersion()));
 }
 
 // --- Robots -----------------------------------------------------------------

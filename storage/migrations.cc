@@ -73,8 +73,49 @@ CREATE TABLE tokens(
 );
 )sql";
 
+// Version 2: calibration jobs and their results.
+//  * A job row is small and rewritten on every progress update; its result
+//    (megabytes with per-frame angles) lives in calibration_results, so those
+//    rewrites and the Get/List reads never touch it. The result is the last
+//    column for the same reason as a batch payload.
+//  * calibrations_by_state serves the scheduler's "all QUEUED, oldest first"
+//    view and start-up recovery's "all RUNNING". Each index entry ends with
+//    the rowid, which breaks create_time ties in insertion order for free.
+//  * No foreign key to sessions: a job names its sessions in its body and
+//    outlives their deletion (its result stays meaningful).
+constexpr absl::string_view kV2Calibrations = R"sql(
+CREATE TABLE calibrations(
+  robot_id TEXT NOT NULL REFERENCES robots(id) ON DELETE CASCADE,
+  id TEXT NOT NULL,
+  request_id TEXT NOT NULL,
+  body BLOB NOT NULL,
+  state INTEGER NOT NULL CHECK (state IN (1, 2, 3, 4, 5)),
+  stage TEXT NOT NULL,
+  progress REAL NOT NULL CHECK (progress >= 0 AND progress <= 1),
+  create_time_us INTEGER NOT NULL,
+  start_time_us INTEGER NOT NULL,
+  finish_time_us INTEGER NOT NULL,
+  error_code INTEGER NOT NULL,
+  error_message TEXT NOT NULL,
+  attempts INTEGER NOT NULL,
+  cancel_requested INTEGER NOT NULL CHECK (cancel_requested IN (0, 1)),
+  summary BLOB NOT NULL,
+  PRIMARY KEY (robot_id, id)
+);
+CREATE INDEX calibrations_by_state ON calibrations(state, create_time_us);
+
+CREATE TABLE calibration_results(
+  robot_id TEXT NOT NULL,
+  calibration_id TEXT NOT NULL,
+  result BLOB NOT NULL,
+  PRIMARY KEY (robot_id, calibration_id),
+  FOREIGN KEY (robot_id, calibration_id) REFERENCES calibrations(robot_id, id) ON DELETE CASCADE
+);
+)sql";
+
 constexpr Migration kMigrations[] = {
     {1, "create robots, sessions, batches and tokens", kV1Schema},
+    {2, "create calibrations and calibration_results", kV2Calibrations},
 };
 
 // Runs one migration and bumps user_version, all in one transaction.

@@ -3,7 +3,7 @@
 // The schema version is PRAGMA user_version. Each migration moves it from
 // version-1 to version in one transaction, so a crash mid-upgrade leaves the
 // previous version intact. Released migrations are never edited: append new
-// ones (e.g. jobs/results tables) to the end of the list.
+// ones to the end of the list.
 #ifndef CALIB_STORAGE_MIGRATIONS_H_
 #define CALIB_STORAGE_MIGRATIONS_H_
 

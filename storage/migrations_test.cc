@@ -40,7 +40,8 @@ TEST(MigrationsTest, FreshDatabaseGetsEveryTable) {
   EXPECT_EQ(*SchemaVersion(*conn), LatestSchemaVersion());
 
   RawDb raw(dir.File("db"));
-  for (const char* table : {"robots", "sessions", "session_counters", "batches", "tokens"}) {
+  for (const char* table : {"robots", "sessions", "session_counters", "batches", "tokens",
+                            "calibrations", "calibration_results", "calibrations_by_state"}) {
     EXPECT_EQ(
         raw.QueryText(std::string("SELECT name FROM sqlite_master WHERE name = '") + table + "'"),
         table);
@@ -59,6 +60,38 @@ TEST(MigrationsTest, SecondRunIsANoOpAndKeepsData) {
   EXPECT_EQ(*SchemaVersion(*conn), LatestSchemaVersion());
   RawDb raw(dir.File("db"));
   EXPECT_EQ(raw.QueryText("SELECT id FROM robots"), "hand-1");
+}
+
+// The released version-1 schema upgrades in place: data stays, the version-2
+// tables appear and are usable, with their foreign keys to the old tables.
+TEST(MigrationsTest, VersionOneUpgradesToLatest) {
+  ScratchDir dir;
+  std::unique_ptr<Connection> conn = OpenConn(dir.File("db"));
+  ASSERT_TRUE(ApplyMigrations(*conn, SchemaMigrations().first(1)).ok());
+  ASSERT_EQ(*SchemaVersion(*conn), 1);
+  ASSERT_TRUE(conn->Exec("INSERT INTO robots VALUES ('hand-1', 'req', x'00', 1);"
+                         "INSERT INTO sessions VALUES ('hand-1', 's1', '', x'01', 1, 2, 0);")
+                  .ok());
+  ASSERT_FALSE(conn->Exec("SELECT * FROM calibrations").ok());
+
+  ASSERT_TRUE(ApplyMigrations(*conn, SchemaMigrations()).ok());
+  EXPECT_EQ(*SchemaVersion(*conn), LatestSchemaVersion());
+  EXPECT_EQ(LatestSchemaVersion(), 2);
+  RawDb raw(dir.File("db"));
+  EXPECT_EQ(raw.QueryText("SELECT request_id FROM robots WHERE id = 'hand-1'"), "req");
+  EXPECT_EQ(raw.QueryText("SELECT COUNT(*) FROM sessions"), "1");
+  EXPECT_TRUE(conn->Exec("INSERT INTO calibrations VALUES ('hand-1', 'c1', '', x'', 3, 'done', "
+                         "1, 1, 2, 3, 0, '', 1, 0, x'');"
+                         "INSERT INTO calibration_results VALUES ('hand-1', 'c1', x'02');")
+                  .ok());
+  // A job needs its robot, and a result its job (foreign_keys is on).
+  EXPECT_FALSE(conn->Exec("INSERT INTO calibrations VALUES ('hand-9', 'c1', '', x'', 1, "
+                          "'queued', 0, 1, 0, 0, 0, '', 0, 0, x'')")
+                   .ok());
+  EXPECT_FALSE(conn->Exec("INSERT INTO calibration_results VALUES ('hand-1', 'c9', x'')").ok());
+  // Deleting the robot cascades through the job to its result.
+  ASSERT_TRUE(conn->Exec("DELETE FROM robots WHERE id = 'hand-1'").ok());
+  EXPECT_EQ(raw.QueryText("SELECT COUNT(*) FROM calibration_results"), "0");
 }
 
 TEST(MigrationsTest, AppliesOnlyNewerMigrations) {

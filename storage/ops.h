@@ -23,6 +23,8 @@ namespace calib::storage::internal {
 std::string RobotName(absl::string_view id);
 std::string SessionName(absl::string_view robot_id, absl::string_view id);
 std::string TokenName(absl::string_view id);
+// `calibration "robots/hand-1/calibrations/c1"`.
+std::string CalibrationName(absl::string_view robot_id, absl::string_view id);
 
 // Wall-clock time for create/seal timestamps.
 int64_t NowMicros();
@@ -62,6 +64,46 @@ absl::Status InsertToken(Connection& conn, const TokenRow& row);
 absl::Status DeleteToken(Connection& conn, const std::string& id);
 absl::StatusOr<std::optional<TokenRow>> FindTokenByHash(Connection& conn, const std::string& hash);
 absl::StatusOr<std::vector<TokenRow>> ListTokens(Connection& conn);
+
+// --- Calibrations (calibration_ops.cc) -------------------------------------------
+// INVALID_ARGUMENT naming `field` when `state` is not a CalibrationState.
+absl::Status ValidateCalibrationState(absl::string_view field, CalibrationState state);
+// The checks of UpdateCalibrationProgress / FinishCalibration made before
+// queuing (see database.h).
+absl::Status ValidateProgress(const std::string& robot_id, const std::string& id,
+                              const std::string& stage, double progress);
+absl::Status ValidateFinish(const std::string& robot_id, const std::string& id,
+                            CalibrationState final_state, int error_code);
+
+absl::StatusOr<CalibrationRow> InsertCalibration(Connection& conn, const CalibrationRow& row);
+absl::StatusOr<CalibrationRow> GetCalibration(Connection& conn, const std::string& robot_id,
+                                              const std::string& id);
+absl::StatusOr<std::vector<CalibrationRow>> ListCalibrations(Connection& conn,
+                                                             const std::string& robot_id,
+                                                             const std::string& after_id, int limit,
+                                                             std::optional<CalibrationState> state);
+absl::StatusOr<std::vector<CalibrationRow>> ListCalibrationsInState(Connection& conn,
+                                                                    CalibrationState state);
+absl::StatusOr<CalibrationRow> StartCalibration(Connection& conn, const std::string& robot_id,
+                                                const std::string& id);
+absl::StatusOr<bool> UpdateCalibrationProgress(Connection& conn, const std::string& robot_id,
+                                               const std::string& id, const std::string& stage,
+                                               double progress);
+// What FinishCalibration stores besides the state.
+struct FinishFields {
+  CalibrationState state = CalibrationState::kSucceeded;
+  int error_code = 0;
+  std::string error_message;
+  std::string result;
+  std::string summary;
+};
+absl::Status FinishCalibration(Connection& conn, const std::string& robot_id, const std::string& id,
+                               const FinishFields& fields);
+absl::StatusOr<CalibrationRow> CancelCalibration(Connection& conn, const std::string& robot_id,
+                                                 const std::string& id);
+absl::StatusOr<int> RequeueInterruptedCalibrations(Connection& conn);
+absl::StatusOr<std::string> GetCalibrationResult(Connection& conn, const std::string& robot_id,
+                                                 const std::string& id);
 
 }  // namespace calib::storage::internal
 

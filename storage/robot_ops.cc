@@ -90,17 +90,31 @@ absl::Status DeleteRobot(Connection& conn, const std::string& id, bool force) {
   if (!stored.has_value()) return absl::NotFoundError(absl::StrCat(RobotName(id), " not found"));
   if (!force) {
     CALIB_STORAGE_ASSIGN_OR_RETURN(
-        Statement count, conn.Prepare("SELECT COUNT(*) FROM sessions WHERE robot_id = ?1"));
+        Statement count, conn.Prepare("SELECT (SELECT COUNT(*) FROM sessions WHERE robot_id = ?1), "
+                                      "(SELECT COUNT(*) FROM calibrations WHERE robot_id = ?1)"));
     count.BindText(1, id);
     CALIB_STORAGE_ASSIGN_OR_RETURN(bool has_row, count.Step());
     CALIB_STORAGE_CHECK(has_row);
-    if (int64_t sessions = count.ColumnInt64(0); sessions > 0) {
-      return absl::FailedPreconditionError(
-          absl::StrCat(RobotName(id), " has ", sessions, sessions == 1 ? " session" : " sessions",
-                       "; delete them first or delete with force"));
+    const int64_t sessions = count.ColumnInt64(0);
+    const int64_t calibrations = count.ColumnInt64(1);
+    if (sessions > 0 || calibrations > 0) {
+      std::string message = absl::StrCat(RobotName(id), " has ");
+      if (sessions > 0) {
+        absl::StrAppend(&message, sessions, sessions == 1 ? " session" : " sessions");
+      }
+      if (sessions > 0 && calibrations > 0) absl::StrAppend(&message, " and ");
+      if (calibrations > 0) {
+        absl::StrAppend(&message, calibrations,
+                        calibrations == 1 ? " calibration" : " calibrations");
+      }
+      // Calibrations have no delete of their own: they go with their robot.
+      absl::StrAppend(&message, calibrations > 0 ? "; delete with force"
+                                                 : "; delete them first or delete with force");
+      return absl::FailedPreconditionError(message);
     }
   }
-  // ON DELETE CASCADE takes the sessions, their counters and batches along.
+  // ON DELETE CASCADE takes the sessions, their counters and batches, and the
+  // calibrations and their results along.
   CALIB_STORAGE_ASSIGN_OR_RETURN(Statement del, conn.Prepare("DELETE FROM robots WHERE id = ?1"));
   del.BindText(1, id);
   return del.Run();

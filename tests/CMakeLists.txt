@@ -2,9 +2,10 @@
 # driven through the generated stubs.
 add_library(calib_test_support STATIC calibd_process.cc test_data.cc)
 target_link_libraries(calib_test_support PUBLIC calib_proto gRPC::grpc++ protobuf::libprotobuf
+  nlohmann_json::nlohmann_json
   absl::strings GTest::gtest Threads::Threads)
 
-foreach(t api_test upload_test lifecycle_test auth_matrix_test simulate_e2e_test)
+foreach(t api_test upload_test lifecycle_test auth_matrix_test simulate_e2e_test calibration_e2e_test)
   calib_test(${t} DEPS calib_test_support LABELS integration)
 endforeach()
 

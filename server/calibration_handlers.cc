@@ -1,0 +1,429 @@
+// calib.v1.CalibService's calibration calls (declared in calib_service.h):
+// authenticate, validate, talk to storage and the job pool, convert errors
+// at the edge. The jobs themselves run in calibration_jobs.cc.
+#include <google/protobuf/util/time_util.h>
+
+#include <cmath>
+#include <string>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "calib/pipeline/hand_kinematics.h"
+#include "calib/pipeline/joint_calibration.h"
+#include "calib/pipeline/loop/loop_test.h"
+#include "server/calib_service.h"
+#include "server/calibration_export.h"
+#include "server/calibration_jobs.h"
+#include "server/calibration_runner.h"
+#include "server/status_convert.h"
+
+namespace calib::server {
+namespace {
+
+using google::protobuf::util::TimeUtil;
+
+v1::Calibration::State StateToProto(storage::CalibrationState s) {
+  switch (s) {
+    case storage::CalibrationState::kQueued:
+      return v1::Calibration::QUEUED;
+    case storage::CalibrationState::kRunning:
+      return v1::Calibration::RUNNING;
+    case storage::CalibrationState::kSucceeded:
+      return v1::Calibration::SUCCEEDED;
+    case storage::CalibrationState::kFailed:
+      return v1::Calibration::FAILED;
+    case storage::CalibrationState::kCancelled:
+      return v1::Calibration::CANCELLED;
+  }
+  return v1::Calibration::STATE_UNSPECIFIED;
+}
+
+bool Terminal(storage::CalibrationState s) {
+  return s == storage::CalibrationState::kSucceeded || s == storage::CalibrationState::kFailed ||
+         s == storage::CalibrationState::kCancelled;
+}
+
+// A JointResult as an engine JointCalibration: its fitted curve and
+// corrections, or the manual table when the joint kept it.
+absl::StatusOr<pipeline::JointCalibration> JointFromProto(
+    const v1::JointResult& j, const pipeline::JointCalibration& manual) {
+  if (j.status() != "ok" || j.curve_case() == v1::JointResult::CURVE_NOT_SET) return manual;
+  fit::SensorFit f;
+  if (j.curve_case() == v1::JointResult::kAffine) {
+    f.kind = SensorKind::kPotentiometer;
+    f.affine.a = j.affine().slope_rad_per_count();
+    f.affine.b = j.affine().offset_rad();
+  } else {
+    const v1::RationalCurve& r = j.rational();
+    if (r.p_size() != 4 || r.q_size() != 2) {
+      return absl::InternalError(absl::StrCat("stored curve of ", j.joint(), " is malformed"));
+    }
+    f.kind = SensorKind::kHall;
+    f.rational.mu = r.mu();
+    f.rational.sigma = r.sigma();
+    for (int i = 0; i < 4; ++i) f.rational.p[i] = r.p(i);
+    for (int i = 0; i < 2; ++i) f.rational.q[i] = r.q(i);
+    f.rational.raw_min = r.raw_min();
+    f.rational.raw_max = r.raw_max();
+  }
+  f.raw_min = j.raw_min();
+  f.raw_max = j.raw_max();
+  pipeline::JointCalibration c = pipeline::JointCalibration::Fitted(std::move(f));
+  c.SetCorrection(j.correction_offset_rad(), j.correction_gain());
+  return c;
+}
+
+}  // namespace
+
+absl::StatusOr<v1::Calibration> CalibServiceImpl::ToCalibration(
+    const storage::CalibrationRow& row) const {
+  v1::Calibration c;
+  if (!c.ParseFromString(row.body)) {
+    return absl::InternalError(absl::StrCat("calibration ", row.id, ": stored record is corrupt"));
+  }
+  c.set_name(CalibrationResourceName(row.robot_id, row.id));
+  c.set_state(StateToProto(row.state));
+  c.set_stage(row.stage);
+  c.set_progress(row.progress);
+  *c.mutable_create_time() = TimeUtil::MicrosecondsToTimestamp(row.create_time_us);
+  if (row.start_time_us > 0) {
+    *c.mutable_start_time() = TimeUtil::MicrosecondsToTimestamp(row.start_time_us);
+  }
+  if (row.finish_time_us > 0) {
+    *c.mutable_finish_time() = TimeUtil::MicrosecondsToTimestamp(row.finish_time_us);
+  }
+  c.set_error_code(row.error_code);
+  c.set_error_message(row.error_message);
+  c.set_attempts(row.attempts);
+  if (row.state == storage::CalibrationState::kSucceeded && !row.summary.empty() &&
+      !c.mutable_summary()->ParseFromString(row.summary)) {
+    return absl::InternalError(absl::StrCat("calibration ", row.id, ": stored summary is corrupt"));
+  }
+  return c;
+}
+
+absl::StatusOr<v1::CalibrationResult> CalibServiceImpl::LoadResult(const std::string& robot_id,
+                                                                   const std::string& id) const {
+  absl::StatusOr<storage::CalibrationRow> row = db_->GetCalibration(robot_id, id);
+  if (!row.ok()) return row.status();
+  if (row->state != storage::CalibrationState::kSucceeded) {
+    return absl::FailedPreconditionError(
+        absl::StrFormat("calibration %s is %s; only a SUCCEEDED calibration has a result",
+                        CalibrationResourceName(robot_id, id),
+                        v1::Calibration::State_Name(StateToProto(row->state))));
+  }
+  absl::StatusOr<std::string> bytes = db_->GetCalibrationResult(robot_id, id);
+  if (!bytes.ok()) return bytes.status();
+  v1::CalibrationResult result;
+  if (!result.ParseFromString(*bytes)) {
+    return absl::InternalError(absl::StrCat("calibration ", id, ": stored result is corrupt"));
+  }
+  return result;
+}
+
+absl::StatusOr<v1::Calibration> CalibServiceImpl::DoCreateCalibration(
+    const grpc::ServerContext* context, const v1::CreateCalibrationRequest& request) {
+  absl::StatusOr<std::string> robot_id =
+      AuthorizeRobot(context, request.parent(), "parent", Action::kCalibrate);
+  if (!robot_id.ok()) return robot_id.status();
+  if (request.request_id().size() > 128) {
+    return absl::InvalidArgumentError("request_id: longer than 128 characters");
+  }
+  std::string id = request.calibration_id();
+  if (id.empty()) {
+    id = GenerateId("cal");
+  } else if (absl::Status s = ValidateId(id, "calibration_id"); !s.ok()) {
+    return s;
+  }
+  absl::StatusOr<v1::Robot> robot = LoadRobot(*robot_id);
+  if (!robot.ok()) return robot.status();
+  if (absl::Status s = CheckCalibrationRequest(*db_, *robot_id, *robot, request.calibration());
+      !s.ok()) {
+    return s;
+  }
+  // Only the inputs are stored in the body; the state lives in columns.
+  v1::Calibration body;
+  *body.mutable_sessions() = request.calibration().sessions();
+  *body.mutable_options() = request.calibration().options();
+  storage::CalibrationRow row;
+  row.robot_id = *robot_id;
+  row.id = id;
+  row.request_id = request.request_id();
+  row.body = body.SerializeAsString();
+  absl::StatusOr<storage::CalibrationRow> stored = db_->CreateCalibration(std::move(row)).get();
+  if (!stored.ok()) return stored.status();
+  if (jobs_ != nullptr) jobs_->Wake();
+  return ToCalibration(*stored);
+}
+
+grpc::Status CalibServiceImpl::CreateCalibration(grpc::ServerContext* context,
+                                                 const v1::CreateCalibrationRequest* request,
+                                                 v1::Calibration* response) {
+  absl::StatusOr<v1::Calibration> c = DoCreateCalibration(context, *request);
+  if (!c.ok()) return ToGrpcStatus(c.status());
+  *response = std::move(*c);
+  return grpc::Status::OK;
+}
+
+grpc::Status CalibServiceImpl::GetCalibration(grpc::ServerContext* context,
+                                              const v1::GetCalibrationRequest* request,
+                                              v1::Calibration* response) {
+  absl::StatusOr<CalibrationName> name = ParseCalibrationName(request->name(), "name");
+  if (!name.ok()) return ToGrpcStatus(name.status());
+  absl::StatusOr<std::string> robot =
+      AuthorizeRobot(context, RobotName(name->robot_id), "name", Action::kReadRobot);
+  if (!robot.ok()) return ToGrpcStatus(robot.status());
+  absl::StatusOr<storage::CalibrationRow> row =
+      db_->GetCalibration(name->robot_id, name->calibration_id);
+  if (!row.ok()) return ToGrpcStatus(row.status());
+  absl::StatusOr<v1::Calibration> c = ToCalibration(*row);
+  if (!c.ok()) return ToGrpcStatus(c.status());
+  *response = std::move(*c);
+  return grpc::Status::OK;
+}
+
+grpc::Status CalibServiceImpl::ListCalibrations(grpc::ServerContext* context,
+                                                const v1::ListCalibrationsRequest* request,
+                                                v1::ListCalibrationsResponse* response) {
+  absl::StatusOr<std::string> robot_id =
+      AuthorizeRobot(context, request->parent(), "parent", Action::kReadRobot);
+  if (!robot_id.ok()) return ToGrpcStatus(robot_id.status());
+  absl::StatusOr<int> page_size = NormalizePageSize(request->page_size());
+  if (!page_size.ok()) return ToGrpcStatus(page_size.status());
+  absl::StatusOr<std::string> after = DecodePageToken(request->page_token());
+  if (!after.ok()) return ToGrpcStatus(after.status());
+  std::optional<storage::CalibrationState> state;
+  if (request->state() != v1::Calibration::STATE_UNSPECIFIED) {
+    if (!v1::Calibration::State_IsValid(request->state())) {
+      return ToGrpcStatus(absl::InvalidArgumentError(
+          absl::StrFormat("state = %d: not a Calibration.State", request->state())));
+    }
+    state = static_cast<storage::CalibrationState>(request->state());
+  }
+  absl::StatusOr<std::vector<storage::CalibrationRow>> rows =
+      db_->ListCalibrations(*robot_id, *after, *page_size + 1, state);
+  if (!rows.ok()) return ToGrpcStatus(rows.status());
+  for (int i = 0; i < static_cast<int>(rows->size()) && i < *page_size; ++i) {
+    absl::StatusOr<v1::Calibration> c = ToCalibration((*rows)[i]);
+    if (!c.ok()) return ToGrpcStatus(c.status());
+    *response->add_calibrations() = std::move(*c);
+  }
+  if (static_cast<int>(rows->size()) > *page_size) {
+    response->set_next_page_token(EncodePageToken((*rows)[*page_size - 1].id));
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status CalibServiceImpl::CancelCalibration(grpc::ServerContext* context,
+                                                 const v1::CancelCalibrationRequest* request,
+                                                 v1::Calibration* response) {
+  absl::StatusOr<CalibrationName> name = ParseCalibrationName(request->name(), "name");
+  if (!name.ok()) return ToGrpcStatus(name.status());
+  absl::StatusOr<std::string> robot =
+      AuthorizeRobot(context, RobotName(name->robot_id), "name", Action::kCalibrate);
+  if (!robot.ok()) return ToGrpcStatus(robot.status());
+  absl::StatusOr<storage::CalibrationRow> row =
+      db_->CancelCalibration(name->robot_id, name->calibration_id).get();
+  if (!row.ok()) return ToGrpcStatus(row.status());
+  if (jobs_ != nullptr) jobs_->Cancel(name->robot_id, name->calibration_id);
+  absl::StatusOr<v1::Calibration> c = ToCalibration(*row);
+  if (!c.ok()) return ToGrpcStatus(c.status());
+  *response = std::move(*c);
+  return grpc::Status::OK;
+}
+
+grpc::Status CalibServiceImpl::WatchCalibration(grpc::ServerContext* context,
+                                                const v1::WatchCalibrationRequest* request,
+                                                grpc::ServerWriter<v1::Calibration>* writer) {
+  absl::StatusOr<CalibrationName> name = ParseCalibrationName(request->name(), "name");
+  if (!name.ok()) return ToGrpcStatus(name.status());
+  absl::StatusOr<std::string> robot =
+      AuthorizeRobot(context, RobotName(name->robot_id), "name", Action::kReadRobot);
+  if (!robot.ok()) return ToGrpcStatus(robot.status());
+  // One message per change of state, stage or progress; the last one is
+  // terminal. Between changes the call waits on the job pool's notifier (with
+  // a timeout, so a job finished by another process is seen too).
+  std::string last;
+  uint64_t seen = jobs_ != nullptr ? jobs_->version() : 0;
+  while (true) {
+    absl::StatusOr<storage::CalibrationRow> row =
+        db_->GetCalibration(name->robot_id, name->calibration_id);
+    if (!row.ok()) return ToGrpcStatus(row.status());
+    const std::string fingerprint =
+        absl::StrFormat("%d|%s|%.4f", static_cast<int>(row->state), row->stage, row->progress);
+    if (fingerprint != last) {
+      absl::StatusOr<v1::Calibration> c = ToCalibration(*row);
+      if (!c.ok()) return ToGrpcStatus(c.status());
+      if (!writer->Write(*c)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+      last = fingerprint;
+    }
+    if (Terminal(row->state)) return grpc::Status::OK;
+    if (context->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "cancelled");
+    if (shutting_down_.load()) {
+      return grpc::Status(grpc::StatusCode::UNAVAILABLE,
+                          "server shutting down; watch again after it restarts");
+    }
+    seen = jobs_ != nullptr ? jobs_->WaitForChange(seen, absl::Milliseconds(500)) : seen;
+  }
+}
+
+grpc::Status CalibServiceImpl::GetCalibrationResult(grpc::ServerContext* context,
+                                                    const v1::GetCalibrationResultRequest* request,
+                                                    v1::CalibrationResult* response) {
+  absl::StatusOr<CalibrationName> name = ParseCalibrationName(request->name(), "name");
+  if (!name.ok()) return ToGrpcStatus(name.status());
+  absl::StatusOr<std::string> robot =
+      AuthorizeRobot(context, RobotName(name->robot_id), "name", Action::kReadRobot);
+  if (!robot.ok()) return ToGrpcStatus(robot.status());
+  absl::StatusOr<v1::CalibrationResult> result = LoadResult(name->robot_id, name->calibration_id);
+  if (!result.ok()) return ToGrpcStatus(result.status());
+  if (!request->include_angles()) result->clear_angles();
+  *response = std::move(*result);
+  return grpc::Status::OK;
+}
+
+absl::StatusOr<v1::LoopTestResult> CalibServiceImpl::DoValidate(
+    const grpc::ServerContext* context, const v1::ValidateCalibrationRequest& request) const {
+  // "robots/{robot}/calibrations/manual" names the robot's manual tables.
+  absl::StatusOr<CalibrationName> cal = ParseCalibrationName(request.calibration(), "calibration");
+  if (!cal.ok()) return cal.status();
+  absl::StatusOr<std::string> robot_id =
+      AuthorizeRobot(context, RobotName(cal->robot_id), "calibration", Action::kReadRobot);
+  if (!robot_id.ok()) return robot_id.status();
+  absl::StatusOr<SessionName> session = ParseSessionName(request.session(), "session");
+  if (!session.ok()) return session.status();
+  if (session->robot_id != cal->robot_id) {
+    return absl::InvalidArgumentError(absl::StrFormat("session: %s is not a session of robots/%s",
+                                                      request.session(), cal->robot_id));
+  }
+  absl::StatusOr<v1::Robot> robot = LoadRobot(cal->robot_id);
+  if (!robot.ok()) return robot.status();
+  absl::StatusOr<ComposedModel> composed = ComposeRobot(*robot, options_.models_dir, nullptr);
+  if (!composed.ok()) return composed.status();
+  absl::StatusOr<std::vector<pipeline::JointCalibration>> calibration =
+      pipeline::ManualCalibrations(composed->spec);
+  if (!calibration.ok()) return calibration.status();
+  double offset_s = 0;
+  if (cal->calibration_id != "manual") {
+    absl::StatusOr<v1::CalibrationResult> result = LoadResult(cal->robot_id, cal->calibration_id);
+    if (!result.ok()) return result.status();
+    offset_s = result->clock_offset_s();
+    for (const v1::JointResult& j : result->joints()) {
+      const int k = composed->spec.SensorIndex(j.joint());
+      if (k < 0) continue;
+      absl::StatusOr<pipeline::JointCalibration> c = JointFromProto(j, (*calibration)[k]);
+      if (!c.ok()) return c.status();
+      (*calibration)[k] = *std::move(c);
+    }
+  }
+  if (request.has_clock_offset_s()) offset_s = request.clock_offset_s();
+  absl::StatusOr<pipeline::SessionData> data =
+      LoadSessionData(*db_, session->robot_id, session->session_id);
+  if (!data.ok()) return data.status();
+  if (data->kind != pipeline::SessionKind::kLoopClosure) {
+    return absl::FailedPreconditionError(
+        absl::StrFormat("session: %s is not a LOOP_CLOSURE session", request.session()));
+  }
+  absl::StatusOr<pipeline::HandKinematics> kin = pipeline::HandKinematics::Create(*composed);
+  if (!kin.ok()) return kin.status();
+  pipeline::LoopTestOptions options;
+  options.clock_offset_s = offset_s;
+  absl::StatusOr<pipeline::LoopTestStats> stats =
+      pipeline::RunLoopTest(*kin, *data, *calibration, options);
+  if (!stats.ok()) return stats.status();
+  v1::LoopTestResult out;
+  out.set_session(request.session());
+  out.set_thumb(stats->thumb);
+  out.set_finger(stats->finger);
+  v1::LoopTestStats* s = out.mutable_calibrated();
+  s->set_frames(stats->frames);
+  s->set_mean_m(stats->mean_m);
+  s->set_median_m(stats->median_m);
+  s->set_p95_m(stats->p95_m);
+  s->set_max_m(stats->max_m);
+  return out;
+}
+
+grpc::Status CalibServiceImpl::ValidateCalibration(grpc::ServerContext* context,
+                                                   const v1::ValidateCalibrationRequest* request,
+                                                   v1::LoopTestResult* response) {
+  absl::StatusOr<v1::LoopTestResult> r = DoValidate(context, *request);
+  if (!r.ok()) return ToGrpcStatus(r.status());
+  *response = std::move(*r);
+  return grpc::Status::OK;
+}
+
+absl::StatusOr<v1::ExportCalibrationResponse> CalibServiceImpl::DoExport(
+    const grpc::ServerContext* context, const v1::ExportCalibrationRequest& request) const {
+  absl::StatusOr<CalibrationName> name = ParseCalibrationName(request.name(), "name");
+  if (!name.ok()) return name.status();
+  absl::StatusOr<std::string> robot_id =
+      AuthorizeRobot(context, RobotName(name->robot_id), "name", Action::kReadRobot);
+  if (!robot_id.ok()) return robot_id.status();
+  absl::StatusOr<v1::CalibrationResult> result = LoadResult(name->robot_id, name->calibration_id);
+  if (!result.ok()) return result.status();
+  result->clear_angles();
+  absl::StatusOr<v1::Robot> robot = LoadRobot(name->robot_id);
+  if (!robot.ok()) return robot.status();
+  // The model's joint limits let the Shadow tables reach the raws of the
+  // limit angles, which the driver will see even if the sessions never did.
+  ExportContext context_info;
+  context_info.created_by = "calibd";
+  absl::StatusOr<ComposedModel> composed = ComposeRobot(*robot, options_.models_dir, nullptr);
+  if (composed.ok()) {
+    for (int k = 0; k < composed->num_sensors(); ++k) {
+      const JointRange range = composed->model.GetJointRange(composed->sensor_joint_ids[k]);
+      if (!range.limited) continue;
+      context_info.joint_limits_deg[composed->spec.sensors[k].joint] = {range.lower * 180 / M_PI,
+                                                                        range.upper * 180 / M_PI};
+    }
+  }
+  v1::ExportCalibrationResponse out;
+  switch (request.format()) {
+    case v1::ExportCalibrationRequest::JSON: {
+      absl::StatusOr<std::string> json = ExportJson(*result, *robot, context_info);
+      if (!json.ok()) return json.status();
+      out.set_content(*std::move(json));
+      out.set_file_name(absl::StrCat(name->calibration_id, ".json"));
+      return out;
+    }
+    case v1::ExportCalibrationRequest::SHADOW_YAML: {
+      const double bound =
+          request.max_interpolation_error_deg() > 0 ? request.max_interpolation_error_deg() : 0.05;
+      if (!(bound >= 0.001 && bound <= 5)) {
+        return absl::InvalidArgumentError(
+            absl::StrFormat("max_interpolation_error_deg = %g: must be in [0.001, 5]", bound));
+      }
+      absl::StatusOr<ShadowYamlExport> yaml =
+          ExportShadowYaml(*result, *robot, bound, context_info);
+      if (!yaml.ok()) return yaml.status();
+      out.set_content(std::move(yaml->yaml));
+      out.set_file_name("calibration.yaml");
+      out.set_max_table_points(yaml->max_table_points);
+      out.set_max_interpolation_error_deg(yaml->max_interpolation_error_deg);
+      return out;
+    }
+    case v1::ExportCalibrationRequest::PAPER: {
+      absl::StatusOr<std::string> paper = ExportPaperForm(*result, *robot, context_info);
+      if (!paper.ok()) return paper.status();
+      out.set_content(*std::move(paper));
+      out.set_file_name(absl::StrCat(name->calibration_id, ".paper.yaml"));
+      return out;
+    }
+    default:
+      return absl::InvalidArgumentError(
+          "format: choose JSON, SHADOW_YAML or PAPER (FORMAT_UNSPECIFIED is not a format)");
+  }
+}
+
+grpc::Status CalibServiceImpl::ExportCalibration(grpc::ServerContext* context,
+                                                 const v1::ExportCalibrationRequest* request,
+                                                 v1::ExportCalibrationResponse* response) {
+  absl::StatusOr<v1::ExportCalibrationResponse> r = DoExport(context, *request);
+  if (!r.ok()) return ToGrpcStatus(r.status());
+  *response = std::move(*r);
+  return grpc::Status::OK;
+}
+
+}  // namespace calib::server

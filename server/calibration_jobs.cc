@@ -1,0 +1,223 @@
+#include "server/calibration_jobs.h"
+
+#include <algorithm>
+#include <limits>
+#include <optional>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "server/calibration_runner.h"
+#include "server/log.h"
+
+namespace calib::server {
+namespace {
+
+std::string Key(const std::string& robot_id, const std::string& id) {
+  return absl::StrCat(robot_id, "/", id);
+}
+
+}  // namespace
+
+absl::Status JobsOptions::Validate() const {
+  if (workers < 1) {
+    return absl::InvalidArgumentError(absl::StrFormat("workers = %d: must be >= 1", workers));
+  }
+  if (models_dir.empty()) return absl::InvalidArgumentError("models_dir is empty");
+  if (progress_interval < absl::ZeroDuration() || poll_interval <= absl::ZeroDuration()) {
+    return absl::InvalidArgumentError("progress_interval must be >= 0 and poll_interval > 0");
+  }
+  return absl::OkStatus();
+}
+
+CalibrationJobs::CalibrationJobs(storage::Database* db, JobsOptions options)
+    : db_(db), options_(std::move(options)) {}
+
+CalibrationJobs::~CalibrationJobs() { Shutdown(); }
+
+absl::Status CalibrationJobs::Start() {
+  if (absl::Status s = options_.Validate(); !s.ok()) return s;
+  absl::StatusOr<int> requeued = db_->RequeueInterruptedCalibrations().get();
+  if (!requeued.ok()) return requeued.status();
+  if (*requeued > 0) CALIB_LOG("re-queued %d calibration(s) interrupted by a restart", *requeued);
+  for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { WorkerLoop(); });
+  return absl::OkStatus();
+}
+
+void CalibrationJobs::Shutdown() {
+  {
+    absl::MutexLock lock(&mu_);
+    if (stopping_ && workers_.empty()) return;
+    stopping_ = true;
+    // Interrupt running jobs: they stay RUNNING in storage and are re-queued
+    // by the next Start().
+    for (auto& [key, job] : running_) job->cancel.store(true);
+    wake_.SignalAll();
+    changed_.SignalAll();
+  }
+  for (std::thread& t : workers_) t.join();
+  workers_.clear();
+}
+
+void CalibrationJobs::Wake() {
+  absl::MutexLock lock(&mu_);
+  ++wake_count_;
+  wake_.Signal();
+}
+
+void CalibrationJobs::Cancel(const std::string& robot_id, const std::string& id) {
+  absl::MutexLock lock(&mu_);
+  auto it = running_.find(Key(robot_id, id));
+  if (it != running_.end()) it->second->cancel.store(true);
+  ++version_;
+  changed_.SignalAll();
+}
+
+void CalibrationJobs::Bump() {
+  absl::MutexLock lock(&mu_);
+  ++version_;
+  changed_.SignalAll();
+}
+
+uint64_t CalibrationJobs::version() const {
+  absl::MutexLock lock(&mu_);
+  return version_;
+}
+
+uint64_t CalibrationJobs::WaitForChange(uint64_t seen, absl::Duration timeout) const {
+  absl::MutexLock lock(&mu_);
+  const absl::Time deadline = absl::Now() + timeout;
+  while (version_ <= seen && !stopping_) {
+    if (changed_.WaitWithDeadline(&mu_, deadline)) break;
+  }
+  return version_;
+}
+
+int CalibrationJobs::running_jobs() const {
+  absl::MutexLock lock(&mu_);
+  return static_cast<int>(running_.size());
+}
+
+std::optional<storage::CalibrationRow> CalibrationJobs::PickNext() {
+  absl::StatusOr<std::vector<storage::CalibrationRow>> queued =
+      db_->ListCalibrationsInState(storage::CalibrationState::kQueued);
+  if (!queued.ok()) {
+    CALIB_LOG("calibration queue unreadable: %s", queued.status().ToString());
+    return std::nullopt;
+  }
+  absl::MutexLock lock(&mu_);
+  const storage::CalibrationRow* best = nullptr;
+  auto rank = [&](const storage::CalibrationRow& r) {
+    const auto running = running_per_robot_.find(r.robot_id);
+    const auto served = last_served_.find(r.robot_id);
+    return std::make_pair(running == running_per_robot_.end() ? 0 : running->second,
+                          served == last_served_.end() ? uint64_t{0} : served->second);
+  };
+  for (const storage::CalibrationRow& r : *queued) {
+    if (running_.contains(Key(r.robot_id, r.id))) continue;
+    // Rows come oldest first, so a strict comparison keeps the oldest of a
+    // robot.
+    if (best == nullptr || rank(r) < rank(*best)) best = &r;
+  }
+  if (best == nullptr) return std::nullopt;
+  auto job = std::make_shared<Running>();
+  job->robot_id = best->robot_id;
+  running_[Key(best->robot_id, best->id)] = job;
+  ++running_per_robot_[best->robot_id];
+  last_served_[best->robot_id] = ++served_;
+  return *best;
+}
+
+void CalibrationJobs::WorkerLoop() {
+  while (true) {
+    {
+      absl::MutexLock lock(&mu_);
+      if (stopping_) return;
+    }
+    std::optional<storage::CalibrationRow> next = PickNext();
+    if (next.has_value()) {
+      RunOne(*next);
+      absl::MutexLock lock(&mu_);
+      running_.erase(Key(next->robot_id, next->id));
+      if (--running_per_robot_[next->robot_id] == 0) running_per_robot_.erase(next->robot_id);
+      ++version_;
+      changed_.SignalAll();
+      continue;
+    }
+    absl::MutexLock lock(&mu_);
+    const uint64_t seen = wake_count_;
+    const absl::Time deadline = absl::Now() + options_.poll_interval;
+    while (!stopping_ && wake_count_ == seen) {
+      if (wake_.WaitWithDeadline(&mu_, deadline)) break;
+    }
+  }
+}
+
+void CalibrationJobs::RunOne(const storage::CalibrationRow& queued) {
+  // Claim it in storage; a cancel may have won the race.
+  absl::StatusOr<storage::CalibrationRow> row =
+      db_->StartCalibration(queued.robot_id, queued.id).get();
+  if (!row.ok()) return;
+  Bump();
+  std::shared_ptr<Running> job;
+  {
+    absl::MutexLock lock(&mu_);
+    job = running_[Key(row->robot_id, row->id)];
+  }
+  CALIB_LOG("calibration %s/%s started (attempt %d)", row->robot_id, row->id, row->attempts);
+
+  // Progress: written through (throttled), and the cancel flag consulted.
+  std::string last_stage;
+  absl::Time last_write = absl::InfinitePast();
+  const JobProgressFn progress = [&](const std::string& stage, double fraction) {
+    if (job->cancel.load()) return false;
+    const absl::Time now = absl::Now();
+    if (stage != last_stage || now - last_write >= options_.progress_interval) {
+      absl::StatusOr<bool> cancel =
+          db_->UpdateCalibrationProgress(row->robot_id, row->id, stage, fraction).get();
+      last_stage = stage;
+      last_write = now;
+      Bump();
+      if (cancel.ok() && *cancel) job->cancel.store(true);
+    }
+    return !job->cancel.load();
+  };
+  absl::StatusOr<v1::CalibrationResult> result =
+      RunCalibrationJob(*db_, options_.models_dir, *row, progress);
+
+  bool stopping;
+  {
+    absl::MutexLock lock(&mu_);
+    stopping = stopping_;
+  }
+  absl::Status finished;
+  if (result.ok()) {
+    finished = db_->FinishCalibration(row->robot_id, row->id, storage::CalibrationState::kSucceeded,
+                                      0, "", result->SerializeAsString(),
+                                      SummarizeResult(*result).SerializeAsString())
+                   .get();
+    CALIB_LOG("calibration %s/%s succeeded", row->robot_id, row->id);
+  } else if (result.status().code() == absl::StatusCode::kCancelled && stopping) {
+    // Interrupted by shutdown: left RUNNING, re-queued by the next start.
+    CALIB_LOG("calibration %s/%s interrupted by shutdown; it will run again", row->robot_id,
+              row->id);
+    return;
+  } else if (result.status().code() == absl::StatusCode::kCancelled) {
+    finished = db_->FinishCalibration(row->robot_id, row->id, storage::CalibrationState::kCancelled,
+                                      0, "", "")
+                   .get();
+    CALIB_LOG("calibration %s/%s cancelled", row->robot_id, row->id);
+  } else {
+    finished = db_->FinishCalibration(row->robot_id, row->id, storage::CalibrationState::kFailed,
+                                      static_cast<int>(result.status().code()),
+                                      std::string(result.status().message()), "")
+                   .get();
+    CALIB_LOG("calibration %s/%s failed: %s", row->robot_id, row->id, result.status().ToString());
+  }
+  if (!finished.ok()) {
+    CALIB_LOG("calibration %s/%s: could not record its end: %s", row->robot_id, row->id,
+              finished.ToString());
+  }
+}
+
+}  // namespace calib::server

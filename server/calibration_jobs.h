@@ -1,0 +1,114 @@
+// CalibrationJobs: the worker pool that runs queued calibrations.
+//
+// Contract:
+//  - At most `workers` jobs run at once, one thread each, and the engine is
+//    single-threaded (Ceres with one thread, BLAS pinned to one thread by the
+//    core budget), so calibration never uses more cores than the budget the
+//    server was given (core_budget.h), whatever is queued.
+//  - Jobs live in SQLite (storage/database.h): a worker claims a QUEUED row
+//    (-> RUNNING), reports progress to it (throttled), and finishes it. After
+//    a crash, Start() re-queues every RUNNING row, so an interrupted job runs
+//    again from the start and a queued one is never lost.
+//  - Fairness: the next job is the oldest queued one of the robot with the
+//    fewest running jobs, ties going to the robot served least recently, so
+//    one lab's burst does not starve another robot.
+//  - Cancel: a QUEUED job is cancelled by storage at once; a RUNNING one is
+//    flagged, and its engine run stops at its next progress report (the
+//    engine reports at least every ~2000 frames: well under a second).
+//  - Shutdown() interrupts running jobs without finishing them: their rows
+//    stay RUNNING and the next Start() re-queues them.
+//  - A failing job never takes the server down: every engine error becomes
+//    FAILED with the engine's code and message.
+//
+// Example:
+//   CalibrationJobs jobs(db, {.workers = budget.cores(), .models_dir = "models"});
+//   if (absl::Status s = jobs.Start(); !s.ok()) return s;
+//   ... jobs.Wake();  // after CreateCalibration
+//   jobs.Shutdown();
+#ifndef CALIB_SERVER_CALIBRATION_JOBS_H_
+#define CALIB_SERVER_CALIBRATION_JOBS_H_
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/container/flat_hash_map.h"
+#include "absl/status/status.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "storage/database.h"
+
+namespace calib::server {
+
+struct JobsOptions {
+  // Worker threads (>= 1): the core budget.
+  int workers = 1;
+  std::string models_dir = "models";
+  // Least time between two progress writes of one job (the stage changing
+  // always writes).
+  absl::Duration progress_interval = absl::Milliseconds(250);
+  // Workers also look for queued jobs this often without being woken (a job
+  // queued by another process sharing the file, or re-queued at start).
+  absl::Duration poll_interval = absl::Seconds(2);
+
+  absl::Status Validate() const;
+};
+
+class CalibrationJobs {
+ public:
+  CalibrationJobs(storage::Database* db, JobsOptions options);
+  ~CalibrationJobs();
+  CalibrationJobs(const CalibrationJobs&) = delete;
+  CalibrationJobs& operator=(const CalibrationJobs&) = delete;
+
+  // Re-queues interrupted jobs and starts the workers.
+  absl::Status Start();
+  // Stops the workers, interrupting running jobs (left RUNNING in storage).
+  void Shutdown();
+
+  // A job was queued: wake a worker.
+  void Wake();
+  // Flags a running job for cancellation (storage has recorded the request).
+  void Cancel(const std::string& robot_id, const std::string& id);
+
+  // Change notification for Watch: a counter that grows whenever any job's
+  // stored state or progress changes. WaitForChange returns the counter once
+  // it exceeds `seen` or `timeout` has passed.
+  uint64_t version() const;
+  uint64_t WaitForChange(uint64_t seen, absl::Duration timeout) const;
+
+  int running_jobs() const;
+
+ private:
+  struct Running {
+    std::string robot_id;
+    std::atomic<bool> cancel{false};
+  };
+  void WorkerLoop();
+  // The next queued job to run, claimed in memory; nullopt when none.
+  std::optional<storage::CalibrationRow> PickNext();
+  void RunOne(const storage::CalibrationRow& row);
+  void Bump();
+
+  storage::Database* db_;
+  JobsOptions options_;
+  mutable absl::Mutex mu_;
+  mutable absl::CondVar wake_;     // workers wait here
+  mutable absl::CondVar changed_;  // watchers wait here
+  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  uint64_t version_ ABSL_GUARDED_BY(mu_) = 0;
+  uint64_t wake_count_ ABSL_GUARDED_BY(mu_) = 0;
+  uint64_t served_ ABSL_GUARDED_BY(mu_) = 0;
+  // Running jobs by "robot/id"; robots' running counts and last service.
+  absl::flat_hash_map<std::string, std::shared_ptr<Running>> running_ ABSL_GUARDED_BY(mu_);
+  absl::flat_hash_map<std::string, int> running_per_robot_ ABSL_GUARDED_BY(mu_);
+  absl::flat_hash_map<std::string, uint64_t> last_served_ ABSL_GUARDED_BY(mu_);
+  std::vector<std::thread> workers_;
+};
+
+}  // namespace calib::server
+
+#endif  // CALIB_SERVER_CALIBRATION_JOBS_H_

@@ -1,0 +1,133 @@
+// The engine's CalibrationResult as the wire's calib.v1.CalibrationResult
+// (declared in calibration_runner.h).
+#include <cmath>
+#include <limits>
+
+#include "calib/pipeline/calibrate.h"
+#include "server/calibration_runner.h"
+
+namespace calib::server {
+namespace {
+
+constexpr double kDeg = M_PI / 180;
+// Points of the sampled curve each joint carries for plots.
+constexpr int kCurvePoints = 33;
+
+v1::SensorKind KindToProto(SensorKind kind) {
+  return kind == SensorKind::kHall ? v1::HALL : v1::POTENTIOMETER;
+}
+
+void StatsToProto(const pipeline::LoopTestStats& s, v1::LoopTestStats* out) {
+  out->set_frames(s.frames);
+  out->set_mean_m(s.mean_m);
+  out->set_median_m(s.median_m);
+  out->set_p95_m(s.p95_m);
+  out->set_max_m(s.max_m);
+}
+
+}  // namespace
+
+v1::CalibrationResult ResultToProto(const pipeline::CalibrationResult& result,
+                                    const ComposedModel& composed,
+                                    const std::vector<std::string>& tracking_session_names,
+                                    const std::vector<std::string>& loop_session_names,
+                                    const std::vector<const pipeline::SessionData*>& tracking) {
+  v1::CalibrationResult out;
+  const RobotSpec& spec = composed.spec;
+  for (size_t k = 0; k < result.joints.size(); ++k) {
+    const pipeline::JointResult& j = result.joints[k];
+    const pipeline::JointCalibration& c = result.calibration[k];
+    v1::JointResult* p = out.add_joints();
+    p->set_joint(j.joint);
+    p->set_kind(KindToProto(j.kind));
+    p->set_status(j.status);
+    p->set_message(j.message);
+    if (c.source() == pipeline::JointCalibration::Source::kFitted && j.status == "ok") {
+      const fit::SensorFit& f = c.fit();
+      if (f.kind == SensorKind::kHall) {
+        v1::RationalCurve* r = p->mutable_rational();
+        r->set_mu(f.rational.mu);
+        r->set_sigma(f.rational.sigma);
+        for (double v : f.rational.p) r->add_p(v);
+        for (double v : f.rational.q) r->add_q(v);
+        r->set_raw_min(f.rational.raw_min);
+        r->set_raw_max(f.rational.raw_max);
+      } else {
+        p->mutable_affine()->set_slope_rad_per_count(f.affine.a);
+        p->mutable_affine()->set_offset_rad(f.affine.b);
+      }
+      p->set_correction_offset_rad(c.correction_offset_rad());
+      p->set_correction_gain(c.correction_gain());
+      for (const CalibrationPoint& pt : c.Curve(j.raw_min, j.raw_max, kCurvePoints)) {
+        v1::CalibrationPoint* q = p->add_curve_points();
+        q->set_raw(pt.raw);
+        q->set_angle_deg(pt.angle_deg);
+      }
+    } else {
+      p->set_correction_gain(1);
+    }
+    p->set_residual_rms_deg(j.residual_rms_deg);
+    p->set_samples(j.num_samples);
+    p->set_covered_range_fraction(j.covered_range_fraction);
+    p->set_raw_min(j.raw_min);
+    p->set_raw_max(j.raw_max);
+    p->set_zero_sigma_deg(j.zero_sigma_deg);
+    p->set_raw_outside_table_fraction(j.raw_outside_table_fraction);
+    p->set_max_change_vs_manual_deg(j.max_change_vs_manual_deg);
+    p->set_loop_corrected(j.loop_corrected);
+    for (const std::string& w : j.warnings) p->add_warnings(w);
+  }
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) out.add_rotation(result.rotation(r, c));
+    out.add_translation_m(result.translation_m[r]);
+  }
+  for (size_t m = 0; m < spec.markers.size(); ++m) {
+    v1::MarkerResult* p = out.add_markers();
+    p->set_id(spec.markers[m].id);
+    for (int a = 0; a < 3; ++a) {
+      p->add_measured_m(spec.markers[m].position_m[a]);
+      p->add_identified_m(result.sites[m][a]);
+    }
+    p->set_shift_m(result.site_shift_m[m]);
+    p->set_visible_samples(result.markers[m].visible_samples);
+    p->set_outlier_samples(result.markers[m].outlier_samples);
+    p->set_residual_rms_m(result.markers[m].rms_m);
+  }
+  out.set_residual_rms_m(result.residual_rms_m);
+  out.set_clock_offset_s(result.clock_offset_s);
+  out.set_clock_offset_estimated(result.clock_offset_estimated);
+  // Loop sessions carry their resource name as their id (LoadSessionData).
+  for (const pipeline::LoopValidation& v : result.loop_test) {
+    v1::LoopTestResult* p = out.add_loop_test();
+    p->set_session(v.session_id);
+    p->set_thumb(v.manual.thumb);
+    p->set_finger(v.manual.finger);
+    StatsToProto(v.manual, p->mutable_manual());
+    StatsToProto(v.calibrated, p->mutable_calibrated());
+  }
+  (void)loop_session_names;
+  for (const std::string& w : result.warnings) out.add_warnings(w);
+  for (const pipeline::StageTime& t : result.stage_times) {
+    (*out.mutable_stage_seconds())[t.stage] = t.seconds;
+  }
+  out.set_alignment_iterations(result.tracking.rounds);
+  // Per-frame angles of the final pass, NaN where not valid.
+  for (size_t si = 0; si < result.tracking.sessions.size() && si < tracking.size(); ++si) {
+    const pipeline::TrackedSession& t = result.tracking.sessions[si];
+    v1::SessionAngles* a = out.add_angles();
+    a->set_session(si < tracking_session_names.size() ? tracking_session_names[si] : "");
+    for (const SensorSpec& s : spec.sensors) a->add_joints(s.joint);
+    const int n = static_cast<int>(spec.sensors.size());
+    for (size_t i = 0; i < t.frames.size(); ++i) {
+      a->add_timestamps_s(tracking[si]->mocap_timestamps_s[t.frames[i]]);
+      for (int k = 0; k < n; ++k) {
+        a->add_angles_deg(
+            t.valid(i, k) ? static_cast<float>(t.angles_rad(k, static_cast<Eigen::Index>(i)) / kDeg)
+                          : std::numeric_limits<float>::quiet_NaN());
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace calib::server

@@ -1,0 +1,76 @@
+// Running one calibration job: from a stored calibration row to the result
+// proto. The scheduling (which job, which thread, when) is
+// calibration_jobs.h's; this file only turns storage into engine input and
+// engine output into the wire's CalibrationResult.
+//
+// Steps: parse the calibration and its robot; compose the robot's model with
+// the sensor-kind overrides; load each session from storage into a
+// pipeline::SessionData (batches decoded, marker and joint columns unified
+// across batches); run pipeline::Calibrate with a progress callback; convert
+// the result. Every failure is an absl::Status (the engine's messages pass
+// through unchanged); nothing here throws or exits.
+//
+// Example:
+//   absl::StatusOr<v1::CalibrationResult> r =
+//       RunCalibrationJob(db, "models", row, [](const std::string& stage, double f) { return true;
+//       });
+#ifndef CALIB_SERVER_CALIBRATION_RUNNER_H_
+#define CALIB_SERVER_CALIBRATION_RUNNER_H_
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "calib/compose.h"
+#include "calib/pipeline/calibrate.h"
+#include "calib/pipeline/session_data.h"
+#include "calib/v1/calib_service.pb.h"
+#include "storage/database.h"
+
+namespace calib::server {
+
+// Overall progress of a job: `stage` and the fraction of the whole job done
+// in [0, 1]. Returning false cancels the job.
+using JobProgressFn = std::function<bool(const std::string& stage, double fraction)>;
+
+// The robot's composed model (built-in or uploaded MJCF) with its stored
+// config, the sensor kinds overridden by `options` (may be null).
+// INVALID_ARGUMENT naming the joint for an override of an unknown joint.
+absl::StatusOr<ComposedModel> ComposeRobot(const v1::Robot& robot, const std::string& models_dir,
+                                           const v1::CalibrationOptions* options);
+
+// One stored session as engine input. NOT_FOUND naming the session when
+// absent; INTERNAL when a stored batch does not parse.
+absl::StatusOr<pipeline::SessionData> LoadSessionData(storage::Database& db,
+                                                      const std::string& robot_id,
+                                                      const std::string& session_id);
+
+// Checks a CreateCalibration's content against storage before it is queued:
+// sessions named correctly, of this robot, existing, SEALED, at least one
+// TRACKING; loop sessions with two fingertips; option values in range and
+// joints known. INVALID_ARGUMENT / NOT_FOUND / FAILED_PRECONDITION naming the
+// field.
+absl::Status CheckCalibrationRequest(storage::Database& db, const std::string& robot_id,
+                                     const v1::Robot& robot, const v1::Calibration& calibration);
+
+// Runs the stored calibration `row` (its body is a v1::Calibration).
+absl::StatusOr<v1::CalibrationResult> RunCalibrationJob(storage::Database& db,
+                                                        const std::string& models_dir,
+                                                        const storage::CalibrationRow& row,
+                                                        const JobProgressFn& progress);
+
+// The summary a Calibration carries for its result.
+v1::CalibrationSummary SummarizeResult(const v1::CalibrationResult& result);
+
+// The engine's result as the wire's (calibration_result_proto.cc).
+v1::CalibrationResult ResultToProto(const pipeline::CalibrationResult& result,
+                                    const ComposedModel& composed,
+                                    const std::vector<std::string>& tracking_session_names,
+                                    const std::vector<std::string>& loop_session_names,
+                                    const std::vector<const pipeline::SessionData*>& tracking);
+
+}  // namespace calib::server
+
+#endif  // CALIB_SERVER_CALIBRATION_RUNNER_H_
