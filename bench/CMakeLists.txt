@@ -6,3 +6,7 @@ target_link_libraries(ingest_bench PRIVATE calib_test_support SQLite::SQLite3)
 #   taskset -c 0 build/bench/engine_bench [--seed 7] [--minutes 10] [--no-ablations]
 add_executable(engine_bench engine_bench.cc)
 target_link_libraries(engine_bench PRIVATE calib_calibrate calib_test_sessions)
+
+#   build/bench/jobs_bench [--minutes 10]
+add_executable(jobs_bench jobs_bench.cc)
+target_link_libraries(jobs_bench PRIVATE calib_test_support)

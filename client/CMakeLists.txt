@@ -23,14 +23,18 @@ target_link_libraries(calib_client PUBLIC
 # package may be missing, so the target is used only when it exists.
 add_executable(calibctl
   calibctl.cc
+  calibrate_command.cc
+  calibration_commands.cc
   cli_common.cc
   progress.cc
   robot_commands.cc
   session_commands.cc
   simulate_command.cc
   transfer_commands.cc)
-# simulate runs the engine's simulator in the client (no server needed).
-target_link_libraries(calibctl PRIVATE calib_client calib_sim calib_spec_proto)
+# simulate runs the engine's simulator in the client (no server needed);
+# calibrate's progress display redraws from a thread (absl::Mutex).
+target_link_libraries(calibctl PRIVATE calib_client calib_sim calib_spec_proto
+  absl::synchronization)
 target_compile_definitions(calibctl PRIVATE CALIB_DEFAULT_MODELS_DIR="${CALIB_MODELS_DIR}")
 if(TARGET CLI11::CLI11)
   target_link_libraries(calibctl PRIVATE CLI11::CLI11)

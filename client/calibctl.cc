@@ -3,12 +3,14 @@
 //   calibctl [--server HOST:PORT] [--token T | --token-file F] [--json] COMMAND ...
 //
 // Commands: robot {create,list,show,delete}, session {create,list,show,seal,
-// delete}, upload, download, health. See `calibctl COMMAND --help`.
+// delete}, upload, download, calibrate, calibration {list,show,cancel,export},
+// validate, health, simulate. See `calibctl COMMAND --help`.
 
 #include <CLI/CLI.hpp>
 #include <iostream>
 
 #include "absl/strings/str_cat.h"
+#include "client/calibration_commands.h"
 #include "client/cli_common.h"
 
 namespace calib::calibctl {
@@ -93,6 +95,8 @@ int Main(int argc, char** argv) {
   AddRobotCommands(app, ctx);
   AddSessionCommands(app, ctx);
   AddTransferCommands(app, ctx);
+  AddCalibrateCommand(app, ctx);
+  AddCalibrationCommands(app, ctx);
   AddHealthCommand(app, ctx);
   AddSimulateCommand(app, ctx);
 

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/status/status.h"
 #include "client/batching.h"
 #include "client/csv.h"
 #include "tests/calibd_process.h"
@@ -216,6 +217,133 @@ TEST_F(CalibctlTest, ErrorsHaveCodeNamesAndExitStatuses) {
   EXPECT_EQ(Calibctl({"session", "create", "hand-1", "s2", "--kind", "sideways"}).exit_code, 2);
   EXPECT_EQ(Calibctl({"frobnicate"}).exit_code, 2);
   EXPECT_EQ(Calibctl({"--help"}).exit_code, 0);
+}
+
+// A simulated robot (20 s tracking, 10 s th-ff loop closure), calibrated
+// end to end: watch lines, the report, list, JSON, export and validate.
+TEST_F(CalibctlTest, CalibrateShowExportValidate) {
+  CommandRun run = Admin({"simulate", "--out", dir_ + "/sim", "--seed", "7", "--duration-s", "20",
+                          "--loop-duration-s", "10", "--loops", "th-ff", "--upload", "hand-1"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+
+  run = Admin({"calibrate", "hand-1", "--session", "tracking", "--session", "hand-1/loop-th-ff",
+               "--id", "cal-1"});
+  ASSERT_EQ(run.exit_code, 0) << run.out << run.err;
+  // Not a terminal: one plain line per stage, then the report.
+  EXPECT_THAT(run.out, HasSubstr("created robots/hand-1/calibrations/cal-1; watching it"));
+  EXPECT_THAT(run.out, HasSubstr("\ncalibrate: alignment ("));
+  EXPECT_THAT(run.out, HasSubstr("robots/hand-1/calibrations/cal-1 succeeded in "));
+  EXPECT_THAT(run.out, HasSubstr("  state:      succeeded\n"));
+  EXPECT_THAT(run.out, HasSubstr("joints (24):\n  JOINT  KIND"));
+  EXPECT_THAT(run.out, HasSubstr("CHANGE VS MANUAL (deg)  ZERO 1-SIGMA (deg)  WARNINGS"));
+  EXPECT_THAT(run.out, HasSubstr("loop test (fingertip contact error, mm):"));
+  EXPECT_THAT(run.out, HasSubstr("robots/hand-1/sessions/loop-th-ff  th-ff  manual"));
+  EXPECT_THAT(run.out, HasSubstr("transform (mocap -> model"));
+  EXPECT_THAT(run.out, HasSubstr("marker residual: "));
+
+  run = Admin({"--json", "calibration", "show", "robots/hand-1/calibrations/cal-1"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  nlohmann::json shown = nlohmann::json::parse(run.out);
+  EXPECT_EQ(shown["calibration"]["state"], "SUCCEEDED");
+  EXPECT_EQ(shown["calibration"]["summary"]["joints_calibrated"], 24);
+  EXPECT_EQ(shown["result"]["joints"].size(), 24u);
+  ASSERT_EQ(shown["result"]["loop_test"].size(), 1u);
+  // The loop test is the calibration's point: it must beat the manual tables.
+  EXPECT_LT(shown["result"]["loop_test"][0]["calibrated"]["mean_m"].get<double>(),
+            shown["result"]["loop_test"][0]["manual"]["mean_m"].get<double>());
+
+  run = Admin({"calibration", "list", "hand-1", "--state", "succeeded"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_THAT(run.out, HasSubstr("robots/hand-1/calibrations/cal-1  succeeded  done   100%"));
+  run = Admin({"calibration", "list", "hand-1", "--state", "failed"});
+  EXPECT_EQ(run.out, "no failed calibrations in robots/hand-1\n");
+
+  const std::string yaml = dir_ + "/calibration.yaml";
+  run = Admin({"calibration", "export", "hand-1/cal-1", "--format", "shadow-yaml", "--out", yaml,
+               "--max-error-deg", "0.02"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_THAT(run.out, StartsWith("wrote " + yaml + " ("));
+  EXPECT_THAT(run.out, HasSubstr("max table points: "));
+  EXPECT_THAT(run.out, HasSubstr("(bound 0.02 deg)"));
+  EXPECT_THAT(ReadAll(yaml), HasSubstr("robots/hand-1/calibrations/cal-1"));
+  run = Admin({"calibration", "export", "hand-1/cal-1", "--format", "json", "--out", "-"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_EQ(nlohmann::json::parse(run.out)["schema"], "calib.calibration/1");
+  // --max-error-deg belongs to shadow-yaml only.
+  EXPECT_EQ(Admin({"calibration", "export", "hand-1/cal-1", "--format", "paper", "--max-error-deg",
+                   "0.1"})
+                .exit_code,
+            13);
+
+  run = Admin({"validate", "hand-1/cal-1", "--session", "loop-th-ff"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  // Both the manual tables and the calibration, on the same frames.
+  EXPECT_THAT(run.out, HasSubstr("th-ff  manual"));
+  EXPECT_THAT(run.out, HasSubstr("cal-1"));
+  run = Admin({"--json", "validate", "hand-1/manual", "--session", "hand-1/loop-th-ff"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_GT(nlohmann::json::parse(run.out)["calibrated"]["mean_m"].get<double>(), 0);
+  // A tracking session has no loop test.
+  EXPECT_EQ(Admin({"validate", "hand-1/cal-1", "--session", "tracking"}).exit_code, 19);
+}
+
+// A job that fails in the engine ends calibctl with 10 + the job's code; one
+// cancelled while watched ends it with 11 (CANCELLED).
+TEST_F(CalibctlTest, FailedAndCancelledCalibrationsExitWithTheirCodes) {
+  // Half a second of tracking: too little to estimate the clock offset.
+  ASSERT_EQ(Admin({"simulate", "--out", dir_ + "/tiny", "--duration-s", "0.5", "--loops", "none",
+                   "--upload", "tiny"})
+                .exit_code,
+            0);
+  CommandRun run = Admin({"calibrate", "tiny", "--session", "tracking", "--id", "bad"});
+  ASSERT_NE(run.exit_code, 0) << run.out;
+  run = Admin({"--json", "calibration", "show", "tiny/bad"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  nlohmann::json shown = nlohmann::json::parse(run.out);
+  ASSERT_EQ(shown["calibration"]["state"], "FAILED");
+  EXPECT_TRUE(shown["result"].is_null());
+  const int code = shown["calibration"]["error_code"];
+  run = Admin({"calibrate", "tiny", "--session", "tracking", "--id", "bad-again"});
+  EXPECT_EQ(run.exit_code, 10 + code);
+  EXPECT_THAT(run.out, HasSubstr("robots/tiny/calibrations/bad-again failed at stage "));
+  EXPECT_THAT(run.err, StartsWith("calibctl: " +
+                                  absl::StatusCodeToString(static_cast<absl::StatusCode>(code)) +
+                                  ": robots/tiny/calibrations/bad-again failed: "));
+
+  // Cancel while queued or running; the re-created job (same id and request
+  // id) is the same one, so `calibrate` watches it to its cancelled end.
+  ASSERT_EQ(Admin({"simulate", "--out", dir_ + "/sim", "--duration-s", "20", "--loops", "none",
+                   "--upload", "hand-1"})
+                .exit_code,
+            0);
+  run = Admin({"calibrate", "hand-1", "--session", "tracking", "--id", "c1", "--request-id", "r1",
+               "--no-wait"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_EQ(run.out, "created robots/hand-1/calibrations/c1 (queued)\n");
+  run = Admin({"calibration", "cancel", "hand-1/c1"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_THAT(run.out, ::testing::AnyOf(StartsWith("cancelled robots/hand-1/calibrations/c1"),
+                                        StartsWith("cancel requested: ")));
+  run = Admin({"calibrate", "hand-1", "--session", "tracking", "--id", "c1", "--request-id", "r1"});
+  EXPECT_EQ(run.exit_code, 11) << run.out << run.err;
+  EXPECT_THAT(run.err, HasSubstr("CANCELLED: robots/hand-1/calibrations/c1 was cancelled"));
+}
+
+TEST_F(CalibctlTest, CalibrationNamesAndUsage) {
+  CommandRun run = Admin({"calibration", "show", "a/b/c"});
+  EXPECT_EQ(run.exit_code, 13);
+  EXPECT_THAT(run.err, HasSubstr("expected ROBOT/CALIBRATION or robots/ROBOT/calibrations/"));
+  run = Admin({"calibration", "show", "hand-1/nope"});
+  EXPECT_EQ(run.exit_code, 15);
+  // One value per --session: the robot after it is still the robot (which
+  // does not exist here), not a second session.
+  run = Admin({"calibrate", "--session", "s1", "hand-1"});
+  EXPECT_EQ(run.exit_code, 15) << run.err;
+  EXPECT_THAT(run.err, StartsWith("calibctl: NOT_FOUND: "));
+  EXPECT_EQ(Calibctl({"calibration", "export", "hand-1/c", "--format", "yaml"}).exit_code, 2);
+  run = Calibctl({"calibrate", "--help"});
+  EXPECT_EQ(run.exit_code, 0);
+  EXPECT_THAT(run.out, HasSubstr("Example:\n  calibctl calibrate hand-1 --session s1"));
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 #include <google/protobuf/util/time_util.h>
 
 #include <cmath>
+#include <functional>
 #include <string>
 #include <utility>
 
@@ -12,6 +13,7 @@
 #include "calib/pipeline/hand_kinematics.h"
 #include "calib/pipeline/joint_calibration.h"
 #include "calib/pipeline/loop/loop_test.h"
+#include "server/auth.h"
 #include "server/calib_service.h"
 #include "server/calibration_export.h"
 #include "server/calibration_jobs.h"
@@ -131,7 +133,11 @@ absl::StatusOr<v1::Calibration> CalibServiceImpl::DoCreateCalibration(
     return absl::InvalidArgumentError("request_id: longer than 128 characters");
   }
   std::string id = request.calibration_id();
-  if (id.empty()) {
+  if (id.empty() && !request.request_id().empty()) {
+    // A retry without an id must find the first attempt: derive the id from
+    // the idempotency key.
+    id = absl::StrCat("cal-", HashSecret(*robot_id + "/" + request.request_id()).substr(0, 12));
+  } else if (id.empty()) {
     id = GenerateId("cal");
   } else if (absl::Status s = ValidateId(id, "calibration_id"); !s.ok()) {
     return s;
@@ -301,9 +307,10 @@ absl::StatusOr<v1::LoopTestResult> CalibServiceImpl::DoValidate(
   if (!robot.ok()) return robot.status();
   absl::StatusOr<ComposedModel> composed = ComposeRobot(*robot, options_.models_dir, nullptr);
   if (!composed.ok()) return composed.status();
-  absl::StatusOr<std::vector<pipeline::JointCalibration>> calibration =
+  absl::StatusOr<std::vector<pipeline::JointCalibration>> manual =
       pipeline::ManualCalibrations(composed->spec);
-  if (!calibration.ok()) return calibration.status();
+  if (!manual.ok()) return manual.status();
+  absl::StatusOr<std::vector<pipeline::JointCalibration>> calibration = manual;
   double offset_s = 0;
   if (cal->calibration_id != "manual") {
     absl::StatusOr<v1::CalibrationResult> result = LoadResult(cal->robot_id, cal->calibration_id);
@@ -329,19 +336,26 @@ absl::StatusOr<v1::LoopTestResult> CalibServiceImpl::DoValidate(
   if (!kin.ok()) return kin.status();
   pipeline::LoopTestOptions options;
   options.clock_offset_s = offset_s;
+  // The requested calibration, and the manual tables beside it.
   absl::StatusOr<pipeline::LoopTestStats> stats =
       pipeline::RunLoopTest(*kin, *data, *calibration, options);
   if (!stats.ok()) return stats.status();
+  absl::StatusOr<pipeline::LoopTestStats> manual_stats =
+      pipeline::RunLoopTest(*kin, *data, *manual, options);
+  if (!manual_stats.ok()) return manual_stats.status();
   v1::LoopTestResult out;
   out.set_session(request.session());
   out.set_thumb(stats->thumb);
   out.set_finger(stats->finger);
-  v1::LoopTestStats* s = out.mutable_calibrated();
-  s->set_frames(stats->frames);
-  s->set_mean_m(stats->mean_m);
-  s->set_median_m(stats->median_m);
-  s->set_p95_m(stats->p95_m);
-  s->set_max_m(stats->max_m);
+  auto fill = [](const pipeline::LoopTestStats& from, v1::LoopTestStats* to) {
+    to->set_frames(from.frames);
+    to->set_mean_m(from.mean_m);
+    to->set_median_m(from.median_m);
+    to->set_p95_m(from.p95_m);
+    to->set_max_m(from.max_m);
+  };
+  fill(*stats, out.mutable_calibrated());
+  fill(*manual_stats, out.mutable_manual());
   return out;
 }
 
@@ -370,6 +384,12 @@ absl::StatusOr<v1::ExportCalibrationResponse> CalibServiceImpl::DoExport(
   // limit angles, which the driver will see even if the sessions never did.
   ExportContext context_info;
   context_info.created_by = "calibd";
+  if (absl::StatusOr<storage::CalibrationRow> row =
+          db_->GetCalibration(name->robot_id, name->calibration_id);
+      row.ok() && row->finish_time_us > 0) {
+    context_info.create_time =
+        TimeUtil::ToString(TimeUtil::MicrosecondsToTimestamp(row->finish_time_us));
+  }
   absl::StatusOr<ComposedModel> composed = ComposeRobot(*robot, options_.models_dir, nullptr);
   if (composed.ok()) {
     for (int k = 0; k < composed->num_sensors(); ++k) {

@@ -16,3 +16,11 @@ add_test(NAME python_data_plane_test
 set_tests_properties(python_data_plane_test PROPERTIES
   ENVIRONMENT "CALIBD=$<TARGET_FILE:calibd>;CALIB_MODELS_DIR=${CALIB_MODELS_DIR};CALIB_PYTHON_STUBS=${CMAKE_BINARY_DIR}/python"
   LABELS integration TIMEOUT 300)
+
+# The calibration flow from Python (create, watch, result vs truth, validate, export).
+add_test(NAME python_calibration_test
+  COMMAND ${Python3_EXECUTABLE} -m unittest -v tests.python.test_calibration
+  WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+set_tests_properties(python_calibration_test PROPERTIES
+  ENVIRONMENT "CALIBD=$<TARGET_FILE:calibd>;CALIBCTL=$<TARGET_FILE:calibctl>;CALIB_MODELS_DIR=${CALIB_MODELS_DIR};CALIB_PYTHON_STUBS=${CMAKE_BINARY_DIR}/python"
+  LABELS integration TIMEOUT 300)

@@ -64,7 +64,8 @@ v1::Calibration Create(v1::CalibService::Stub& stub, const CalibdProcess& calibd
 // returns the last message and the states seen.
 v1::Calibration Watch(v1::CalibService::Stub& stub, const CalibdProcess& calibd,
                       const std::string& name, std::vector<std::string>* stages = nullptr,
-                      v1::Calibration::State until = v1::Calibration::STATE_UNSPECIFIED) {
+                      v1::Calibration::State until = v1::Calibration::STATE_UNSPECIFIED,
+                      const std::string& until_stage = "") {
   grpc::ClientContext context;
   calibd.Authorize(context);
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(5));
@@ -77,7 +78,8 @@ v1::Calibration Watch(v1::CalibService::Stub& stub, const CalibdProcess& calibd,
     if (stages != nullptr && (stages->empty() || stages->back() != c.stage())) {
       stages->push_back(c.stage());
     }
-    if (until != v1::Calibration::STATE_UNSPECIFIED && c.state() == until) {
+    if ((until != v1::Calibration::STATE_UNSPECIFIED && c.state() == until) ||
+        (!until_stage.empty() && c.stage() == until_stage)) {
       context.TryCancel();
       break;
     }
@@ -183,15 +185,16 @@ TEST_F(CalibrationE2eTest, SucceedsAndMatchesTruth) {
 }
 
 // Cancel stops a running job within a few seconds, and the job ends
-// CANCELLED.
+// CANCELLED. It is sent during "alignment", the longest stage.
 TEST_F(CalibrationE2eTest, CancelStopsARunningJob) {
   const std::string dir = TempDir("cal-cancel");
   CalibdProcess calibd = CalibdProcess::StartOrDie(dir);
   SimulateAndUpload(calibd, "hand", 8, 40, dir + "/sim");
   auto stub = calibd.Stub();
   const v1::Calibration c = Create(*stub, calibd, "hand", "stopme", {"tracking"});
-  const v1::Calibration running = Watch(*stub, calibd, c.name(), nullptr, v1::Calibration::RUNNING);
-  ASSERT_EQ(running.state(), v1::Calibration::RUNNING);
+  const v1::Calibration running =
+      Watch(*stub, calibd, c.name(), nullptr, v1::Calibration::STATE_UNSPECIFIED, "alignment");
+  ASSERT_EQ(running.stage(), "alignment");
   const auto t0 = std::chrono::steady_clock::now();
   grpc::ClientContext context;
   calibd.Authorize(context);

@@ -218,6 +218,9 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
   Eigen::LDLT<Eigen::MatrixXd> ldlt;
   bool held_valid = false;
   while (summary.iterations < options.max_iterations) {
+    if (options.keep_going && !options.keep_going(summary.iterations)) {
+      return absl::CancelledError("calibration cancelled during alignment");
+    }
     ++summary.iterations;
     // Per frame: hold joints on a bound whose gradient points outward, then
     // eliminate the frame's angles (Schur complement onto the shared block).

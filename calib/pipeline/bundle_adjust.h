@@ -34,6 +34,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -79,6 +80,10 @@ struct BundleOptions {
   // the rotation counted at a 0.1 m lever (>= 0): 1 um is 1/1000 of the
   // 1 mm site target.
   double shared_step_tolerance_m = 1e-6;
+  // Called before every iteration with its number; returning false stops the
+  // solve with CANCELLED (the job runner's cancel, within one iteration:
+  // ~0.1-0.3 s on the reference session). Null: never stops.
+  std::function<bool(int iteration)> keep_going;
   // OK, or INVALID_ARGUMENT naming the field, its value and the rule.
   absl::Status Validate() const;
 };
@@ -93,7 +98,8 @@ struct BundleSummary {
 
 // Updates *state and frames->angles_rad (within the widened limits).
 // Errors: INVALID_ARGUMENT for bad options or mismatched sizes;
-// FAILED_PRECONDITION when no marker is visible in any frame.
+// FAILED_PRECONDITION when no marker is visible in any frame; CANCELLED when
+// keep_going returned false.
 absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SitePriors& priors,
                                           const BundleOptions& options, AlignmentFrames* frames,
                                           SiteTransformState* state);

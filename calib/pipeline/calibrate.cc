@@ -486,12 +486,18 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
       }
     }
     DirectRefineOptions ro = options.refine;
+    ro.keep_going = [&](int iteration) {
+      return !progress || progress("refinement", std::min(1.0, iteration / 15.0));
+    };
     ro.marker_noise_m = options.tracking.marker_noise_m;
     ro.loss_scale_m = options.tracking.loss_scale_m;
     SiteTransformState state = tracked->state;
     state.sites = result.sites;
     absl::StatusOr<DirectRefineSummary> refined =
         RefineOnMarkers(*kin, priors, frames, refine, ro, &state, &result.calibration);
+    if (!refined.ok() && refined.status().code() == absl::StatusCode::kCancelled) {
+      return refined.status();
+    }
     if (!refined.ok()) {
       result.warnings.push_back(
           absl::StrCat("direct refinement skipped: ", refined.status().message()));

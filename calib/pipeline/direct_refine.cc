@@ -218,6 +218,9 @@ absl::StatusOr<DirectRefineSummary> RefineOnMarkers(
   double lambda = 1e-6;
   Eigen::LDLT<Eigen::MatrixXd> ldlt;
   while (summary.iterations < options.max_iterations) {
+    if (options.keep_going && !options.keep_going(summary.iterations)) {
+      return absl::CancelledError("calibration cancelled during refinement");
+    }
     ++summary.iterations;
     Eigen::MatrixXd damped = h;
     damped.diagonal() += lambda * h.diagonal();

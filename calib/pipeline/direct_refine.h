@@ -28,6 +28,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -58,6 +59,8 @@ struct DirectRefineOptions {
   double gain_sigma = 0.1;
   int max_iterations = 30;            // >= 1
   double relative_tolerance = 1e-10;  // >= 0
+  // Called before every iteration; false stops with CANCELLED. Null: never.
+  std::function<bool(int iteration)> keep_going;
   // OK, or INVALID_ARGUMENT naming the field, its value and the rule.
   absl::Status Validate() const;
 };

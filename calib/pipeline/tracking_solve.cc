@@ -195,15 +195,21 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   if (!solver.ok()) return solver.status();
   auto solve_alignment_frames = [&]() {
     for (size_t f = 0; f < frames.size(); ++f) {
+      if (f % kProgressEveryFrames == kProgressEveryFrames - 1 && progress &&
+          !progress("alignment", 0.05)) {
+        return false;
+      }
       solver->Solve(ToModel(result.state, frames.mocap_m[f]), frames.visible[f].data(),
                     result.state.sites, &frames.angles_rad[f]);
     }
+    return true;
   };
 
   // Per-frame angles from the initial transform and measured sites, then
   // everything together (bundle_adjust.h explains why not alternation).
-  solve_alignment_frames();
-  if (progress && !progress("alignment", 0.1)) return Cancelled("alignment");
+  if (!solve_alignment_frames() || (progress && !progress("alignment", 0.1))) {
+    return Cancelled("alignment");
+  }
   BundleOptions bundle_options;
   bundle_options.marker_noise_m = options.marker_noise_m;
   bundle_options.loss_scale_m = options.loss_scale_m;
@@ -214,6 +220,11 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   // whose measured sites are centimetres off still count fully (at the
   // final scale they would be taken for ghosts before their sites had moved,
   // and the fit would settle without them), then at the final scale.
+  bundle_options.keep_going = [&](int iteration) {
+    return !progress ||
+           progress("alignment", 0.1 + 0.8 * std::min(1.0, static_cast<double>(iteration) /
+                                                               options.max_alternation_rounds));
+  };
   BundleOptions wide = bundle_options;
   wide.loss_scale_m = std::max(options.wide_loss_scale_m, options.loss_scale_m);
   absl::StatusOr<BundleSummary> coarse = SolveBundle(kin, priors, wide, &frames, &result.state);

@@ -38,6 +38,7 @@ class Calibd:
             port = ready.read().strip()
         if not port:
             raise RuntimeError("calibd did not start; see " + self.log.name)
+        self.port = port
         with open(self.db + ".admin-token") as f:
             self.token = f.read().strip()
         self.channel = grpc.insecure_channel("127.0.0.1:" + port)

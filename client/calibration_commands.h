@@ -1,0 +1,52 @@
+// calibctl calibrate, calibration {list,show,cancel,export} and validate:
+// running calibration jobs on calibd and reading their results.
+//
+// calibration_commands.cc holds the read-side commands and the report that
+// `calibration show` prints; calibrate_command.cc holds `calibrate`, which
+// creates a job, watches it and ends with the same report.
+//
+// Example:
+//   AddCalibrationCommands(app, ctx);  // calibration ..., validate
+//   AddCalibrateCommand(app, ctx);     // calibrate
+#ifndef CALIB_CLIENT_CALIBRATION_COMMANDS_H_
+#define CALIB_CLIENT_CALIBRATION_COMMANDS_H_
+
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "calib/v1/calibration.pb.h"
+#include "client/cli_common.h"
+
+namespace calib::calibctl {
+
+void AddCalibrationCommands(CLI::App& app, CommandContext& ctx);
+void AddCalibrateCommand(CLI::App& app, CommandContext& ctx);
+
+// "hand-1/cal-1" or "robots/hand-1/calibrations/cal-1" ->
+// "robots/hand-1/calibrations/cal-1"; INVALID_ARGUMENT otherwise.
+// "hand-1/manual" names the robot's manual tables (validate only).
+absl::StatusOr<std::string> CalibrationName(absl::string_view text);
+
+// A session of `robot_name` ("robots/hand-1"): "s1", "hand-1/s1" or
+// "robots/hand-1/sessions/s1".
+absl::StatusOr<std::string> SessionOfRobot(const std::string& robot_name, absl::string_view text);
+
+// "SUCCEEDED" -> "succeeded".
+std::string StateName(calib::v1::Calibration::State state);
+
+// Prints what `calibration show` prints for `calibration`, fetching its
+// result when it SUCCEEDED. With --json: {"calibration": ..., "result": ...}
+// (each the protobuf JSON; result null unless SUCCEEDED).
+absl::Status PrintCalibrationReport(CommandContext& ctx, client::Connection& connection,
+                                    const calib::v1::Calibration& calibration);
+
+// The status a finished job ends calibctl with: OK for SUCCEEDED; the job's
+// own code and message for FAILED (so the exit status is 10 + that code);
+// CANCELLED for CANCELLED.
+absl::Status TerminalStatus(const calib::v1::Calibration& calibration);
+
+}  // namespace calib::calibctl
+
+#endif  // CALIB_CLIENT_CALIBRATION_COMMANDS_H_
