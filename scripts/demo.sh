@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# The demo: start calibd on a fresh local database, simulate a robot (the
-# built-in hand) with known ground truth, upload its sessions through
-# calibctl, and print the sessions' stats.
+# The demo, the whole mission: start calibd on a fresh local database,
+# simulate a robot (the built-in hand) with known ground truth, upload its
+# sessions through calibctl, calibrate it on the server, print the per-joint
+# table and the loop test (manual vs new), score both calibrations against the
+# simulator's truth, and write the exported calibration files.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/build.sh
@@ -22,12 +24,31 @@ export CALIB_SERVER=127.0.0.1:$(cat "$WORK/port")
 export CALIB_TOKEN=$(cat "$WORK/calib.db.admin-token")
 echo "== calibd serving on $CALIB_SERVER (admin token in $WORK/calib.db.admin-token)"
 
-# The simulator plays the hand: a 60 s tracking session and two 20 s
+# The simulator plays the hand: a 2-minute tracking session and two 30 s
 # loop-closure sessions with known ground truth (truth.json beside them),
 # uploaded through calibctl, which creates the robot from the built-in hand
-# with the simulated jig calibration.
-"$CALIBCTL" simulate --out "$WORK/sim" --seed 7 --duration-s 60 --loop-duration-s 20 \
+# with the simulated jig calibration (the "manual" one).
+"$CALIBCTL" simulate --out "$WORK/sim" --seed 7 --duration-s 120 --loop-duration-s 30 \
   --loops th-ff,th-mf --upload demo-hand
 "$CALIBCTL" session list demo-hand
-"$CALIBCTL" session show demo-hand/tracking
-echo "== done; calibd log: $WORK/calibd.log"
+
+# The calibration runs on the server (its worker pool, within the core
+# budget); calibctl watches it stage by stage and prints the per-joint table
+# and the loop test, manual vs new.
+echo "== calibrating on the server"
+"$CALIBCTL" calibrate demo-hand --id demo \
+  --session tracking --session loop-th-ff --session loop-th-mf
+
+# Scored against the simulator's truth (which a real hand does not have).
+echo "== manual (jig) and new calibration against the simulator's truth"
+"$CALIBCTL" --json calibration show demo-hand/demo >"$WORK/demo-calibration.json"
+python3 scripts/compare_to_truth.py "$WORK/demo-calibration.json" "$WORK/sim/robot.json" \
+  "$WORK/sim/truth.json"
+
+# The files a lab takes away: Shadow's calibration.yaml for the driver, calib's
+# JSON, and the paper's parameter form.
+mkdir -p "$WORK/export"
+"$CALIBCTL" calibration export demo-hand/demo --format shadow-yaml --out "$WORK/export/calibration.yaml"
+"$CALIBCTL" calibration export demo-hand/demo --format json --out "$WORK/export/demo.json"
+"$CALIBCTL" calibration export demo-hand/demo --format paper --out "$WORK/export/demo.paper.yaml"
+echo "== done; exported files in $WORK/export; calibd log: $WORK/calibd.log"

@@ -178,6 +178,11 @@ absl::Status CalibrationOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrFormat("max_fit_samples = %d: must be >= 50", max_fit_samples));
   }
+  if (!(raw_outside_table_warning_fraction >= 0 && raw_outside_table_warning_fraction <= 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("raw_outside_table_warning_fraction = %g: must be in [0, 1]",
+                        raw_outside_table_warning_fraction));
+  }
   if (!(max_zero_sigma_deg > 0)) {
     return absl::InvalidArgumentError(
         absl::StrFormat("max_zero_sigma_deg = %g: must be > 0", max_zero_sigma_deg));
@@ -388,7 +393,7 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
     }
     j.raw_outside_table_fraction =
         raw_total[k] > 0 ? static_cast<double>(raw_outside[k]) / raw_total[k] : 0;
-    if (j.raw_outside_table_fraction > 0.01) {
+    if (j.raw_outside_table_fraction > options.raw_outside_table_warning_fraction) {
       j.warnings.push_back(absl::StrFormat(
           "raw_outside_table: %.1f%% of the raw values lie outside the manual table's %g..%g",
           100 * j.raw_outside_table_fraction, (*manual)[k].table().raw_min(),

@@ -82,6 +82,11 @@ struct CalibrationOptions {
   // Loop closure runs when LOOP_CLOSURE sessions are given and this is true.
   bool use_loop_closure = true;
   LoopClosureOptions loop_closure;
+  // A joint with more than this fraction of its raw values outside its manual
+  // table's raw range carries the warning "raw_outside_table" (in [0, 1]).
+  // Jig tables often stop short of the range, so only a large share is worth
+  // a warning; the fraction itself is always in the result.
+  double raw_outside_table_warning_fraction = 0.2;
   // A joint whose zero the site priors fix only to worse than this (1 sigma,
   // > 0) carries the warning "weak_zero" (JointResult::zero_sigma_deg).
   double max_zero_sigma_deg = 0.25;

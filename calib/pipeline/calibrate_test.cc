@@ -78,7 +78,8 @@ TEST(Calibrate, ShortSessionsMatchTruth) {
     // reported: the simulated jig tables stop short of the joints' ranges.
     bool warned = false;
     for (const std::string& w : j.warnings) warned |= w.rfind("raw_outside_table", 0) == 0;
-    EXPECT_EQ(warned, j.raw_outside_table_fraction > 0.01) << j.joint;
+    EXPECT_EQ(warned, j.raw_outside_table_fraction > Fast().raw_outside_table_warning_fraction)
+        << j.joint;
     if (j.joint.rfind("TH", 0) != 0 && j.joint.rfind("WR", 0) != 0) {
       worst_finger = std::max(worst_finger, after);
     }
