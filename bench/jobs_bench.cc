@@ -233,7 +233,7 @@ int main(int argc, char** argv) {
   for (std::thread& t : uploads) t.join();
   std::printf(
       "under load: one job took %.1f s start to finish while 4 robots uploaded (uploads "
-      "took %.1f s, %d failed); the same job idle took %.1f s\n",
+      "took %.1f s, %d failed); in the throughput phase, beside one other job, it took %.1f s\n",
       JobSeconds(busy_done), Since(t_up), upload_failures.load(), JobSeconds(done[0]));
 
   const std::vector<double> idle = probe.Take(0), jobs = probe.Take(1);
