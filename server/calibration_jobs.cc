@@ -19,6 +19,29 @@ std::string Key(const std::string& robot_id, const std::string& id) {
 
 }  // namespace
 
+namespace internal {
+
+int PickFair(const std::vector<storage::CalibrationRow>& queued,
+             const absl::flat_hash_map<std::string, int>& running_per_robot,
+             const absl::flat_hash_map<std::string, uint64_t>& last_served,
+             const absl::flat_hash_map<std::string, bool>& claimed) {
+  auto rank = [&](const storage::CalibrationRow& r) {
+    const auto running = running_per_robot.find(r.robot_id);
+    const auto served = last_served.find(r.robot_id);
+    return std::make_pair(running == running_per_robot.end() ? 0 : running->second,
+                          served == last_served.end() ? uint64_t{0} : served->second);
+  };
+  int best = -1;
+  for (int i = 0; i < static_cast<int>(queued.size()); ++i) {
+    if (claimed.contains(Key(queued[i].robot_id, queued[i].id))) continue;
+    // Rows come oldest first, so a strict comparison keeps a robot's oldest.
+    if (best < 0 || rank(queued[i]) < rank(queued[best])) best = i;
+  }
+  return best;
+}
+
+}  // namespace internal
+
 absl::Status JobsOptions::Validate() const {
   if (workers < 1) {
     return absl::InvalidArgumentError(absl::StrFormat("workers = %d: must be >= 1", workers));
@@ -106,20 +129,11 @@ std::optional<storage::CalibrationRow> CalibrationJobs::PickNext() {
     return std::nullopt;
   }
   absl::MutexLock lock(&mu_);
-  const storage::CalibrationRow* best = nullptr;
-  auto rank = [&](const storage::CalibrationRow& r) {
-    const auto running = running_per_robot_.find(r.robot_id);
-    const auto served = last_served_.find(r.robot_id);
-    return std::make_pair(running == running_per_robot_.end() ? 0 : running->second,
-                          served == last_served_.end() ? uint64_t{0} : served->second);
-  };
-  for (const storage::CalibrationRow& r : *queued) {
-    if (running_.contains(Key(r.robot_id, r.id))) continue;
-    // Rows come oldest first, so a strict comparison keeps the oldest of a
-    // robot.
-    if (best == nullptr || rank(r) < rank(*best)) best = &r;
-  }
-  if (best == nullptr) return std::nullopt;
+  absl::flat_hash_map<std::string, bool> claimed;
+  for (const auto& [key, job] : running_) claimed[key] = true;
+  const int index = internal::PickFair(*queued, running_per_robot_, last_served_, claimed);
+  if (index < 0) return std::nullopt;
+  const storage::CalibrationRow* best = &(*queued)[index];
   auto job = std::make_shared<Running>();
   job->robot_id = best->robot_id;
   running_[Key(best->robot_id, best->id)] = job;

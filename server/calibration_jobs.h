@@ -43,6 +43,19 @@
 
 namespace calib::server {
 
+namespace internal {
+
+// The fairness rule (see above), as a pure function for tests: the index in
+// `queued` (oldest first) of the job to run next, skipping `claimed` keys
+// ("robot/id"), or -1. running_per_robot and last_served (a sequence number
+// of the robot's last start) default to 0 for robots absent from them.
+int PickFair(const std::vector<storage::CalibrationRow>& queued,
+             const absl::flat_hash_map<std::string, int>& running_per_robot,
+             const absl::flat_hash_map<std::string, uint64_t>& last_served,
+             const absl::flat_hash_map<std::string, bool>& claimed);
+
+}  // namespace internal
+
 struct JobsOptions {
   // Worker threads (>= 1): the core budget.
   int workers = 1;
