@@ -138,6 +138,9 @@ class CalibServiceImpl final : public calib::v1::CalibService::Service {
   absl::StatusOr<SessionName> AuthorizeSession(const grpc::ServerContext* context,
                                                const std::string& name, const char* field,
                                                Action action) const;
+  absl::StatusOr<CalibrationName> AuthorizeCalibration(const grpc::ServerContext* context,
+                                                       const std::string& name, const char* field,
+                                                       Action action) const;
   // The stored robot, with its output-only fields filled in.
   absl::StatusOr<v1::Robot> LoadRobot(const std::string& robot_id) const;
   absl::StatusOr<v1::Session> ToSession(const storage::SessionRow& row,

@@ -78,6 +78,17 @@ absl::StatusOr<pipeline::JointCalibration> JointFromProto(
 
 }  // namespace
 
+absl::StatusOr<CalibrationName> CalibServiceImpl::AuthorizeCalibration(
+    const grpc::ServerContext* context, const std::string& name, const char* field,
+    Action action) const {
+  absl::StatusOr<Principal> who = Authenticate(context);
+  if (!who.ok()) return who.status();
+  absl::StatusOr<CalibrationName> calibration = ParseCalibrationName(name, field);
+  if (!calibration.ok()) return calibration.status();
+  if (absl::Status s = Authorize(*who, action, calibration->robot_id); !s.ok()) return s;
+  return calibration;
+}
+
 absl::StatusOr<v1::Calibration> CalibServiceImpl::ToCalibration(
     const storage::CalibrationRow& row) const {
   v1::Calibration c;
@@ -175,11 +186,9 @@ grpc::Status CalibServiceImpl::CreateCalibration(grpc::ServerContext* context,
 grpc::Status CalibServiceImpl::GetCalibration(grpc::ServerContext* context,
                                               const v1::GetCalibrationRequest* request,
                                               v1::Calibration* response) {
-  absl::StatusOr<CalibrationName> name = ParseCalibrationName(request->name(), "name");
+  absl::StatusOr<CalibrationName> name =
+      AuthorizeCalibration(context, request->name(), "name", Action::kReadRobot);
   if (!name.ok()) return ToGrpcStatus(name.status());
-  absl::StatusOr<std::string> robot =
-      AuthorizeRobot(context, RobotName(name->robot_id), "name", Action::kReadRobot);
-  if (!robot.ok()) return ToGrpcStatus(robot.status());
   absl::StatusOr<storage::CalibrationRow> row =
       db_->GetCalibration(name->robot_id, name->calibration_id);
   if (!row.ok()) return ToGrpcStatus(row.status());
@@ -224,11 +233,9 @@ grpc::Status CalibServiceImpl::ListCalibrations(grpc::ServerContext* context,
 grpc::Status CalibServiceImpl::CancelCalibration(grpc::ServerContext* context,
                                                  const v1::CancelCalibrationRequest* request,
                                                  v1::Calibration* response) {
-  absl::StatusOr<CalibrationName> name = ParseCalibrationName(request->name(), "name");
+  absl::StatusOr<CalibrationName> name =
+      AuthorizeCalibration(context, request->name(), "name", Action::kCalibrate);
   if (!name.ok()) return ToGrpcStatus(name.status());
-  absl::StatusOr<std::string> robot =
-      AuthorizeRobot(context, RobotName(name->robot_id), "name", Action::kCalibrate);
-  if (!robot.ok()) return ToGrpcStatus(robot.status());
   absl::StatusOr<storage::CalibrationRow> row =
       db_->CancelCalibration(name->robot_id, name->calibration_id).get();
   if (!row.ok()) return ToGrpcStatus(row.status());
@@ -242,11 +249,9 @@ grpc::Status CalibServiceImpl::CancelCalibration(grpc::ServerContext* context,
 grpc::Status CalibServiceImpl::WatchCalibration(grpc::ServerContext* context,
                                                 const v1::WatchCalibrationRequest* request,
                                                 grpc::ServerWriter<v1::Calibration>* writer) {
-  absl::StatusOr<CalibrationName> name = ParseCalibrationName(request->name(), "name");
+  absl::StatusOr<CalibrationName> name =
+      AuthorizeCalibration(context, request->name(), "name", Action::kReadRobot);
   if (!name.ok()) return ToGrpcStatus(name.status());
-  absl::StatusOr<std::string> robot =
-      AuthorizeRobot(context, RobotName(name->robot_id), "name", Action::kReadRobot);
-  if (!robot.ok()) return ToGrpcStatus(robot.status());
   // One message per change of state, stage or progress; the last one is
   // terminal. Between changes the call waits on the job pool's notifier (with
   // a timeout, so a job finished by another process is seen too).
@@ -277,11 +282,9 @@ grpc::Status CalibServiceImpl::WatchCalibration(grpc::ServerContext* context,
 grpc::Status CalibServiceImpl::GetCalibrationResult(grpc::ServerContext* context,
                                                     const v1::GetCalibrationResultRequest* request,
                                                     v1::CalibrationResult* response) {
-  absl::StatusOr<CalibrationName> name = ParseCalibrationName(request->name(), "name");
+  absl::StatusOr<CalibrationName> name =
+      AuthorizeCalibration(context, request->name(), "name", Action::kReadRobot);
   if (!name.ok()) return ToGrpcStatus(name.status());
-  absl::StatusOr<std::string> robot =
-      AuthorizeRobot(context, RobotName(name->robot_id), "name", Action::kReadRobot);
-  if (!robot.ok()) return ToGrpcStatus(robot.status());
   absl::StatusOr<v1::CalibrationResult> result = LoadResult(name->robot_id, name->calibration_id);
   if (!result.ok()) return ToGrpcStatus(result.status());
   if (!request->include_angles()) result->clear_angles();
@@ -292,11 +295,9 @@ grpc::Status CalibServiceImpl::GetCalibrationResult(grpc::ServerContext* context
 absl::StatusOr<v1::LoopTestResult> CalibServiceImpl::DoValidate(
     const grpc::ServerContext* context, const v1::ValidateCalibrationRequest& request) const {
   // "robots/{robot}/calibrations/manual" names the robot's manual tables.
-  absl::StatusOr<CalibrationName> cal = ParseCalibrationName(request.calibration(), "calibration");
+  absl::StatusOr<CalibrationName> cal =
+      AuthorizeCalibration(context, request.calibration(), "calibration", Action::kReadRobot);
   if (!cal.ok()) return cal.status();
-  absl::StatusOr<std::string> robot_id =
-      AuthorizeRobot(context, RobotName(cal->robot_id), "calibration", Action::kReadRobot);
-  if (!robot_id.ok()) return robot_id.status();
   absl::StatusOr<SessionName> session = ParseSessionName(request.session(), "session");
   if (!session.ok()) return session.status();
   if (session->robot_id != cal->robot_id) {
@@ -347,15 +348,8 @@ absl::StatusOr<v1::LoopTestResult> CalibServiceImpl::DoValidate(
   out.set_session(request.session());
   out.set_thumb(stats->thumb);
   out.set_finger(stats->finger);
-  auto fill = [](const pipeline::LoopTestStats& from, v1::LoopTestStats* to) {
-    to->set_frames(from.frames);
-    to->set_mean_m(from.mean_m);
-    to->set_median_m(from.median_m);
-    to->set_p95_m(from.p95_m);
-    to->set_max_m(from.max_m);
-  };
-  fill(*stats, out.mutable_calibrated());
-  fill(*manual_stats, out.mutable_manual());
+  LoopStatsToProto(*stats, out.mutable_calibrated());
+  LoopStatsToProto(*manual_stats, out.mutable_manual());
   return out;
 }
 
@@ -370,11 +364,9 @@ grpc::Status CalibServiceImpl::ValidateCalibration(grpc::ServerContext* context,
 
 absl::StatusOr<v1::ExportCalibrationResponse> CalibServiceImpl::DoExport(
     const grpc::ServerContext* context, const v1::ExportCalibrationRequest& request) const {
-  absl::StatusOr<CalibrationName> name = ParseCalibrationName(request.name(), "name");
+  absl::StatusOr<CalibrationName> name =
+      AuthorizeCalibration(context, request.name(), "name", Action::kReadRobot);
   if (!name.ok()) return name.status();
-  absl::StatusOr<std::string> robot_id =
-      AuthorizeRobot(context, RobotName(name->robot_id), "name", Action::kReadRobot);
-  if (!robot_id.ok()) return robot_id.status();
   absl::StatusOr<v1::CalibrationResult> result = LoadResult(name->robot_id, name->calibration_id);
   if (!result.ok()) return result.status();
   result->clear_angles();

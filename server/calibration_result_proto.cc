@@ -17,7 +17,9 @@ v1::SensorKind KindToProto(SensorKind kind) {
   return kind == SensorKind::kHall ? v1::HALL : v1::POTENTIOMETER;
 }
 
-void StatsToProto(const pipeline::LoopTestStats& s, v1::LoopTestStats* out) {
+}  // namespace
+
+void LoopStatsToProto(const pipeline::LoopTestStats& s, v1::LoopTestStats* out) {
   out->set_frames(s.frames);
   out->set_mean_m(s.mean_m);
   out->set_median_m(s.median_m);
@@ -25,12 +27,9 @@ void StatsToProto(const pipeline::LoopTestStats& s, v1::LoopTestStats* out) {
   out->set_max_m(s.max_m);
 }
 
-}  // namespace
-
 v1::CalibrationResult ResultToProto(const pipeline::CalibrationResult& result,
                                     const ComposedModel& composed,
                                     const std::vector<std::string>& tracking_session_names,
-                                    const std::vector<std::string>& loop_session_names,
                                     const std::vector<const pipeline::SessionData*>& tracking) {
   v1::CalibrationResult out;
   const RobotSpec& spec = composed.spec;
@@ -102,10 +101,9 @@ v1::CalibrationResult ResultToProto(const pipeline::CalibrationResult& result,
     p->set_session(v.session_id);
     p->set_thumb(v.manual.thumb);
     p->set_finger(v.manual.finger);
-    StatsToProto(v.manual, p->mutable_manual());
-    StatsToProto(v.calibrated, p->mutable_calibrated());
+    LoopStatsToProto(v.manual, p->mutable_manual());
+    LoopStatsToProto(v.calibrated, p->mutable_calibrated());
   }
-  (void)loop_session_names;
   for (const std::string& w : result.warnings) out.add_warnings(w);
   for (const pipeline::StageTime& t : result.stage_times) {
     (*out.mutable_stage_seconds())[t.stage] = t.seconds;

@@ -43,18 +43,10 @@ absl::StatusOr<ComposedModel> ComposeRobot(const v1::Robot& robot, const std::st
   absl::StatusOr<RobotSpec> spec = RobotSpecFromProto(robot.config());
   if (!spec.ok()) return spec.status();
   if (options != nullptr) {
+    if (absl::Status s = CheckSensorKindOverrides(*options, robot.config()); !s.ok()) return s;
     for (const auto& [joint, kind] : options->sensor_kind_overrides()) {
-      const int k = spec->SensorIndex(joint);
-      if (k < 0) {
-        return absl::InvalidArgumentError(absl::StrFormat(
-            "calibration.options.sensor_kind_overrides: no sensor joint \"%s\" in the robot",
-            joint));
-      }
-      if (kind != v1::POTENTIOMETER && kind != v1::HALL) {
-        return absl::InvalidArgumentError(absl::StrFormat(
-            "calibration.options.sensor_kind_overrides[%s]: must be POTENTIOMETER or HALL", joint));
-      }
-      spec->sensors[k].kind = kind == v1::HALL ? SensorKind::kHall : SensorKind::kPotentiometer;
+      spec->sensors[spec->SensorIndex(joint)].kind =
+          kind == v1::HALL ? SensorKind::kHall : SensorKind::kPotentiometer;
     }
   }
   switch (robot.model_case()) {
@@ -247,8 +239,15 @@ absl::Status CheckCalibrationRequest(storage::Database& db, const std::string& r
           "calibration.options.joints[%d]: no sensor joint \"%s\" in the robot", i, o.joints(i)));
     }
   }
-  for (const auto& [joint, kind] : o.sensor_kind_overrides()) {
-    if (!joints.contains(joint)) {
+  return CheckSensorKindOverrides(o, robot.config());
+}
+
+absl::Status CheckSensorKindOverrides(const v1::CalibrationOptions& options,
+                                      const v1::RobotConfig& config) {
+  for (const auto& [joint, kind] : options.sensor_kind_overrides()) {
+    bool known = false;
+    for (const v1::JointSensor& s : config.sensors()) known |= s.joint() == joint;
+    if (!known) {
       return absl::InvalidArgumentError(absl::StrFormat(
           "calibration.options.sensor_kind_overrides: no sensor joint \"%s\" in the robot", joint));
     }
@@ -280,14 +279,14 @@ absl::StatusOr<v1::CalibrationResult> RunCalibrationJob(storage::Database& db,
 
   // Sessions, in the order named.
   std::vector<pipeline::SessionData> sessions;
-  std::vector<std::string> tracking_names, loop_names;
+  std::vector<std::string> tracking_names;
   for (int i = 0; i < calibration.sessions_size(); ++i) {
     absl::StatusOr<SessionName> name = ParseSessionName(calibration.sessions(i), "sessions");
     if (!name.ok()) return name.status();
     absl::StatusOr<pipeline::SessionData> s = LoadSessionData(db, row.robot_id, name->session_id);
     if (!s.ok()) return s.status();
-    (s->kind == pipeline::SessionKind::kTracking ? tracking_names : loop_names)
-        .push_back(calibration.sessions(i));
+    if (s->kind == pipeline::SessionKind::kTracking)
+      tracking_names.push_back(calibration.sessions(i));
     sessions.push_back(*std::move(s));
     if (!progress("loading", StageEnd("loading") * (i + 1) / calibration.sessions_size())) {
       return absl::CancelledError("calibration cancelled while loading");
@@ -336,8 +335,7 @@ absl::StatusOr<v1::CalibrationResult> RunCalibrationJob(storage::Database& db,
   for (const pipeline::SessionData& s : sessions) {
     if (s.kind == pipeline::SessionKind::kTracking) tracking.push_back(&s);
   }
-  v1::CalibrationResult proto =
-      ResultToProto(*result, *composed, tracking_names, loop_names, tracking);
+  v1::CalibrationResult proto = ResultToProto(*result, *composed, tracking_names, tracking);
   proto.set_name(CalibrationResourceName(row.robot_id, row.id));
   return proto;
 }

@@ -65,11 +65,19 @@ absl::StatusOr<v1::CalibrationResult> RunCalibrationJob(storage::Database& db,
 v1::CalibrationSummary SummarizeResult(const v1::CalibrationResult& result);
 
 // The engine's result as the wire's (calibration_result_proto.cc).
+// tracking_session_names and tracking follow result.tracking.sessions.
 v1::CalibrationResult ResultToProto(const pipeline::CalibrationResult& result,
                                     const ComposedModel& composed,
                                     const std::vector<std::string>& tracking_session_names,
-                                    const std::vector<std::string>& loop_session_names,
                                     const std::vector<const pipeline::SessionData*>& tracking);
+
+// One loop test's figures as the wire's.
+void LoopStatsToProto(const pipeline::LoopTestStats& stats, v1::LoopTestStats* out);
+
+// OK when every sensor-kind override names a sensor joint of `config` and
+// is POTENTIOMETER or HALL; INVALID_ARGUMENT naming the joint otherwise.
+absl::Status CheckSensorKindOverrides(const v1::CalibrationOptions& options,
+                                      const v1::RobotConfig& config);
 
 }  // namespace calib::server
 

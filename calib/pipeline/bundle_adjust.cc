@@ -13,11 +13,7 @@
 namespace calib::pipeline {
 namespace {
 
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
-}
+using internal::Skew;
 
 // Shared unknowns: rotation increment, translation, then 3 per site.
 int SiteColumn(int m) { return 6 + 3 * m; }
@@ -116,7 +112,17 @@ class Bundle {
   int shared_ = 0;
 };
 
-SiteTransformState ApplyShared(const SiteTransformState& state, const Eigen::VectorXd& step) {
+}  // namespace
+
+namespace internal {
+
+Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d s;
+  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return s;
+}
+
+SiteTransformState ApplySharedStep(const SiteTransformState& state, const Eigen::VectorXd& step) {
   SiteTransformState out = state;
   const Eigen::Vector3d theta = step.head<3>();
   if (theta.norm() > 0) {
@@ -130,7 +136,7 @@ SiteTransformState ApplyShared(const SiteTransformState& state, const Eigen::Vec
   return out;
 }
 
-}  // namespace
+}  // namespace internal
 
 absl::Status BundleOptions::Validate() const {
   if (!(marker_noise_m > 0)) {
@@ -272,7 +278,7 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
     for (int i = 3; i < shared; i += 3) {
       shared_step_m = std::max(shared_step_m, step_shared.segment<3>(i).norm());
     }
-    SiteTransformState trial = ApplyShared(*state, step_shared);
+    SiteTransformState trial = internal::ApplySharedStep(*state, step_shared);
     const double trial_cost =
         bundle.Evaluate(trial, *frames, trial_angles, nullptr, nullptr, nullptr);
     if (trial_cost < cost) {

@@ -104,6 +104,18 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
                                           const BundleOptions& options, AlignmentFrames* frames,
                                           SiteTransformState* state);
 
+namespace internal {
+
+// Shared by the solvers that estimate the transform and the sites (this one
+// and direct_refine.cc), whose unknowns start with the same block: rotation
+// increment (3), translation (3), then 3 per site.
+Eigen::Matrix3d Skew(const Eigen::Vector3d& v);
+// `state` moved by the first 6 + 3 x sites entries of `step`: the rotation
+// increment applied on the left (R <- exp([theta]) R), the rest added.
+SiteTransformState ApplySharedStep(const SiteTransformState& state, const Eigen::VectorXd& step);
+
+}  // namespace internal
+
 // Weighted Procrustes (Kabsch): the rotation and translation minimising
 // sum_i w_i |R a_i + t - b_i|^2 (a: mocap, b: model). At least 3 points
 // with positive weight, not all collinear, else FAILED_PRECONDITION.

@@ -11,11 +11,7 @@
 namespace calib::pipeline {
 namespace {
 
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
-}
+using internal::Skew;
 
 // Unknowns: rotation increment, translation, 3 per site, then (a, b) per
 // refined joint.
@@ -127,13 +123,7 @@ class Problem {
 
 Point Apply(const Point& p, const Layout& layout, const Eigen::VectorXd& step) {
   Point out = p;
-  const Eigen::Vector3d theta = step.head<3>();
-  if (theta.norm() > 0) {
-    out.state.rotation =
-        Eigen::AngleAxisd(theta.norm(), theta.normalized()).toRotationMatrix() * p.state.rotation;
-  }
-  out.state.translation_m += step.segment<3>(3);
-  for (int m = 0; m < layout.markers; ++m) out.state.sites[m] += step.segment<3>(layout.site(m));
+  out.state = internal::ApplySharedStep(p.state, step);
   for (size_t k = 0; k < layout.joint_column.size(); ++k) {
     const int c = layout.joint_column[k];
     if (c < 0) continue;

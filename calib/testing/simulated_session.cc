@@ -1,5 +1,9 @@
 #include "calib/testing/simulated_session.h"
 
+#include <utility>
+
+#include "calib/check.h"
+
 namespace calib::testing {
 
 pipeline::SessionData SessionDataFromSimulated(const sim::SimulatedSession& session) {
@@ -25,6 +29,17 @@ std::vector<pipeline::SessionData> SessionsFromSimulation(const sim::Simulation&
   std::vector<pipeline::SessionData> out;
   for (const sim::SimulatedSession& s : simulation.sessions) {
     out.push_back(SessionDataFromSimulated(s));
+  }
+  return out;
+}
+
+std::vector<pipeline::JointCalibration> TrueCalibrations(const sim::Simulation& simulation) {
+  std::vector<pipeline::JointCalibration> out;
+  for (const sim::TrueSensor& s : simulation.truth.sensors) {
+    absl::StatusOr<fit::PiecewiseLinearCalibration> table =
+        fit::PiecewiseLinearCalibration::Create(s.Table(0.25));
+    CALIB_CHECK(table.ok()) << s.joint() << ": " << table.status();
+    out.push_back(pipeline::JointCalibration::Manual(*std::move(table)));
   }
   return out;
 }

@@ -12,6 +12,7 @@
 
 #include <vector>
 
+#include "calib/pipeline/joint_calibration.h"
 #include "calib/pipeline/session_data.h"
 #include "calib/sim/simulator.h"
 
@@ -21,6 +22,12 @@ pipeline::SessionData SessionDataFromSimulated(const sim::SimulatedSession& sess
 
 // Every session of the simulation, tracking first.
 std::vector<pipeline::SessionData> SessionsFromSimulation(const sim::Simulation& simulation);
+
+// The simulator's true sensor curves as calibrations (spec.sensors order):
+// dense tables in 0.25 deg steps, within 1e-4 deg of the curve for the Hall
+// sensors and exact for the (affine) potentiometers. Aborts if a table is
+// invalid (a simulator bug).
+std::vector<pipeline::JointCalibration> TrueCalibrations(const sim::Simulation& simulation);
 
 }  // namespace calib::testing
 

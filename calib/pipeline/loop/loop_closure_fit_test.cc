@@ -60,13 +60,7 @@ const Fixture& Hand() {
     CALIB_CHECK(kin.ok()) << kin.status();
     absl::StatusOr<std::vector<JointCalibration>> manual = ManualCalibrations(sim->robot);
     CALIB_CHECK(manual.ok()) << manual.status();
-    std::vector<JointCalibration> truth;
-    for (const sim::TrueSensor& s : sim->truth.sensors) {
-      absl::StatusOr<fit::PiecewiseLinearCalibration> table =
-          fit::PiecewiseLinearCalibration::Create(s.Table(0.25));
-      CALIB_CHECK(table.ok()) << s.joint() << ": " << table.status();
-      truth.push_back(JointCalibration::Manual(*std::move(table)));
-    }
+    std::vector<JointCalibration> truth = calib::testing::TrueCalibrations(*sim);
     std::vector<SessionData> sessions = calib::testing::SessionsFromSimulation(*sim);
     auto* out = new Fixture{*std::move(sim), std::move(sessions), *std::move(kin), std::move(truth),
                             *std::move(manual)};
