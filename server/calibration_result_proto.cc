@@ -65,6 +65,11 @@ v1::CalibrationResult ResultToProto(const pipeline::CalibrationResult& result,
     } else {
       p->set_correction_gain(1);
     }
+    for (const CalibrationPoint& pt : j.fit_samples) {
+      v1::CalibrationPoint* q = p->add_fit_samples();
+      q->set_raw(pt.raw);
+      q->set_angle_deg(pt.angle_deg);
+    }
     p->set_residual_rms_deg(j.residual_rms_deg);
     p->set_samples(j.num_samples);
     p->set_covered_range_fraction(j.covered_range_fraction);

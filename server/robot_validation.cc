@@ -219,6 +219,8 @@ void CheckMarkers(const RobotConfig& config, const Model& model, Problems& probl
   const auto extension_index = FirstIndexByName(
       config.extensions(), [](const v1::Extension& e) -> const std::string& { return e.name(); });
   absl::flat_hash_map<std::string, int> first_by_id;
+  absl::flat_hash_map<std::string, int> first_by_label;
+  absl::flat_hash_map<int, int> first_by_index;
   for (int i = 0; i < config.markers_size(); ++i) {
     const v1::Marker& marker = config.markers(i);
     const std::string label = Label("markers", i, "id", marker.id());
@@ -226,6 +228,22 @@ void CheckMarkers(const RobotConfig& config, const Model& model, Problems& probl
       problems.Add(absl::StrCat(label, ": id is empty"));
     } else if (auto [it, inserted] = first_by_id.emplace(marker.id(), i); !inserted) {
       problems.Add(absl::StrCat(label, ": id already used by config.markers[", it->second, "]"));
+    }
+    // The C3D marker map: two markers on one point would duplicate a track.
+    if (marker.mocap_index() < 0) {
+      problems.Add(absl::StrCat(label, ": mocap_index is ", marker.mocap_index(),
+                                "; need a 1-based C3D point number, or 0 for none"));
+    } else if (marker.mocap_index() > 0) {
+      if (auto [it, inserted] = first_by_index.emplace(marker.mocap_index(), i); !inserted) {
+        problems.Add(absl::StrCat(label, ": mocap_index ", marker.mocap_index(),
+                                  " already used by config.markers[", it->second, "]"));
+      }
+    }
+    if (!marker.mocap_label().empty()) {
+      if (auto [it, inserted] = first_by_label.emplace(marker.mocap_label(), i); !inserted) {
+        problems.Add(absl::StrCat(label, ": mocap_label ", Quote(marker.mocap_label()),
+                                  " already used by config.markers[", it->second, "]"));
+      }
     }
     const double sigma = marker.position_sigma_m();
 

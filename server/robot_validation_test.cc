@@ -245,6 +245,22 @@ TEST_F(RobotValidationTest, MarkerIdNonEmptyAndUnique) {
   ExpectProblem("config.markers[4] (id \"ff_prox\"): id already used by config.markers[3]");
 }
 
+TEST_F(RobotValidationTest, MarkerC3dMapIsOneToOne) {
+  config_.mutable_markers(3)->set_mocap_label("RFF1");
+  config_.mutable_markers(5)->set_mocap_index(7);
+  ExpectOk();
+  config_.mutable_markers(4)->set_mocap_label("RFF1");
+  ExpectProblem(
+      "config.markers[4] (id \"ff_mid\"): mocap_label \"RFF1\" already used by config.markers[3]");
+  config_ = *builtin_;
+  config_.mutable_markers(2)->set_mocap_index(7);
+  config_.mutable_markers(5)->set_mocap_index(7);
+  ExpectProblem("mocap_index 7 already used by config.markers[2]");
+  config_ = *builtin_;
+  config_.mutable_markers(2)->set_mocap_index(-1);
+  ExpectProblem("mocap_index is -1; need a 1-based C3D point number, or 0 for none");
+}
+
 TEST_F(RobotValidationTest, MarkerBodyMustExist) {
   config_.mutable_markers(3)->set_body("ffproximus");
   ExpectProblem("config.markers[3] (id \"ff_prox\"): no body \"ffproximus\" in the model");

@@ -178,6 +178,10 @@ absl::Status CalibrationOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrFormat("max_fit_samples = %d: must be >= 50", max_fit_samples));
   }
+  if (max_plot_samples < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("max_plot_samples = %d: must be >= 0", max_plot_samples));
+  }
   if (!(raw_outside_table_warning_fraction >= 0 && raw_outside_table_warning_fraction <= 1)) {
     return absl::InvalidArgumentError(
         absl::StrFormat("raw_outside_table_warning_fraction = %g: must be in [0, 1]",
@@ -406,6 +410,13 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
       j.status = "unobserved";
       j.message = "no frame gave a valid marker angle (markers distal to it never seen well)";
     } else {
+      // The plot's data points: an even subset in time order.
+      const size_t pairs = raw_pairs[k].size();
+      const size_t plot_count = std::min(pairs, static_cast<size_t>(options.max_plot_samples));
+      for (size_t p = 0; p < plot_count; ++p) {
+        const size_t i = p * pairs / plot_count;
+        j.fit_samples.push_back({raw_pairs[k][i], angle_pairs[k][i] / kDeg});
+      }
       j.median_angle_sigma_deg = Median(sigma_pairs[k]) / kDeg;
       fit::SensorFitOptions fo = options.sensor_fit;
       fo.loss_scale_deg = std::max(fo.loss_scale_deg, 1.5 * j.median_angle_sigma_deg);

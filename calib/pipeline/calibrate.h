@@ -74,6 +74,9 @@ struct CalibrationOptions {
   // the reference session, 6000 pairs fit as well as 14000, and the rational
   // (Hall) fits cost time in proportion.
   int max_fit_samples = 6000;
+  // At most this many of those pairs per joint are kept in the result for
+  // plots (JointResult::fit_samples; >= 0).
+  int max_plot_samples = 400;
   // Direct refinement (direct_refine.h) of every fitted joint, on at most
   // max_refine_frames frames (>= 50) strided over the final pass's frames.
   bool direct_refinement = true;
@@ -132,6 +135,9 @@ struct JointResult {
   bool loop_corrected = false;
   double loop_offset_rad = 0, loop_gain = 1;
   std::vector<std::string> warnings;
+  // An even subset in time order (at most CalibrationOptions::max_plot_samples)
+  // of the (raw, marker-estimated angle) pairs the sensor fit saw, for plots.
+  std::vector<CalibrationPoint> fit_samples;
 };
 
 struct LoopValidation {

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -74,6 +75,17 @@ TEST(Calibrate, ShortSessionsMatchTruth) {
                 j.num_samples, j.covered_range_fraction, j.status.c_str(),
                 j.loop_corrected ? " +loop" : "");
     EXPECT_EQ(j.status, "ok") << j.joint << ": " << j.message;
+    // The plot's data points are real (raw, marker angle) pairs: they scatter
+    // about the fitted curve by the per-frame angle noise (a few degrees).
+    ASSERT_FALSE(j.fit_samples.empty()) << j.joint;
+    EXPECT_LE(j.fit_samples.size(), static_cast<size_t>(Fast().max_plot_samples)) << j.joint;
+    std::vector<double> scatter_deg;
+    for (const CalibrationPoint& p : j.fit_samples) {
+      scatter_deg.push_back(std::abs(r.calibration[k].AngleDegFromRaw(p.raw) - p.angle_deg));
+    }
+    std::nth_element(scatter_deg.begin(), scatter_deg.begin() + scatter_deg.size() / 2,
+                     scatter_deg.end());
+    EXPECT_LT(scatter_deg[scatter_deg.size() / 2], 3.0) << j.joint;
     // Raw values beyond the jig table (the driver would extrapolate) are
     // reported: the simulated jig tables stop short of the joints' ranges.
     bool warned = false;
