@@ -23,10 +23,11 @@ FROM debian:bookworm AS build
 WORKDIR /src
 COPY scripts/install-deps.sh scripts/install-deps.sh
 # Build + test packages from the project's one package list (CMakeLists.txt also finds
-# GTest and Python, so the test packages are needed to configure at all). The downloaded
+# GTest and Python, so the test packages are needed to configure at all), without the
+# browser only the report test uses. The downloaded
 # .debs and apt lists are dropped: this stage is thrown away, but a smaller cached layer
 # is quicker to store and reuse.
-RUN scripts/install-deps.sh && apt-get clean && rm -rf /var/lib/apt/lists/*
+RUN scripts/install-deps.sh --build && apt-get clean && rm -rf /var/lib/apt/lists/*
 
 # The sources (build/, .git/ and friends are excluded by Dockerfile.dockerignore, so a
 # host build directory never leaks a foreign CMakeCache.txt into the image).
@@ -36,7 +37,7 @@ COPY . .
 # to the two shipped binaries (tests and benchmarks are ~40% of the compile time), two
 # jobs because the build machines have two cores shared with other work. install-deps.sh
 # inside it finds everything already installed and does nothing.
-RUN BUILD_DIR=/src/build JOBS=2 scripts/build.sh calibd calibctl \
+RUN BUILD_DIR=/src/build JOBS=2 INSTALL_DEPS_ARGS=--build scripts/build.sh calibd calibctl \
  && strip --strip-unneeded /src/build/server/calibd /src/build/client/calibctl
 
 ########################################################################################

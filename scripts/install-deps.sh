@@ -4,7 +4,9 @@
 # Used by the README quick start, .ci/run and docker/Dockerfile, so this is the one list.
 #
 #   scripts/install-deps.sh            # build + test + runtime packages
+#   scripts/install-deps.sh --build    # the same without the browser (the image's build stage)
 #   scripts/install-deps.sh --runtime  # only what the calibd/calibctl binaries need at run time
+#   scripts/install-deps.sh --fuzz     # clang and libFuzzer for scripts/fuzz-c3d.sh
 set -euo pipefail
 
 BUILD_PACKAGES=(
@@ -24,6 +26,9 @@ BUILD_PACKAGES=(
   python3 python3-grpcio python3-protobuf
   procps openssl
 )
+# The report test renders calibctl's HTML report in headless Chromium; the
+# image's build stage (--build) does not need it.
+BROWSER_PACKAGES=(chromium fonts-dejavu-core)
 # The binaries' shared libraries (the image checks them with ldd). libceres3
 # is for the calibration engine the server links.
 RUNTIME_PACKAGES=(
@@ -31,8 +36,17 @@ RUNTIME_PACKAGES=(
   libyaml-cpp0.7 libtinyxml2-9 procps
 )
 
-packages=("${BUILD_PACKAGES[@]}")
-if [[ "${1:-}" == "--runtime" ]]; then packages=("${RUNTIME_PACKAGES[@]}"); fi
+# libFuzzer ships in clang's runtime package; only the fuzz script needs it.
+FUZZ_PACKAGES=(clang libclang-rt-14-dev)
+
+packages=("${BUILD_PACKAGES[@]}" "${BROWSER_PACKAGES[@]}")
+case "${1:-}" in
+  --build) packages=("${BUILD_PACKAGES[@]}") ;;
+  --runtime) packages=("${RUNTIME_PACKAGES[@]}") ;;
+  --fuzz) packages=("${FUZZ_PACKAGES[@]}") ;;
+  "") ;;
+  *) echo "install-deps: unknown option $1 (use --build, --runtime or --fuzz)" >&2; exit 2 ;;
+esac
 
 missing=()
 for p in "${packages[@]}"; do
