@@ -551,6 +551,14 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
         j.loop_corrected = true;
         j.loop_offset_rad = lj.offset_rad;
         j.loop_gain = lj.gain;
+        // Without a tracking fit the correction rests on the jig table alone:
+        // the loop sessions then decide the whole curve, which the user should know.
+        if (!j.fitted) {
+          j.warnings.push_back(absl::StrFormat(
+              "loop_corrected_manual: the tracking fit did not run (%s), so loop closure "
+              "corrected the manual table (offset %.2f deg, gain %.4f)",
+              j.status, lj.offset_rad / kDeg, lj.gain));
+        }
       }
       for (const std::string& w : loop->warnings) result.warnings.push_back("loop closure: " + w);
       result.loop_closure = *std::move(loop);

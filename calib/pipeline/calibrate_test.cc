@@ -249,6 +249,34 @@ TEST(Calibrate, DegenerateJointsAreFlaggedNotGarbage) {
   EXPECT_EQ(r->joints[spec.SensorIndex("RFJ3")].status, "ok");
 }
 
+// A thumb base joint whose tracking fit cannot run still gets its loop
+// closure correction, but on top of the jig table: the result says so.
+TEST(Calibrate, LoopClosureOnAKeptManualTableIsFlagged) {
+  const SimulatedRun& run = Reference();
+  std::vector<SessionData> sessions = run.sessions;
+  sessions[0] = Truncated(run.sessions[0], 9600);  // 20 s
+  SessionData& s = sessions[0];
+  int thj5 = -1;
+  for (int c = 0; c < s.num_joints(); ++c) thj5 = s.joints[c] == "THJ5" ? c : thj5;
+  ASSERT_GE(thj5, 0);
+  for (int64_t i = 0; i < s.num_samples(); ++i) s.raw[i * s.num_joints() + thj5] = 2000;
+  CalibrationOptions o = Fast();
+  o.clock_offset_s = run.sim.truth.sensor_clock_offset_s;
+  absl::StatusOr<CalibrationResult> r = Calibrate(testing::BuiltinHand(), sessions, o, nullptr);
+  ASSERT_TRUE(r.ok()) << r.status();
+  const RobotSpec& spec = testing::BuiltinHand().spec;
+  const JointResult& j = r->joints[spec.SensorIndex("THJ5")];
+  EXPECT_EQ(j.status, "fit_failed") << j.message;
+  ASSERT_TRUE(j.loop_corrected);
+  bool warned = false;
+  for (const std::string& w : j.warnings) warned |= w.rfind("loop_corrected_manual", 0) == 0;
+  EXPECT_TRUE(warned);
+  // A joint whose fit ran carries no such warning.
+  const JointResult& thj4 = r->joints[spec.SensorIndex("THJ4")];
+  EXPECT_EQ(thj4.status, "ok");
+  for (const std::string& w : thj4.warnings) EXPECT_NE(w.rfind("loop_corrected_manual", 0), 0u);
+}
+
 TEST(Calibrate, ProgressCanCancel) {
   const SimulatedRun& run = Reference();
   std::vector<std::string> stages;
