@@ -7,6 +7,8 @@ add_library(calib_client STATIC
   client.cc
   config_file.cc
   csv.cc
+  shadow_calibration.cc
+  shadow_table_defects.cc
   uploader.cc)
 target_link_libraries(calib_client PUBLIC
   calib_proto
@@ -45,6 +47,10 @@ calib_test(batching_test DEPS calib_client)
 calib_test(config_file_test DEPS calib_client)
 calib_test(client_test DEPS calib_client)
 calib_test(uploader_test DEPS calib_client)
+# The round trip imports ExportShadowYaml output (server/calibration_export.h).
+calib_test(shadow_calibration_test DEPS calib_client calib_export)
 
 # calibctl end to end: the binary against a real calibd ($CALIBCTL, $CALIBD).
 calib_test(calibctl_e2e_test DEPS calib_client calib_test_support LABELS integration)
+calib_test(calibctl_robot_import_e2e_test DEPS calib_client calib_test_support
+  LABELS integration)

@@ -35,7 +35,9 @@ void CommandContext::Prepare(grpc::ClientContext* context) const {
 }
 
 void SetExample(CLI::App* command, const std::string& example) {
-  command->footer("\nExample:\n" + example);
+  command->footer("\nExample:\n" + example +
+                  "\n\nGlobal flags (--server, --token, --json, --timeout, ...) may also follow the "
+                  "subcommand: see `calibctl --help`.\n");
 }
 
 void PrintJson(const google::protobuf::Message& message) {

@@ -82,7 +82,7 @@ TEST(ConfigFileTest, UnknownYamlFieldNamesLineAndKnownFields) {
   ASSERT_FALSE(config.ok());
   EXPECT_EQ(config.status().message(),
             "hand.yaml:3:5: unknown field 'markers[0].bdy' (calib.v1.Marker has: id, body, "
-            "position_m, position_sigma_m, extension)");
+            "position_m, position_sigma_m, extension, mocap_label, mocap_index)");
 }
 
 TEST(ConfigFileTest, YamlSyntaxErrorNamesLine) {

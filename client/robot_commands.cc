@@ -1,14 +1,27 @@
 // calibctl robot create|list|show|delete.
 
-#include <CLI/CLI.hpp>
-#include <iostream>
+#include <google/protobuf/util/json_util.h>
 
+#include <CLI/CLI.hpp>
+#include <cstdlib>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <set>
+
+#include "absl/algorithm/container.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/strip.h"
+#include "calib/model.h"
 #include "client/cli_common.h"
 #include "client/config_file.h"
 #include "client/csv.h"
+#include "client/shadow_calibration.h"
+
+#ifndef CALIB_DEFAULT_MODELS_DIR
+#define CALIB_DEFAULT_MODELS_DIR "models"
+#endif
 
 namespace calib::calibctl {
 namespace {
@@ -20,6 +33,10 @@ struct CreateFlags {
   std::string config_path;
   std::string display_name;
   std::string request_id;
+  // --manual-calibration: Shadow's calibration.yaml, merged into the config.
+  std::string manual_calibration_path;
+  client::ShadowImportOptions import;
+  std::string models_dir;
 };
 
 std::string Join3(const google::protobuf::RepeatedField<double>& values) {
@@ -80,6 +97,129 @@ void PrintRobot(const calib::v1::Robot& robot) {
   }
 }
 
+// The config the manual tables merge into: --config, else (--builtin) the
+// client's copy of the built-in model's robot.json. Sent explicitly, since
+// the server fills in the built-in config only when the config is empty.
+absl::StatusOr<calib::v1::RobotConfig> ConfigToMergeInto(const CreateFlags& flags) {
+  if (!flags.config_path.empty()) return client::LoadRobotConfig(flags.config_path);
+  if (flags.builtin.empty()) {
+    return absl::InvalidArgumentError(
+        "--manual-calibration with --mjcf needs --config: the robot's sensors to import into");
+  }
+  absl::StatusOr<BuiltinModelPaths> paths = FindBuiltinModel(flags.models_dir, flags.builtin);
+  if (!paths.ok()) {
+    return absl::Status(paths.status().code(),
+                        absl::StrCat("--builtin ", flags.builtin,
+                                     " with --manual-calibration: ", paths.status().message(),
+                                     " (the client reads the model's config from --models-dir or "
+                                     "$CALIB_MODELS_DIR; or pass --config)"));
+  }
+  return client::LoadRobotConfig(paths->config_path);
+}
+
+// Reads the calibration file and merges it into `config`. A refusal lists
+// every problem and says which flags would get past each kind.
+absl::StatusOr<client::ShadowImportSummary> ImportManualCalibration(
+    const CreateFlags& flags, calib::v1::RobotConfig& config) {
+  absl::StatusOr<client::ShadowCalibrationFile> file =
+      client::LoadShadowCalibration(flags.manual_calibration_path);
+  if (!file.ok()) return file.status();
+  // Warnings first, on stderr, so that they also reach a user of --json.
+  for (const client::ShadowWarning& warning : file->warnings) {
+    std::cerr << "calibctl: warning: " << warning.message << "\n";
+  }
+  absl::StatusOr<client::ShadowImportSummary> summary =
+      client::ImportShadowCalibration(*file, flags.import, config);
+  if (summary.ok() || summary.status().code() != absl::StatusCode::kInvalidArgument) {
+    return summary;
+  }
+  // The joints the refusal is about, as a --skip-joints value to copy.
+  std::set<std::string> sensors,
+      skipped(flags.import.skip_joints.begin(), flags.import.skip_joints.end());
+  for (const calib::v1::JointSensor& s : config.sensors()) sensors.insert(s.joint());
+  std::vector<std::string> blocking;
+  auto block = [&](const std::string& joint) {
+    if (skipped.count(joint) == 0 && absl::c_find(blocking, joint) == blocking.end()) {
+      blocking.push_back(joint);
+    }
+  };
+  bool repairable = false;
+  for (const client::ShadowTableDefect& d : file->defects) {
+    repairable = repairable || client::IsRepairable(d.kind);
+    if (!client::IsRepairable(d.kind) || !flags.import.repair_tables) block(d.joint);
+  }
+  for (const client::ShadowJointTable& t : file->tables) {
+    if (sensors.count(flags.import.joint_prefix + t.joint) == 0) {
+      block(t.joint);
+    } else if (flags.import.repair_tables && client::RepairShadowTable(t).kept.size() < 2) {
+      block(t.joint);
+    }
+  }
+  std::string hint = "\nnothing was sent to the server. Fix the file, or:";
+  if (repairable && !flags.import.repair_tables) {
+    absl::StrAppend(&hint,
+                    "\n  --repair-tables drops the fewest rows that make each table strictly "
+                    "monotonic (and prints them)");
+  }
+  if (!blocking.empty()) {
+    absl::StrAppend(&hint, "\n  --skip-joints ", absl::StrJoin(blocking, ","), " leaves ",
+                    blocking.size() == 1 ? "that joint" : "those joints",
+                    " out: the robot keeps its existing table for ",
+                    blocking.size() == 1 ? "it" : "them");
+  }
+  return absl::InvalidArgumentError(absl::StrCat(summary.status().message(), hint));
+}
+
+void PrintImportSummary(const std::string& file, const client::ShadowImportSummary& summary) {
+  std::cout << "manual calibration from " << file << ":\n";
+  auto line = [](const char* what, const std::vector<std::string>& joints) {
+    if (joints.empty()) return;
+    std::cout << "  " << what << " (" << joints.size() << "): " << absl::StrJoin(joints, " ")
+              << "\n";
+  };
+  line("imported", summary.imported);
+  line("kept the config's table", summary.kept_existing);
+  line("skipped as asked", summary.skipped);
+  for (const client::ShadowRepair& repair : summary.repairs) {
+    std::cout << "  repaired " << client::FormatRepair(repair) << "\n";
+  }
+}
+
+nlohmann::json PointsJson(const std::vector<client::ShadowPoint>& points) {
+  nlohmann::json rows = nlohmann::json::array();
+  for (const client::ShadowPoint& p : points) {
+    rows.push_back({{"raw", p.raw}, {"angle_deg", p.angle_deg}, {"line", p.line}});
+  }
+  return rows;
+}
+
+// {"robot": <the Robot as `robot show --json`>, "manual_calibration_import":
+// {file, imported, kept_existing, skipped, repairs, warnings}}.
+void PrintCreateJson(const calib::v1::Robot& robot, const std::string& file,
+                     const client::ShadowImportSummary& summary) {
+  google::protobuf::util::JsonPrintOptions options;
+  options.preserve_proto_field_names = true;
+  options.always_print_primitive_fields = true;
+  std::string robot_json;
+  (void)google::protobuf::util::MessageToJsonString(robot, &robot_json, options);
+  nlohmann::json repairs = nlohmann::json::array();
+  for (const client::ShadowRepair& r : summary.repairs) {
+    repairs.push_back({{"joint", r.joint},
+                       {"line", r.line},
+                       {"dropped", PointsJson(r.dropped)},
+                       {"kept", PointsJson(r.kept)}});
+  }
+  nlohmann::json out = {{"robot", nlohmann::json::parse(robot_json, nullptr, false)},
+                        {"manual_calibration_import",
+                         {{"file", file},
+                          {"imported", summary.imported},
+                          {"kept_existing", summary.kept_existing},
+                          {"skipped", summary.skipped},
+                          {"repairs", repairs},
+                          {"warnings", summary.warnings}}}};
+  std::cout << out.dump(2) << "\n";
+}
+
 absl::Status RunCreate(CommandContext& ctx, const CreateFlags& flags) {
   calib::v1::CreateRobotRequest request;
   // The id, also when given as a full name.
@@ -99,7 +239,16 @@ absl::Status RunCreate(CommandContext& ctx, const CreateFlags& flags) {
     if (!mjcf.ok()) return mjcf.status();
     robot->set_mjcf(*std::move(mjcf));
   }
-  if (!flags.config_path.empty()) {
+  std::optional<client::ShadowImportSummary> imported;
+  if (!flags.manual_calibration_path.empty()) {
+    // Everything is checked before the server is contacted.
+    absl::StatusOr<calib::v1::RobotConfig> config = ConfigToMergeInto(flags);
+    if (!config.ok()) return config.status();
+    absl::StatusOr<client::ShadowImportSummary> summary = ImportManualCalibration(flags, *config);
+    if (!summary.ok()) return summary.status();
+    imported = *std::move(summary);
+    *robot->mutable_config() = *std::move(config);
+  } else if (!flags.config_path.empty()) {
     absl::StatusOr<calib::v1::RobotConfig> config = client::LoadRobotConfig(flags.config_path);
     if (!config.ok()) return config.status();
     *robot->mutable_config() = *std::move(config);
@@ -113,9 +262,12 @@ absl::Status RunCreate(CommandContext& ctx, const CreateFlags& flags) {
   absl::Status status =
       client::ToAbslStatus((*connection)->calib().CreateRobot(&context, request, &created));
   if (!status.ok()) return status;
-  if (ctx.flags.json) {
+  if (ctx.flags.json && imported.has_value()) {
+    PrintCreateJson(created, flags.manual_calibration_path, *imported);
+  } else if (ctx.flags.json) {
     PrintJson(created);
   } else {
+    if (imported.has_value()) PrintImportSummary(flags.manual_calibration_path, *imported);
     std::cout << "created " << created.name() << " (" << created.model_summary().joints()
               << " joints, " << created.config().sensors_size() << " sensors, "
               << created.config().markers_size() << " markers)\n";
@@ -212,6 +364,8 @@ void AddRobotCommands(CLI::App& app, CommandContext& ctx) {
   SetExample(robot, "  calibctl robot list");
 
   auto create_flags = std::make_shared<CreateFlags>();
+  create_flags->models_dir = CALIB_DEFAULT_MODELS_DIR;
+  if (const char* env = std::getenv("CALIB_MODELS_DIR")) create_flags->models_dir = env;
   CLI::App* create = robot->add_subcommand(
       "create", "Create a robot from a built-in model or an MJCF file (admin token).");
   create
@@ -229,13 +383,40 @@ void AddRobotCommands(CLI::App& app, CommandContext& ctx) {
                    "RobotConfig as .json or .yaml (sensors, markers, extensions, fingertips); "
                    "default for --builtin: the model's own config")
       ->check(CLI::ExistingFile);
+  CLI::Option* manual =
+      create
+          ->add_option("--manual-calibration", create_flags->manual_calibration_path,
+                       "Shadow calibration.yaml: its jig tables replace the config's manual "
+                       "tables for the joints it lists (checked before anything is sent)")
+          ->check(CLI::ExistingFile);
+  create
+      ->add_flag("--repair-tables", create_flags->import.repair_tables,
+                 "drop the fewest rows that make each defective table strictly monotonic, and "
+                 "print them")
+      ->needs(manual);
+  create
+      ->add_option("--skip-joints", create_flags->import.skip_joints,
+                   "joints of the file to leave out (they keep the config's table), e.g. "
+                   "FFJ1,MFJ1")
+      ->delimiter(',')
+      ->needs(manual);
+  create
+      ->add_option("--joint-prefix", create_flags->import.joint_prefix,
+                   "prepended to the file's joint names to match the robot's, e.g. rh_")
+      ->needs(manual);
+  create
+      ->add_option("--models-dir", create_flags->models_dir,
+                   "where the client finds a built-in model's config to merge into")
+      ->capture_default_str();
   create->add_option("--display-name", create_flags->display_name, "human-readable name");
   create->add_option("--request-id", create_flags->request_id,
                      "idempotency key: retrying with the same id returns the first result");
   SetExample(create,
              "  calibctl robot create hand-1 --builtin shadow_hand\n"
              "  calibctl robot create hand-2 --mjcf hand.xml --config hand.yaml "
-             "--display-name 'Lab hand'");
+             "--display-name 'Lab hand'\n"
+             "  calibctl robot create hand-3 --builtin shadow_hand "
+             "--manual-calibration calibration.yaml --repair-tables --skip-joints FFJ1,MFJ1");
   create->callback([&ctx, create_flags] {
     ctx.action = [&ctx, create_flags] { return RunCreate(ctx, *create_flags); };
   });
