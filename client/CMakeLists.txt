@@ -21,6 +21,9 @@ target_link_libraries(calib_client PUBLIC
   absl::strings
   absl::time)
 
+# The HTML calibration report of `calibctl report` (client/report/).
+add_subdirectory(report)
+
 # CLI11 is header-only (Debian's libcli11-dev, <CLI/CLI.hpp>); its CMake
 # package may be missing, so the target is used only when it exists.
 add_executable(calibctl
@@ -29,6 +32,7 @@ add_executable(calibctl
   calibration_commands.cc
   cli_common.cc
   progress.cc
+  report_command.cc
   robot_commands.cc
   session_commands.cc
   simulate_command.cc
@@ -36,7 +40,7 @@ add_executable(calibctl
 # simulate runs the engine's simulator in the client (no server needed);
 # calibrate's progress display redraws from a thread (absl::Mutex).
 target_link_libraries(calibctl PRIVATE calib_client calib_sim calib_spec_proto
-  absl::synchronization)
+  calib_report absl::synchronization)
 target_compile_definitions(calibctl PRIVATE CALIB_DEFAULT_MODELS_DIR="${CALIB_MODELS_DIR}")
 if(TARGET CLI11::CLI11)
   target_link_libraries(calibctl PRIVATE CLI11::CLI11)

@@ -4,7 +4,7 @@
 //
 // Commands: robot {create,list,show,delete}, session {create,list,show,seal,
 // delete}, upload, download, calibrate, calibration {list,show,cancel,export},
-// validate, health, simulate. See `calibctl COMMAND --help`.
+// validate, report, health, simulate. See `calibctl COMMAND --help`.
 
 #include <CLI/CLI.hpp>
 #include <iostream>
@@ -12,6 +12,7 @@
 #include "absl/strings/str_cat.h"
 #include "client/calibration_commands.h"
 #include "client/cli_common.h"
+#include "client/report_command.h"
 
 namespace calib::calibctl {
 namespace {
@@ -97,6 +98,7 @@ int Main(int argc, char** argv) {
   AddTransferCommands(app, ctx);
   AddCalibrateCommand(app, ctx);
   AddCalibrationCommands(app, ctx);
+  AddReportCommand(app, ctx);
   AddHealthCommand(app, ctx);
   AddSimulateCommand(app, ctx);
 

@@ -8,6 +8,8 @@ target_link_libraries(calib_test_support PUBLIC calib_proto gRPC::grpc++ protobu
 foreach(t api_test upload_test lifecycle_test auth_matrix_test simulate_e2e_test calibration_e2e_test)
   calib_test(${t} DEPS calib_test_support LABELS integration)
 endforeach()
+# calibctl report rendered by headless Chromium (skips without /usr/bin/chromium).
+calib_test(report_e2e_test DEPS calib_test_support LABELS integration)
 
 # The Python client test against a real calibd (generated stubs in build/python).
 add_test(NAME python_data_plane_test

@@ -1,0 +1,17 @@
+# calib_report: the self-contained HTML calibration report of `calibctl
+# report` (svg_plot: the SVG chart writer; joint_series: the plotted data;
+# report_html: the page).
+add_library(calib_report STATIC svg_plot.cc joint_series.cc report_html.cc)
+target_link_libraries(calib_report PUBLIC
+  calib_messages
+  calib_fit
+  absl::status
+  absl::statusor
+  absl::strings
+  absl::str_format
+  absl::span
+  absl::time)
+
+calib_test(svg_plot_test DEPS calib_report tinyxml2::tinyxml2)
+calib_test(joint_series_test DEPS calib_report)
+calib_test(report_html_test DEPS calib_report tinyxml2::tinyxml2)

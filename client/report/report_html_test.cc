@@ -1,0 +1,307 @@
+#include "client/report/report_html.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <tinyxml2.h>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <regex>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+
+namespace calib::report {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::Not;
+
+constexpr char kCal[] = "robots/hand/calibrations/cal-1";
+constexpr char kTracking[] = "robots/hand/sessions/tracking";
+constexpr float kNaNf = std::numeric_limits<float>::quiet_NaN();
+
+int Count(const std::string& text, const std::string& needle) {
+  int n = 0;
+  for (size_t at = text.find(needle); at != std::string::npos; at = text.find(needle, at + 1)) ++n;
+  return n;
+}
+
+void AddPoint(google::protobuf::RepeatedPtrField<calib::v1::CalibrationPoint>* points, double raw,
+              double deg) {
+  calib::v1::CalibrationPoint* p = points->Add();
+  p->set_raw(raw);
+  p->set_angle_deg(deg);
+}
+
+void AddSensor(calib::v1::Robot& robot, const std::string& joint, calib::v1::SensorKind kind,
+               std::vector<std::pair<double, double>> table) {
+  calib::v1::JointSensor* s = robot.mutable_config()->add_sensors();
+  s->set_joint(joint);
+  s->set_kind(kind);
+  for (const auto& [raw, deg] : table) AddPoint(s->mutable_manual_calibration(), raw, deg);
+}
+
+// A fitted affine joint: angle = (raw - 2000) * 0.0009 rad, over raw 1400..2600.
+calib::v1::JointResult* AddFitted(calib::v1::CalibrationResult& r, const std::string& joint,
+                                  int fit_samples) {
+  calib::v1::JointResult* j = r.add_joints();
+  j->set_joint(joint);
+  j->set_kind(calib::v1::POTENTIOMETER);
+  j->set_status("ok");
+  j->mutable_affine()->set_slope_rad_per_count(0.0009);
+  j->mutable_affine()->set_offset_rad(-1.8);
+  j->set_correction_gain(1);
+  j->set_raw_min(1400);
+  j->set_raw_max(2600);
+  j->set_residual_rms_deg(0.21);
+  j->set_samples(4000);
+  j->set_covered_range_fraction(0.8);
+  j->set_max_change_vs_manual_deg(1.7);
+  for (int i = 0; i <= 32; ++i) {
+    const double raw = 1400 + 1200.0 * i / 32;
+    AddPoint(j->mutable_curve_points(), raw, (raw - 2000) * 0.0009 * 180 / M_PI);
+  }
+  for (int i = 0; i < fit_samples; ++i) {
+    const double raw = 1400 + 1200.0 * i / fit_samples;
+    AddPoint(j->mutable_fit_samples(), raw, (raw - 2000) * 0.0009 * 180 / M_PI + 0.3);
+  }
+  return j;
+}
+
+// A hand-built succeeded calibration of three joints (two fitted, one kept
+// manual), two markers, two loop tests and `seconds` of a tracking session
+// (frames at `frame_hz`, sensors at 1 kHz).
+ReportInput MakeInput(double seconds = 5, double frame_hz = 100, int extra_joints = 0) {
+  ReportInput in;
+  in.calibration.set_name(kCal);
+  in.calibration.set_state(calib::v1::Calibration::SUCCEEDED);
+  in.calibration.add_sessions(kTracking);
+  in.calibration.add_sessions("robots/hand/sessions/loop-th-ff");
+  in.calibration.mutable_create_time()->set_seconds(1714564800);
+  in.calibration.mutable_start_time()->set_seconds(1714564801);
+  in.calibration.mutable_finish_time()->set_seconds(1714564812);
+  in.calibration.mutable_summary()->set_joints_calibrated(2 + extra_joints);
+  in.calibration.mutable_summary()->set_joints_kept_manual(1);
+  in.robot.set_name("robots/hand");
+  in.robot.set_builtin_model("shadow_hand");
+  calib::v1::CalibrationResult& r = in.result;
+  r.set_name(kCal);
+  r.set_clock_offset_s(0.008);
+  r.set_clock_offset_estimated(true);
+  r.set_residual_rms_m(0.00073);
+
+  std::vector<std::string> joints = {"FFJ3", "MFJ3"};
+  for (int k = 0; k < extra_joints; ++k) joints.push_back(absl::StrCat("XXJ", k));
+  for (const std::string& joint : joints) {
+    AddSensor(in.robot, joint, calib::v1::POTENTIOMETER, {{1000, -40}, {2000, 0}, {3000, 55}});
+    AddFitted(r, joint, joint == "FFJ3" ? 0 : 400)  // FFJ3: fit_samples empty
+        ->add_warnings("weak_zero: the priors of <m1> & m2 fix it only to 0.30 deg");
+  }
+  AddSensor(in.robot, "THJ5", calib::v1::POTENTIOMETER, {{500, -60}, {3500, 60}});
+  calib::v1::JointResult* kept = r.add_joints();
+  kept->set_joint("THJ5");
+  kept->set_kind(calib::v1::POTENTIOMETER);
+  kept->set_status("unobserved");
+  kept->set_message("no frame gave a valid marker angle");
+  kept->set_correction_gain(1);
+  joints.push_back("THJ5");
+
+  for (const char* id : {"m1", "m2"}) {
+    calib::v1::Marker* m = in.robot.mutable_config()->add_markers();
+    m->set_id(id);
+    m->set_body("ffdistal");
+    calib::v1::MarkerResult* mr = r.add_markers();
+    mr->set_id(id);
+    for (double v : {0.001, 0.002, 0.03}) mr->add_measured_m(v);
+    for (double v : {0.0012, 0.0021, 0.0305}) mr->add_identified_m(v);
+    mr->set_shift_m(0.00055);
+    mr->set_visible_samples(1000);
+    mr->set_residual_rms_m(0.0007);
+  }
+  calib::v1::LoopTestResult* loop = r.add_loop_test();
+  loop->set_session("robots/hand/sessions/loop-th-ff");
+  loop->set_thumb("th");
+  loop->set_finger("ff");
+  loop->mutable_manual()->set_frames(4800);
+  loop->mutable_manual()->set_mean_m(0.00242);
+  loop->mutable_manual()->set_p95_m(0.00786);
+  loop->mutable_calibrated()->set_frames(4800);
+  loop->mutable_calibrated()->set_mean_m(0.00004);
+  loop->mutable_calibrated()->set_p95_m(0.0001);
+  calib::v1::LoopTestResult* no_manual = r.add_loop_test();
+  *no_manual = *loop;
+  no_manual->set_finger("mf");
+  no_manual->set_session("robots/hand/sessions/loop-th-mf");
+  no_manual->mutable_manual()->Clear();
+  r.add_warnings("joint THJ5 keeps its manual calibration: <script>alert(1)</script>");
+  (*r.mutable_stage_seconds())["alignment"] = 5.5;
+  (*r.mutable_stage_seconds())["sensor_fit"] = 1.25;
+  for (double v : {1, 0, 0, 0, 1, 0, 0, 0, 1}) r.add_rotation(v);
+  for (double v : {0.01, 0.02, 0.3}) r.add_translation_m(v);
+
+  // The session: the joints swing as 30 deg * sin(t), frames on the mocap
+  // clock, sensors 8 ms ahead; every 50th frame has no estimate.
+  calib::v1::SessionAngles* a = r.add_angles();
+  a->set_session(kTracking);
+  for (const std::string& j : joints) a->add_joints(j);
+  for (int f = 0; f < seconds * frame_hz; ++f) {
+    const double t = 50 + f / frame_hz;
+    a->add_timestamps_s(t);
+    for (size_t k = 0; k < joints.size(); ++k) {
+      a->add_angles_deg(f % 50 == 7 ? kNaNf : static_cast<float>(30 * std::sin(t + k)));
+    }
+  }
+  in.plotted_session = kTracking;
+  in.sensors.joints = joints;
+  for (int i = 0; i < seconds * 1000; ++i) {
+    const double t_sensor = 50.008 + i * 1e-3;
+    in.sensors.timestamps_s.push_back(t_sensor);
+    for (size_t k = 0; k < joints.size(); ++k) {
+      // Inverse of the fitted curve at the true angle (mocap time t - 8 ms).
+      const double deg = 30 * std::sin(t_sensor - 0.008 + k);
+      in.sensors.raw.push_back(static_cast<float>(2000 + deg * M_PI / 180 / 0.0009));
+    }
+  }
+  in.generator = "report_html_test";
+  return in;
+}
+
+TEST(BuildReportHtmlTest, HasEverySectionAndThreeChartsPerJoint) {
+  absl::StatusOr<std::string> html = BuildReportHtml(MakeInput());
+  ASSERT_TRUE(html.ok()) << html.status();
+  for (const char* id : {"summary", "joints", "loop-test", "markers", "warnings", "details"}) {
+    EXPECT_THAT(*html, HasSubstr(absl::StrCat("<section id=\"", id, "\""))) << id;
+  }
+  for (const char* joint : {"FFJ3", "MFJ3", "THJ5"}) {
+    EXPECT_THAT(*html, HasSubstr(absl::StrCat("data-joint=\"", joint, "\""))) << joint;
+    EXPECT_THAT(*html, HasSubstr(absl::StrCat("<a href=\"#joint-", joint, "\">"))) << joint;
+  }
+  EXPECT_EQ(Count(*html, "<section class=\"joint\""), 3);
+  EXPECT_EQ(Count(*html, "class=\"chart time\""), 3);
+  EXPECT_EQ(Count(*html, "class=\"chart curve\""), 3);
+  EXPECT_EQ(Count(*html, "class=\"chart difference\""), 3);
+  // Header figures.
+  EXPECT_THAT(*html, HasSubstr("8.00 ms (estimated)"));
+  EXPECT_THAT(*html, HasSubstr("0.73 mm RMS over 2 markers"));
+  EXPECT_THAT(*html, HasSubstr("2024-05-01 12:00:00 UTC"));
+  // Every axis says its unit.
+  EXPECT_THAT(*html, HasSubstr(">time on the mocap clock (s)</text>"));
+  EXPECT_THAT(*html, HasSubstr(">raw sensor value (counts)</text>"));
+  EXPECT_THAT(*html, HasSubstr(">angle (deg)</text>"));
+  EXPECT_THAT(*html, HasSubstr(">contact error (mm)</text>"));
+  EXPECT_THAT(*html, HasSubstr(">distance (mm)</text>"));
+}
+
+TEST(BuildReportHtmlTest, ReferencesNothingOutsideThePage) {
+  absl::StatusOr<std::string> html = BuildReportHtml(MakeInput());
+  ASSERT_TRUE(html.ok()) << html.status();
+  for (const char* bad : {"http:", "https:", "src=", "url(", "@import", "<script", "<link", "<img",
+                          "<iframe", "<object", "xlink:href"}) {
+    EXPECT_THAT(*html, Not(HasSubstr(bad))) << bad;
+  }
+  // Links only to anchors of the page itself.
+  const std::regex href("href=\"([^\"]*)\"");
+  int links = 0;
+  for (auto it = std::sregex_iterator(html->begin(), html->end(), href);
+       it != std::sregex_iterator(); ++it) {
+    EXPECT_EQ((*it)[1].str().substr(0, 1), "#") << (*it)[1];
+    ++links;
+  }
+  EXPECT_GE(links, 3);
+  EXPECT_THAT(*html, HasSubstr("default-src 'none'"));
+  // The result's text is escaped, not markup.
+  EXPECT_THAT(*html, HasSubstr("&lt;script&gt;alert(1)&lt;/script&gt;"));
+  EXPECT_THAT(*html, HasSubstr("&lt;m1&gt; &amp; m2"));
+}
+
+TEST(BuildReportHtmlTest, IsWellFormedXml) {
+  absl::StatusOr<std::string> html = BuildReportHtml(MakeInput());
+  ASSERT_TRUE(html.ok()) << html.status();
+  tinyxml2::XMLDocument doc;
+  doc.Parse(html->c_str(), html->size());
+  ASSERT_EQ(doc.ErrorID(), tinyxml2::XML_SUCCESS) << doc.ErrorStr();
+  EXPECT_STREQ(doc.RootElement()->Name(), "html");
+}
+
+TEST(BuildReportHtmlTest, KeptJointsSayWhyAndLoopPairsAreListed) {
+  absl::StatusOr<std::string> html = BuildReportHtml(MakeInput());
+  ASSERT_TRUE(html.ok()) << html.status();
+  EXPECT_THAT(*html, HasSubstr("Kept its manual calibration: no frame gave a valid marker "
+                               "estimate of its angle (no frame gave a valid marker angle)."));
+  // Loop test: both pairs; the one without a manual side has no manual row.
+  EXPECT_EQ(Count(*html, "data-pair=\"th–ff\""), 2);
+  EXPECT_EQ(Count(*html, "data-pair=\"th–mf\""), 1);
+  EXPECT_THAT(*html, HasSubstr(">th–ff (loop-th-ff)</text>"));
+  EXPECT_THAT(*html, HasSubstr(">n/a</text>"));
+  EXPECT_THAT(*html, HasSubstr(">2.42</text>"));  // manual mean, mm
+  // Data points only where the result has fit samples: MFJ3's 400.
+  EXPECT_EQ(Count(*html, "<title>data points</title>"), 1);
+  EXPECT_THAT(*html, HasSubstr("ffdistal"));
+  EXPECT_THAT(*html, HasSubstr("1.2, 2.1, 30.5"));  // identified site, mm
+}
+
+TEST(BuildReportHtmlTest, ProblemsOfOneJointAreShownOnItsCard) {
+  ReportInput in = MakeInput();
+  // A non-monotonic manual table (FIELD-NOTES §2) for MFJ3.
+  calib::v1::JointSensor* s = in.robot.mutable_config()->mutable_sensors(1);
+  s->clear_manual_calibration();
+  AddPoint(s->mutable_manual_calibration(), 1162, 0);
+  AddPoint(s->mutable_manual_calibration(), 2612, 22.5);
+  AddPoint(s->mutable_manual_calibration(), 2164, 45);
+  in.result.mutable_joints(0)->set_correction_gain(0);
+  // MFJ3's sampled curve disagrees with its parameters at one point.
+  in.result.mutable_joints(1)->mutable_curve_points(5)->set_angle_deg(99);
+  absl::StatusOr<std::string> html = BuildReportHtml(in);
+  ASSERT_TRUE(html.ok()) << html.status();
+  EXPECT_THAT(*html, HasSubstr("joint MFJ3: manual table: calibration table is not strictly"));
+  EXPECT_THAT(*html, HasSubstr("joint FFJ3: correction_gain is 0"));
+  EXPECT_THAT(*html, HasSubstr(">no manual table</text>"));
+  EXPECT_THAT(*html, HasSubstr("parameters and its curve_points differ by up to"));
+  // Consistent input carries none of these.
+  absl::StatusOr<std::string> clean = BuildReportHtml(MakeInput());
+  ASSERT_TRUE(clean.ok());
+  EXPECT_THAT(*clean, Not(HasSubstr("class=\"bad\"")));
+}
+
+TEST(BuildReportHtmlTest, RefusesWhatItCannotReport) {
+  ReportInput in = MakeInput(1);
+  in.calibration.set_state(calib::v1::Calibration::FAILED);
+  EXPECT_EQ(BuildReportHtml(in).status().code(), absl::StatusCode::kFailedPrecondition);
+  in = MakeInput(1);
+  in.result.set_name("robots/hand/calibrations/other");
+  EXPECT_EQ(BuildReportHtml(in).status().code(), absl::StatusCode::kInvalidArgument);
+  in = MakeInput(1);
+  in.plotted_session = "robots/hand/sessions/nope";
+  absl::Status status = BuildReportHtml(in).status();
+  EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(status.message(), HasSubstr("nope"));
+  EXPECT_THAT(status.message(), HasSubstr(kTracking));
+}
+
+TEST(BuildReportHtmlTest, WorksWithoutAnglesOrSamples) {
+  ReportInput in = MakeInput(1);
+  in.result.clear_angles();
+  in.plotted_session.clear();
+  in.sensors = {};
+  in.sensors_note = "--no-samples: the sensor samples were not read.";
+  absl::StatusOr<std::string> html = BuildReportHtml(in);
+  ASSERT_TRUE(html.ok()) << html.status();
+  EXPECT_THAT(*html, HasSubstr("The result carries no per-frame angles"));
+  EXPECT_THAT(*html, HasSubstr("--no-samples"));
+  EXPECT_EQ(Count(*html, ">no angles or sensor samples for this joint</text>"), 3);
+}
+
+// A 10-minute session at 480 Hz (1 kHz sensors) of 24 joints stays small:
+// each line is thinned to at most 3 points per horizontal pixel.
+TEST(BuildReportHtmlTest, TenMinuteSessionGivesASmallFile) {
+  absl::StatusOr<std::string> html = BuildReportHtml(MakeInput(600, 480, 21));
+  ASSERT_TRUE(html.ok()) << html.status();
+  std::printf("10-minute 480 Hz session, 24 joints: %zu bytes\n", html->size());
+  EXPECT_LT(html->size(), 3u << 20);
+  EXPECT_EQ(Count(*html, "class=\"chart time\""), 24);
+}
+
+}  // namespace
+}  // namespace calib::report
