@@ -3,7 +3,7 @@
 # simulate a robot (the built-in hand) with known ground truth, upload its
 # sessions through calibctl, calibrate it on the server, print the per-joint
 # table and the loop test (manual vs new), score both calibrations against the
-# simulator's truth, and write the exported calibration files.
+# simulator's truth, and write the exported calibration files and the HTML report.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/build.sh
@@ -51,4 +51,6 @@ mkdir -p "$WORK/export"
 "$CALIBCTL" calibration export demo-hand/demo --format shadow-yaml --out "$WORK/export/calibration.yaml"
 "$CALIBCTL" calibration export demo-hand/demo --format json --out "$WORK/export/demo.json"
 "$CALIBCTL" calibration export demo-hand/demo --format paper --out "$WORK/export/demo.paper.yaml"
-echo "== done; exported files in $WORK/export; calibd log: $WORK/calibd.log"
+# The report: one self-contained HTML page with the plots (open it in a browser).
+"$CALIBCTL" report demo-hand/demo --out "$WORK/export/report.html"
+echo "== done; exported files and report.html in $WORK/export; calibd log: $WORK/calibd.log"
