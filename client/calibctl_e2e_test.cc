@@ -1,11 +1,8 @@
 // calibctl as a user runs it: the real binary ($CALIBCTL) against a real
 // calibd ($CALIBD) on loopback, checking output, files and exit statuses.
 
-#include <fcntl.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -15,7 +12,7 @@
 #include "absl/status/status.h"
 #include "client/batching.h"
 #include "client/csv.h"
-#include "tests/calibd_process.h"
+#include "tests/calibctl_fixture.h"
 #include "tests/test_data.h"
 
 namespace calib::client {
@@ -24,67 +21,11 @@ namespace {
 using ::testing::HasSubstr;
 using ::testing::StartsWith;
 
-struct CommandRun {
-  int exit_code = -1;
-  std::string out;
-  std::string err;
-};
+using calib::testing::CommandRun;
+std::string ReadAll(const std::string& path) { return calib::testing::ReadWholeFile(path); }
 
-std::string ReadAll(const std::string& path) {
-  std::ifstream file(path);
-  return std::string(std::istreambuf_iterator<char>(file), {});
-}
-
-class CalibctlTest : public ::testing::Test {
+class CalibctlTest : public calib::testing::CalibctlFixture {
  protected:
-  void SetUp() override {
-    const char* calibctl = std::getenv("CALIBCTL");
-    if (calibctl == nullptr || std::getenv("CALIBD") == nullptr) {
-      GTEST_SKIP() << "needs $CALIBCTL and $CALIBD (set by ctest)";
-    }
-    calibctl_ = calibctl;
-    dir_ = calib::testing::TempDir("calibctl");
-    calibd_ = std::make_unique<calib::testing::CalibdProcess>(
-        calib::testing::CalibdProcess::StartOrDie(dir_));
-    server_ = "127.0.0.1:" + std::to_string(calibd_->port());
-    token_file_ = calibd_->db_path() + ".admin-token";
-  }
-
-  // Runs calibctl with a clean environment: HOME in the test directory (no
-  // user config), no CALIB_* variables but those in `env`.
-  CommandRun Calibctl(std::vector<std::string> args, std::vector<std::string> env = {}) {
-    const std::string out_path = dir_ + "/stdout", err_path = dir_ + "/stderr";
-    args.insert(args.begin(), calibctl_);
-    env.push_back("HOME=" + dir_);
-    env.push_back("PATH=/usr/bin:/bin");
-    std::vector<char*> argv, envp;
-    for (std::string& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    for (std::string& e : env) envp.push_back(e.data());
-    envp.push_back(nullptr);
-    int out_fd = open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    int err_fd = open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    pid_t pid = fork();
-    if (pid == 0) {
-      dup2(out_fd, STDOUT_FILENO);
-      dup2(err_fd, STDERR_FILENO);
-      execve(argv[0], argv.data(), envp.data());
-      _exit(127);
-    }
-    close(out_fd);
-    close(err_fd);
-    int status = 0;
-    waitpid(pid, &status, 0);
-    return CommandRun{WIFEXITED(status) ? WEXITSTATUS(status) : -1, ReadAll(out_path),
-                      ReadAll(err_path)};
-  }
-
-  // As the admin, with the server flag.
-  CommandRun Admin(std::vector<std::string> args) {
-    args.insert(args.begin(), {"--server", server_, "--token-file", token_file_});
-    return Calibctl(std::move(args));
-  }
-
   // Writes a mocap and a sensor CSV of `batches` seconds of synthetic data
   // for the built-in robot; returns the tables as written.
   void WriteSessionFiles(int batches) {
@@ -103,8 +44,6 @@ class CalibctlTest : public ::testing::Test {
     ASSERT_TRUE(WriteSensorCsv(sensors_, sensors_path_).ok());
   }
 
-  std::string calibctl_, dir_, server_, token_file_;
-  std::unique_ptr<calib::testing::CalibdProcess> calibd_;
   MocapTable mocap_;
   SensorTable sensors_;
   std::string mocap_path_, sensors_path_;

@@ -2,18 +2,14 @@
 // runs it: the real binary ($CALIBCTL) against a real calibd ($CALIBD) on
 // loopback with a temporary SQLite database.
 
-#include <fcntl.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
-#include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
-#include "tests/calibd_process.h"
+#include "tests/calibctl_fixture.h"
 #include "tests/test_data.h"
 
 namespace calib::client {
@@ -28,16 +24,7 @@ using ::testing::StartsWith;
 // Test files, relative to the repository root (the tests' working dir).
 constexpr char kData[] = "client/testdata/shadow/";
 
-struct CommandRun {
-  int exit_code = -1;
-  std::string out;
-  std::string err;
-};
-
-std::string ReadAll(const std::string& path) {
-  std::ifstream file(path);
-  return std::string(std::istreambuf_iterator<char>(file), {});
-}
+using calib::testing::CommandRun;
 
 // [[raw, angle_deg], ...] of one sensor in `robot show --json` output.
 std::vector<std::pair<double, double>> Table(const nlohmann::json& robot,
@@ -64,60 +51,13 @@ std::vector<std::pair<double, double>> Table(const v1::RobotConfig& config,
   return rows;
 }
 
-class RobotImportTest : public ::testing::Test {
+class RobotImportTest : public calib::testing::CalibctlFixture {
  protected:
-  void SetUp() override {
-    const char* calibctl = std::getenv("CALIBCTL");
-    if (calibctl == nullptr || std::getenv("CALIBD") == nullptr) {
-      GTEST_SKIP() << "needs $CALIBCTL and $CALIBD (set by ctest)";
-    }
-    calibctl_ = calibctl;
-    dir_ = calib::testing::TempDir("robot-import");
-    calibd_ = std::make_unique<calib::testing::CalibdProcess>(
-        calib::testing::CalibdProcess::StartOrDie(dir_));
-    server_ = "127.0.0.1:" + std::to_string(calibd_->port());
-    token_file_ = calibd_->db_path() + ".admin-token";
-  }
-
-  // calibctl as the admin, with a clean environment (HOME in the test
-  // directory, no CALIB_* variables but the models dir ctest sets).
-  CommandRun Admin(std::vector<std::string> args) {
-    args.insert(args.begin(), {calibctl_, "--server", server_, "--token-file", token_file_});
-    std::vector<std::string> env = {"HOME=" + dir_, "PATH=/usr/bin:/bin"};
-    if (const char* models = std::getenv("CALIB_MODELS_DIR")) {
-      env.push_back(std::string("CALIB_MODELS_DIR=") + models);
-    }
-    const std::string out_path = dir_ + "/stdout", err_path = dir_ + "/stderr";
-    std::vector<char*> argv, envp;
-    for (std::string& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    for (std::string& e : env) envp.push_back(e.data());
-    envp.push_back(nullptr);
-    int out_fd = open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    int err_fd = open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    pid_t pid = fork();
-    if (pid == 0) {
-      dup2(out_fd, STDOUT_FILENO);
-      dup2(err_fd, STDERR_FILENO);
-      execve(argv[0], argv.data(), envp.data());
-      _exit(127);
-    }
-    close(out_fd);
-    close(err_fd);
-    int status = 0;
-    waitpid(pid, &status, 0);
-    return CommandRun{WIFEXITED(status) ? WEXITSTATUS(status) : -1, ReadAll(out_path),
-                      ReadAll(err_path)};
-  }
-
   nlohmann::json ShowJson(const std::string& robot) {
     CommandRun run = Admin({"--json", "robot", "show", robot});
     EXPECT_EQ(run.exit_code, 0) << run.err;
     return nlohmann::json::parse(run.out, nullptr, false);
   }
-
-  std::string calibctl_, dir_, server_, token_file_;
-  std::unique_ptr<calib::testing::CalibdProcess> calibd_;
 };
 
 TEST_F(RobotImportTest, BuiltinRobotGetsTheFilesTablesAndKeepsTheRest) {

@@ -1,6 +1,6 @@
 # Integration tests: the real calibd on loopback with a real SQLite file,
 # driven through the generated stubs.
-add_library(calib_test_support STATIC calibd_process.cc test_data.cc)
+add_library(calib_test_support STATIC calibctl_fixture.cc calibd_process.cc test_data.cc)
 target_link_libraries(calib_test_support PUBLIC calib_proto gRPC::grpc++ protobuf::libprotobuf
   nlohmann_json::nlohmann_json
   absl::strings GTest::gtest Threads::Threads)
