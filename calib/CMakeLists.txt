@@ -40,3 +40,6 @@ target_link_libraries(calib_test_hand PUBLIC calib_compose calib_spec_proto)
 add_subdirectory(fit)
 add_subdirectory(align)
 add_subdirectory(pipeline)
+
+# Readers of mocap files (C3D): calib/io/CMakeLists.txt.
+add_subdirectory(io)

@@ -4,6 +4,7 @@
 
 add_library(calib_client STATIC
   batching.cc
+  c3d_mocap.cc
   client.cc
   config_file.cc
   csv.cc
@@ -11,6 +12,7 @@ add_library(calib_client STATIC
   shadow_table_defects.cc
   uploader.cc)
 target_link_libraries(calib_client PUBLIC
+  calib_io
   calib_proto
   gRPC::grpc++
   protobuf::libprotobuf
@@ -51,6 +53,7 @@ calib_test(batching_test DEPS calib_client)
 calib_test(config_file_test DEPS calib_client)
 calib_test(client_test DEPS calib_client)
 calib_test(uploader_test DEPS calib_client)
+calib_test(c3d_mocap_test DEPS calib_client)
 # The round trip imports ExportShadowYaml output (server/calibration_export.h).
 calib_test(shadow_calibration_test DEPS calib_client calib_export)
 
@@ -58,3 +61,5 @@ calib_test(shadow_calibration_test DEPS calib_client calib_export)
 calib_test(calibctl_e2e_test DEPS calib_client calib_test_support LABELS integration)
 calib_test(calibctl_robot_import_e2e_test DEPS calib_client calib_test_support
   LABELS integration)
+# calibctl upload --mocap file.c3d end to end, on ../shared/data/c3d samples.
+calib_test(calibctl_c3d_e2e_test DEPS calib_client calib_test_support LABELS integration)

@@ -1,4 +1,5 @@
-// calibctl upload and download: CSV files in and out of a session.
+// calibctl upload and download: CSV files in and out of a session; C3D mocap
+// files in (mapped to the robot's markers, client/c3d_mocap.h).
 
 #include <unistd.h>
 
@@ -7,10 +8,13 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "calib/io/c3d.h"
 #include "client/batching.h"
+#include "client/c3d_mocap.h"
 #include "client/cli_common.h"
 #include "client/csv.h"
 #include "client/progress.h"
@@ -18,6 +22,20 @@
 
 namespace calib::calibctl {
 namespace {
+
+// Upload flags beyond UploadFlags: how to read the --mocap file.
+struct MocapSourceFlags {
+  // "auto" (by extension: .c3d is C3D, anything else CSV), "csv" or "c3d".
+  std::string format = "auto";
+  bool allow_missing_markers = false;
+  // Whether --mocap-units was given (it applies to CSV only).
+  bool units_given = false;
+};
+
+bool IsC3d(const std::string& path, const MocapSourceFlags& source) {
+  if (source.format != "auto") return source.format == "c3d";
+  return absl::EndsWithIgnoreCase(path, ".c3d");
+}
 
 struct DownloadFlags {
   std::string session;
@@ -36,13 +54,10 @@ std::vector<std::string> Unknown(const std::vector<std::string>& columns,
   return unknown;
 }
 
-// Checks the CSV columns against the robot config, so that a typo fails
-// before anything is sent, with the ids the robot does know. The server
-// checks again; this is only for a clearer message. Skipped when the robot
-// cannot be read (e.g. a token without read access) or lists no ids.
-absl::Status CheckColumns(CommandContext& ctx, client::Connection& connection,
-                          const std::string& session, const UploadFlags& flags,
-                          const client::MocapTable* mocap, const client::SensorTable* sensors) {
+// The robot a session belongs to.
+absl::StatusOr<calib::v1::Robot> GetRobotOfSession(CommandContext& ctx,
+                                                   client::Connection& connection,
+                                                   const std::string& session) {
   grpc::ClientContext context;
   ctx.Prepare(&context);
   calib::v1::GetRobotRequest request;
@@ -50,8 +65,21 @@ absl::Status CheckColumns(CommandContext& ctx, client::Connection& connection,
   calib::v1::Robot robot;
   absl::Status status =
       client::ToAbslStatus(connection.calib().GetRobot(&context, request, &robot));
-  if (status.code() == absl::StatusCode::kPermissionDenied) return absl::OkStatus();
   if (!status.ok()) return status;
+  return robot;
+}
+
+// Checks the CSV columns against the robot config, so that a typo fails
+// before anything is sent, with the ids the robot does know. The server
+// checks again; this is only for a clearer message. Skipped when the robot
+// cannot be read (e.g. a token without read access) or lists no ids.
+absl::Status CheckColumns(CommandContext& ctx, client::Connection& connection,
+                          const std::string& session, const UploadFlags& flags,
+                          const client::MocapTable* mocap, const client::SensorTable* sensors) {
+  absl::StatusOr<calib::v1::Robot> got = GetRobotOfSession(ctx, connection, session);
+  if (got.status().code() == absl::StatusCode::kPermissionDenied) return absl::OkStatus();
+  if (!got.ok()) return got.status();
+  const calib::v1::Robot& robot = *got;
 
   std::set<std::string> markers, joints;
   for (const calib::v1::Marker& marker : robot.config().markers()) markers.insert(marker.id());
@@ -79,7 +107,96 @@ std::string Span(const std::vector<double>& timestamps_s) {
   return absl::StrFormat("%.3f .. %.3f s", timestamps_s.front(), timestamps_s.back());
 }
 
-absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags) {
+// "C3D Intel float, 450 frames at 50 Hz from frame 1 (0.000 .. 8.980 s), 26
+// points, units mm".
+std::string DescribeC3d(const io::C3dFile& c3d) {
+  const double first_s = (c3d.first_frame - 1) / c3d.rate_hz;
+  std::string text = absl::StrFormat(
+      "C3D %s %s, %d frames at %g Hz from frame %d (%.3f .. %.3f s), %d points%s, units %s",
+      io::C3dProcessorName(c3d.processor), c3d.float_data ? "float" : "int", c3d.frames,
+      c3d.rate_hz, c3d.first_frame, first_s, first_s + (c3d.frames - 1) / c3d.rate_hz, c3d.points(),
+      c3d.labels_from_file ? "" : " (unlabelled)", c3d.units.empty() ? "mm (assumed)" : c3d.units);
+  if (c3d.analog_channels > 0) {
+    absl::StrAppend(&text, ", ", c3d.analog_channels, " analog channels (not uploaded)");
+  }
+  return text;
+}
+
+// Fetches the robot (for its marker map) and maps the C3D points to it.
+absl::StatusOr<client::C3dMocap> MapC3d(CommandContext& ctx, client::Connection& connection,
+                                        const std::string& session, const std::string& path,
+                                        const io::C3dFile& c3d, const MocapSourceFlags& source) {
+  absl::StatusOr<calib::v1::Robot> got = GetRobotOfSession(ctx, connection, session);
+  if (!got.ok()) {
+    return absl::Status(got.status().code(),
+                        absl::StrCat("reading the marker map of ", client::ParentOfSession(session),
+                                     " for ", path, ": ", got.status().message()));
+  }
+  const calib::v1::Robot& robot = *got;
+  const std::vector<client::C3dMarkerSource> markers = client::MarkerSources(robot.config());
+  client::C3dMappingOptions options;
+  options.allow_missing_markers = source.allow_missing_markers;
+  absl::StatusOr<client::C3dMocap> mocap = client::MapC3dToMarkers(c3d, markers, path, options);
+  if (!mocap.ok() && !source.allow_missing_markers) {
+    // Only missing markers? Then say how to upload without them.
+    options.allow_missing_markers = true;
+    if (absl::StatusOr<client::C3dMocap> partial =
+            client::MapC3dToMarkers(c3d, markers, path, options);
+        partial.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(mocap.status().message(),
+                       " (set mocap_label or mocap_index in the robot config, or pass "
+                       "--allow-missing-markers to upload the others)"));
+    }
+  }
+  return mocap;
+}
+
+void PrintMapping(const client::C3dMocap& mocap, const io::C3dFile& c3d) {
+  std::cout << absl::StrFormat(
+      "mapped %d markers to C3D points (%d of the file's %d points not used)\n",
+      mocap.matches.size(), mocap.unmapped_points, c3d.points());
+  Table table({"  MARKER", "POINT", "LABEL", "BY"});
+  for (const client::C3dMarkerMatch& match : mocap.matches) {
+    table.AddRow({"  " + match.marker_id, absl::StrCat(match.point + 1),
+                  match.label.empty() ? "-" : match.label,
+                  absl::StrCat(client::C3dMatchByName(match.by),
+                               match.ignoring_case ? " (ignoring case)" : "")});
+  }
+  table.Print(std::cout);
+  if (!mocap.missing.empty()) {
+    std::cout << absl::StrFormat("  %d markers not in the file, not uploaded: %s\n",
+                                 mocap.missing.size(), absl::StrJoin(mocap.missing, ", "));
+  }
+}
+
+nlohmann::json C3dJson(const client::C3dMocap& mocap, const io::C3dFile& c3d) {
+  nlohmann::json matches = nlohmann::json::array();
+  for (const client::C3dMarkerMatch& match : mocap.matches) {
+    matches.push_back({{"marker", match.marker_id},
+                       {"point", match.point + 1},
+                       {"label", match.label},
+                       {"by", std::string(client::C3dMatchByName(match.by))},
+                       {"ignoring_case", match.ignoring_case}});
+  }
+  return {{"format", "c3d"},
+          {"frames", c3d.frames},
+          {"first_frame", c3d.first_frame},
+          {"rate_hz", c3d.rate_hz},
+          {"points", c3d.points()},
+          {"labels_from_file", c3d.labels_from_file},
+          {"units", c3d.units},
+          {"processor", std::string(io::C3dProcessorName(c3d.processor))},
+          {"float_data", c3d.float_data},
+          {"analog_channels", c3d.analog_channels},
+          {"markers", matches},
+          {"missing_markers", mocap.missing},
+          {"unmapped_points", mocap.unmapped_points},
+          {"warnings", c3d.warnings}};
+}
+
+absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags,
+                       const MocapSourceFlags& source) {
   absl::StatusOr<std::string> session = client::SessionName(flags.session);
   if (!session.ok()) return session.status();
   if (flags.mocap_path.empty() && flags.sensors_path.empty()) {
@@ -89,10 +206,30 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags) {
   if (!unit.ok()) return unit.status();
   const bool human = !ctx.flags.json;
 
-  // Read and check both files before connecting: errors name file and line.
+  // Read and check both files before connecting: errors name file and line
+  // (or byte, for C3D).
   std::optional<client::MocapTable> mocap;
   std::optional<client::SensorTable> sensors;
-  if (!flags.mocap_path.empty()) {
+  std::optional<io::C3dFile> c3d;
+  const bool is_c3d = !flags.mocap_path.empty() && IsC3d(flags.mocap_path, source);
+  if (is_c3d) {
+    if (source.units_given) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--mocap-units applies to CSV files; ", flags.mocap_path,
+                       " is C3D, whose units come from the file (POINT:UNITS)"));
+    }
+    const absl::Time start = absl::Now();
+    absl::StatusOr<io::C3dFile> file = io::ReadC3dFile(flags.mocap_path);
+    if (!file.ok()) return file.status();
+    c3d = *std::move(file);
+    if (human) {
+      std::cout << absl::StrFormat("read %s: %s (%.2f s)\n", flags.mocap_path, DescribeC3d(*c3d),
+                                   absl::ToDoubleSeconds(absl::Now() - start));
+      for (const std::string& warning : c3d->warnings) {
+        std::cout << "  warning: " << warning << "\n";
+      }
+    }
+  } else if (!flags.mocap_path.empty()) {
     const absl::Time start = absl::Now();
     absl::StatusOr<client::MocapTable> table = client::ReadMocapCsv(flags.mocap_path, *unit);
     if (!table.ok()) return table.status();
@@ -115,17 +252,31 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags) {
                                    absl::ToDoubleSeconds(absl::Now() - start));
     }
   }
+  if (c3d && c3d->frames == 0 && (!sensors || sensors->samples() == 0)) {
+    return absl::InvalidArgumentError("nothing to upload: the files have no data rows");
+  }
+
+  absl::StatusOr<client::Connection*> connection = ctx.Connect();
+  if (!connection.ok()) return connection.status();
+  // C3D points become markers through the robot's marker map.
+  std::optional<client::C3dMocap> mapped;
+  if (c3d) {
+    absl::StatusOr<client::C3dMocap> result =
+        MapC3d(ctx, **connection, *session, flags.mocap_path, *c3d, source);
+    if (!result.ok()) return result.status();
+    mapped = *std::move(result);
+    mocap = std::move(mapped->table);
+    if (human) PrintMapping(*mapped, *c3d);
+  }
   const client::MocapTable* mocap_table = mocap ? &*mocap : nullptr;
   const client::SensorTable* sensor_table = sensors ? &*sensors : nullptr;
   client::SampleBatcher batcher(mocap_table, sensor_table, flags.batch_frames);
   if (batcher.num_batches() == 0) {
     return absl::InvalidArgumentError("nothing to upload: the files have no data rows");
   }
-
-  absl::StatusOr<client::Connection*> connection = ctx.Connect();
-  if (!connection.ok()) return connection.status();
-  if (absl::Status status =
-          CheckColumns(ctx, **connection, *session, flags, mocap_table, sensor_table);
+  // The C3D table's ids come from the config; only CSV columns need checking.
+  if (absl::Status status = CheckColumns(ctx, **connection, *session, flags,
+                                         c3d ? nullptr : mocap_table, sensor_table);
       !status.ok()) {
     return status;
   }
@@ -177,6 +328,7 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags) {
                            {"attempts", result->attempts},
                            {"elapsed_s", absl::ToDoubleSeconds(result->elapsed)},
                            {"sealed", sealed.has_value()}};
+    if (mapped) json["mocap_file"] = C3dJson(*mapped, *c3d);
     std::cout << json.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) << "\n";
     return absl::OkStatus();
   }
@@ -279,18 +431,29 @@ absl::Status RunDownload(CommandContext& ctx, const DownloadFlags& flags) {
 
 void AddTransferCommands(CLI::App& app, CommandContext& ctx) {
   auto up = std::make_shared<UploadFlags>();
+  auto source = std::make_shared<MocapSourceFlags>();
   CLI::App* upload = app.add_subcommand(
-      "upload", "Upload mocap and/or sensor CSV files into a session (resumable).");
+      "upload", "Upload mocap (CSV or C3D) and/or sensor CSV files into a session (resumable).");
   upload->add_option("SESSION", up->session, "hand-1/s1 or robots/hand-1/sessions/s1")->required();
   upload
       ->add_option("--mocap", up->mocap_path,
-                   "mocap CSV: timestamp_s,<marker>.x,<marker>.y,<marker>.z,...")
+                   "mocap file: CSV (timestamp_s,<marker>.x,<marker>.y,<marker>.z,...) or C3D "
+                   "(.c3d)")
       ->check(CLI::ExistingFile);
   upload->add_option("--sensors", up->sensors_path, "sensor CSV: timestamp_s,<joint>,...")
       ->check(CLI::ExistingFile);
-  upload->add_option("--mocap-units", up->mocap_units, "unit of the mocap coordinates")
-      ->check(CLI::IsMember({"mm", "m"}))
+  CLI::Option* units =
+      upload->add_option("--mocap-units", up->mocap_units, "unit of the mocap CSV coordinates")
+          ->check(CLI::IsMember({"mm", "m"}))
+          ->capture_default_str();
+  upload
+      ->add_option("--mocap-format", source->format,
+                   "how to read --mocap: auto (.c3d is C3D, else CSV), csv or c3d")
+      ->check(CLI::IsMember({"auto", "csv", "c3d"}))
       ->capture_default_str();
+  upload->add_flag("--allow-missing-markers", source->allow_missing_markers,
+                   "C3D: upload even when some robot markers have no point in the file (they "
+                   "are left out; the calibration reports markers it never saw)");
   upload
       ->add_option("--batch-frames", up->batch_frames,
                    "mocap frames per batch; keep it the same when resuming")
@@ -302,9 +465,17 @@ void AddTransferCommands(CLI::App& app, CommandContext& ctx) {
   SetExample(upload,
              "  calibctl upload hand-1/s1 --mocap mocap.csv --sensors sensors.csv --seal\n"
              "  calibctl upload hand-1/s1 --mocap mocap.csv --sensors sensors.csv --resume\n"
+             "  calibctl upload hand-1/s1 --mocap walk.c3d --sensors sensors.csv\n"
              "Without --resume every batch is sent; ones the session already holds are\n"
-             "acknowledged as duplicates and stored once.");
-  upload->callback([&ctx, up] { ctx.action = [&ctx, up] { return RunUpload(ctx, *up); }; });
+             "acknowledged as duplicates and stored once.\n"
+             "A C3D file's points become the robot's markers by each marker's mocap_label,\n"
+             "else its mocap_index (1-based point number), else its id (labels trimmed,\n"
+             "case-insensitive when unique); positions are converted from POINT:UNITS to\n"
+             "metres and frame i is at (first_frame - 1 + i) / rate seconds.");
+  upload->callback([&ctx, up, source, units] {
+    source->units_given = units->count() > 0;
+    ctx.action = [&ctx, up, source] { return RunUpload(ctx, *up, *source); };
+  });
 
   auto down = std::make_shared<DownloadFlags>();
   CLI::App* download =
@@ -324,7 +495,7 @@ void AddTransferCommands(CLI::App& app, CommandContext& ctx) {
 }
 
 absl::Status UploadFiles(CommandContext& ctx, const UploadFlags& flags) {
-  return RunUpload(ctx, flags);
+  return RunUpload(ctx, flags, MocapSourceFlags());
 }
 
 }  // namespace calib::calibctl
