@@ -51,12 +51,13 @@ absl::Status RunHealth(CommandContext& ctx, const std::string& service) {
 void AddHealthCommand(CLI::App& app, CommandContext& ctx) {
   auto service = std::make_shared<std::string>();
   CLI::App* health = app.add_subcommand(
-      "health", "Check that the server is serving (grpc.health.v1; no token needed).");
+      "health",
+      "Check that the server is serving (grpc.health.v1; no token needed). Exits 0 when "
+      "SERVING, 1 otherwise.");
   health->add_option("--service", *service, "service to check; empty: the whole server");
-  health->footer(
-      "\nExits 0 when SERVING, 1 otherwise.\n\nExample:\n"
-      "  calibctl --server localhost:50051 health\n"
-      "  HEALTHCHECK CMD calibctl health --timeout 3 || exit 1");
+  SetExample(health,
+             "  calibctl --server localhost:50051 health\n"
+             "  HEALTHCHECK CMD calibctl health --timeout 3 || exit 1");
   health->callback(
       [&ctx, service] { ctx.action = [&ctx, service] { return RunHealth(ctx, *service); }; });
 }

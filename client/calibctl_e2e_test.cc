@@ -226,6 +226,55 @@ TEST_F(CalibctlTest, CalibrateShowExportValidate) {
   EXPECT_EQ(Admin({"validate", "hand-1/cal-1", "--session", "tracking"}).exit_code, 19);
 }
 
+// Scripts get one JSON document from simulate --json, uploads included, and
+// every subcommand's --help ends in an example.
+TEST_F(CalibctlTest, SimulateJsonIsOneDocumentAndHelpHasExamples) {
+  CommandRun run = Admin({"--json", "simulate", "--out", dir_ + "/js", "--duration-s", "1",
+                          "--loop-duration-s", "1", "--loops", "th-ff", "--upload", "js"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  const nlohmann::json json = nlohmann::json::parse(run.out, nullptr, false);
+  ASSERT_FALSE(json.is_discarded()) << run.out;
+  EXPECT_EQ(json["robot"], "robots/js");
+  ASSERT_EQ(json["sessions"].size(), 2u);
+  EXPECT_EQ(json["sessions"][0]["kind"], "tracking");
+  EXPECT_EQ(json["sessions"][1]["kind"], "loop_closure");
+  ASSERT_EQ(json["uploads"].size(), 2u);
+  for (int k = 0; k < 2; ++k) {
+    EXPECT_EQ(json["uploads"][k]["session_mocap_frames"], json["sessions"][k]["mocap_frames"]);
+    EXPECT_EQ(json["uploads"][k]["sealed"], true);
+  }
+
+  for (const std::vector<std::string>& command :
+       std::vector<std::vector<std::string>>{{"robot", "create"},
+                                             {"robot", "list"},
+                                             {"robot", "show"},
+                                             {"robot", "delete"},
+                                             {"session", "create"},
+                                             {"session", "list"},
+                                             {"session", "show"},
+                                             {"session", "seal"},
+                                             {"session", "delete"},
+                                             {"upload"},
+                                             {"download"},
+                                             {"calibrate"},
+                                             {"calibration", "list"},
+                                             {"calibration", "show"},
+                                             {"calibration", "cancel"},
+                                             {"calibration", "export"},
+                                             {"validate"},
+                                             {"report"},
+                                             {"health"},
+                                             {"simulate"}}) {
+    std::vector<std::string> args = command;
+    args.push_back("--help");
+    run = Calibctl(args);
+    EXPECT_EQ(run.exit_code, 0) << command[0];
+    const size_t example = run.out.find("\nExample:\n  calibctl ");
+    ASSERT_NE(example, std::string::npos) << command[0] << ": " << run.out;
+    EXPECT_THAT(run.out.substr(example), HasSubstr(" " + command.back() + " ")) << command[0];
+  }
+}
+
 // A job that fails in the engine ends calibctl with 10 + the job's code; one
 // cancelled while watched ends it with 11 (CANCELLED).
 TEST_F(CalibctlTest, FailedAndCancelledCalibrationsExitWithTheirCodes) {

@@ -20,6 +20,7 @@
 #include <functional>
 #include <iosfwd>
 #include <memory>
+#include <nlohmann/json_fwd.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -91,8 +92,10 @@ struct UploadFlags {
 };
 
 // Reads, checks and uploads the CSV files as `calibctl upload` does,
-// printing its progress and summary.
-absl::Status UploadFiles(CommandContext& ctx, const UploadFlags& flags);
+// printing its progress and summary; with `json_out`, silently, leaving the
+// summary `upload --json` would print there.
+absl::Status UploadFiles(CommandContext& ctx, const UploadFlags& flags,
+                         nlohmann::json* json_out = nullptr);
 
 // calibctl simulate (simulate_command.cc).
 void AddSimulateCommand(CLI::App& app, CommandContext& ctx);

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <iostream>
 #include <memory>
+#include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -72,8 +73,10 @@ absl::Status WriteSession(const SimulateFlags& flags, const sim::SimulatedSessio
 }
 
 // Creates the robot and its sessions on the server, then uploads each one.
+// With `json_out` (--json), prints nothing and leaves the robot's name and
+// each upload's summary there.
 absl::Status Upload(CommandContext& ctx, const SimulateFlags& flags,
-                    const sim::Simulation& simulation) {
+                    const sim::Simulation& simulation, nlohmann::json* json_out) {
   absl::StatusOr<client::Connection*> connection = ctx.Connect();
   if (!connection.ok()) return connection.status();
   v1::CreateRobotRequest create_robot;
@@ -96,7 +99,11 @@ absl::Status Upload(CommandContext& ctx, const SimulateFlags& flags,
       !s.ok()) {
     return s;
   }
-  std::cout << "created " << robot.name() << "\n";
+  if (json_out == nullptr) {
+    std::cout << "created " << robot.name() << "\n";
+  } else {
+    (*json_out)["robot"] = robot.name();
+  }
 
   for (const sim::SimulatedSession& session : simulation.sessions) {
     v1::CreateSessionRequest create_session;
@@ -120,7 +127,11 @@ absl::Status Upload(CommandContext& ctx, const SimulateFlags& flags,
     upload.mocap_path = Stem(flags, session) + ".mocap.csv";
     upload.sensors_path = Stem(flags, session) + ".sensors.csv";
     upload.seal = true;
-    if (absl::Status s = UploadFiles(ctx, upload); !s.ok()) return s;
+    nlohmann::json uploaded;
+    if (absl::Status s = UploadFiles(ctx, upload, json_out ? &uploaded : nullptr); !s.ok()) {
+      return s;
+    }
+    if (json_out != nullptr) (*json_out)["uploads"].push_back(std::move(uploaded));
   }
   return absl::OkStatus();
 }
@@ -162,6 +173,17 @@ absl::Status RunSimulate(CommandContext& ctx, SimulateFlags flags) {
     std::cerr << "calibctl: note: dropped " << dropped << "\n";
   }
 
+  // The simulator reports no progress; say what it is doing, since a
+  // 10-minute session takes a while.
+  if (!ctx.flags.json) {
+    std::cerr << absl::StrFormat(
+        "simulating %g s of tracking%s (seed %d)...\n", flags.options.motion.duration_s,
+        flags.options.loop_pairs.empty()
+            ? ""
+            : absl::StrFormat(" and %d loop-closure sessions of %g s",
+                              flags.options.loop_pairs.size(), flags.options.loop.duration_s),
+        flags.options.seed);
+  }
   const absl::Time start = absl::Now();
   absl::StatusOr<sim::Simulation> simulation = sim::Simulate(*composed, flags.options);
   if (!simulation.ok()) return simulation.status();
@@ -186,25 +208,53 @@ absl::Status RunSimulate(CommandContext& ctx, SimulateFlags flags) {
     return s;
   }
   int64_t bytes = 0;
+  nlohmann::json json = {{"out_dir", flags.out_dir}, {"seed", flags.options.seed}};
   for (const sim::SimulatedSession& session : simulation->sessions) {
     if (absl::Status s = WriteSession(flags, session); !s.ok()) return s;
     for (const char* suffix : {".mocap.csv", ".sensors.csv", ".true_angles.csv"}) {
       bytes += static_cast<int64_t>(std::filesystem::file_size(Stem(flags, session) + suffix));
     }
+    const double occluded_fraction =
+        static_cast<double>(session.occluded_samples) / std::max<double>(1, session.visible.size());
+    if (ctx.flags.json) {
+      nlohmann::json entry = {
+          {"id", session.id},
+          {"kind", session.loop_fingertips.empty() ? "tracking" : "loop_closure"},
+          {"mocap_frames", session.mocap_timestamps_s.size()},
+          {"sensor_samples", session.sensor_timestamps_s.size()},
+          {"occluded_fraction", occluded_fraction},
+          {"ghost_samples", session.ghost_samples},
+          {"sensor_spikes", session.sensor_spikes},
+          {"files_stem", Stem(flags, session)}};
+      if (!session.loop_fingertips.empty()) {
+        entry["loop_fingertips"] = session.loop_fingertips;
+        entry["max_contact_error_m"] = session.max_contact_error_m;
+      }
+      json["sessions"].push_back(std::move(entry));
+      continue;
+    }
     std::cout << absl::StrFormat(
         "%-12s %7d mocap frames, %7d sensor samples, %.2f%% occluded, %d ghosts, %d spikes%s\n",
         session.id, session.mocap_timestamps_s.size(), session.sensor_timestamps_s.size(),
-        100.0 * session.occluded_samples / std::max<double>(1, session.visible.size()),
-        session.ghost_samples, session.sensor_spikes,
+        100.0 * occluded_fraction, session.ghost_samples, session.sensor_spikes,
         session.loop_fingertips.empty()
             ? ""
             : absl::StrFormat(", max contact error %.3f mm", 1e3 * session.max_contact_error_m));
+  }
+  if (ctx.flags.json) {
+    json["simulate_s"] = simulate_s;
+    json["bytes_written"] = bytes;
+    if (!flags.upload_robot.empty()) {
+      if (absl::Status s = Upload(ctx, flags, *simulation, &json); !s.ok()) return s;
+    }
+    std::cout << json.dump(2) << "\n";
+    return absl::OkStatus();
   }
   std::cout << absl::StrFormat(
       "simulated in %.1f s; wrote %s to %s (robot.json, truth.json, "
       "<session>.mocap.csv|.sensors.csv|.true_angles.csv)\n",
       simulate_s, FormatBytes(bytes), flags.out_dir);
-  if (!flags.upload_robot.empty()) return Upload(ctx, flags, *simulation);
+  if (!flags.upload_robot.empty()) return Upload(ctx, flags, *simulation, nullptr);
   return absl::OkStatus();
 }
 

@@ -195,8 +195,9 @@ nlohmann::json C3dJson(const client::C3dMocap& mocap, const io::C3dFile& c3d) {
           {"warnings", c3d.warnings}};
 }
 
+// With `json_out`, the JSON summary goes there and nothing is printed.
 absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags,
-                       const MocapSourceFlags& source) {
+                       const MocapSourceFlags& source, nlohmann::json* json_out = nullptr) {
   absl::StatusOr<std::string> session = client::SessionName(flags.session);
   if (!session.ok()) return session.status();
   if (flags.mocap_path.empty() && flags.sensors_path.empty()) {
@@ -204,7 +205,7 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags,
   }
   absl::StatusOr<client::LengthUnit> unit = client::ParseLengthUnit(flags.mocap_units);
   if (!unit.ok()) return unit.status();
-  const bool human = !ctx.flags.json;
+  const bool human = !ctx.flags.json && json_out == nullptr;
 
   // Read and check both files before connecting: errors name file and line
   // (or byte, for C3D).
@@ -329,7 +330,11 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags,
                            {"elapsed_s", absl::ToDoubleSeconds(result->elapsed)},
                            {"sealed", sealed.has_value()}};
     if (mapped) json["mocap_file"] = C3dJson(*mapped, *c3d);
-    std::cout << json.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) << "\n";
+    if (json_out != nullptr) {
+      *json_out = std::move(json);
+    } else {
+      std::cout << json.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) << "\n";
+    }
     return absl::OkStatus();
   }
   if (result->first_seq >= batcher.num_batches()) {
@@ -494,8 +499,8 @@ void AddTransferCommands(CLI::App& app, CommandContext& ctx) {
       [&ctx, down] { ctx.action = [&ctx, down] { return RunDownload(ctx, *down); }; });
 }
 
-absl::Status UploadFiles(CommandContext& ctx, const UploadFlags& flags) {
-  return RunUpload(ctx, flags, MocapSourceFlags());
+absl::Status UploadFiles(CommandContext& ctx, const UploadFlags& flags, nlohmann::json* json_out) {
+  return RunUpload(ctx, flags, MocapSourceFlags(), json_out);
 }
 
 }  // namespace calib::calibctl
