@@ -6,7 +6,10 @@
 #include <CLI/CLI.hpp>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <set>
+#include <string>
+#include <utility>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
@@ -54,29 +57,42 @@ std::vector<std::string> Unknown(const std::vector<std::string>& columns,
   return unknown;
 }
 
-// The robot a session belongs to.
-absl::StatusOr<calib::v1::Robot> GetRobotOfSession(CommandContext& ctx,
-                                                   client::Connection& connection,
-                                                   const std::string& session) {
-  grpc::ClientContext context;
-  ctx.Prepare(&context);
-  calib::v1::GetRobotRequest request;
-  request.set_name(client::ParentOfSession(session));
-  calib::v1::Robot robot;
-  absl::Status status =
-      client::ToAbslStatus(connection.calib().GetRobot(&context, request, &robot));
-  if (!status.ok()) return status;
-  return robot;
-}
+// The robot a session belongs to, fetched on first use: the C3D marker map
+// and the CSV column check both need it, and one upload asks once.
+class SessionRobot {
+ public:
+  SessionRobot(CommandContext& ctx, client::Connection& connection, std::string session)
+      : ctx_(ctx), connection_(connection), session_(std::move(session)) {}
+
+  const absl::StatusOr<calib::v1::Robot>& Get() {
+    if (!robot_) {
+      grpc::ClientContext context;
+      ctx_.Prepare(&context);
+      calib::v1::GetRobotRequest request;
+      request.set_name(client::ParentOfSession(session_));
+      calib::v1::Robot robot;
+      absl::Status status =
+          client::ToAbslStatus(connection_.calib().GetRobot(&context, request, &robot));
+      robot_ = status.ok() ? absl::StatusOr<calib::v1::Robot>(std::move(robot))
+                           : absl::StatusOr<calib::v1::Robot>(status);
+    }
+    return *robot_;
+  }
+
+ private:
+  CommandContext& ctx_;
+  client::Connection& connection_;
+  std::string session_;
+  std::optional<absl::StatusOr<calib::v1::Robot>> robot_;
+};
 
 // Checks the CSV columns against the robot config, so that a typo fails
 // before anything is sent, with the ids the robot does know. The server
 // checks again; this is only for a clearer message. Skipped when the robot
 // cannot be read (e.g. a token without read access) or lists no ids.
-absl::Status CheckColumns(CommandContext& ctx, client::Connection& connection,
-                          const std::string& session, const UploadFlags& flags,
+absl::Status CheckColumns(SessionRobot& session_robot, const UploadFlags& flags,
                           const client::MocapTable* mocap, const client::SensorTable* sensors) {
-  absl::StatusOr<calib::v1::Robot> got = GetRobotOfSession(ctx, connection, session);
+  const absl::StatusOr<calib::v1::Robot>& got = session_robot.Get();
   if (got.status().code() == absl::StatusCode::kPermissionDenied) return absl::OkStatus();
   if (!got.ok()) return got.status();
   const calib::v1::Robot& robot = *got;
@@ -123,10 +139,10 @@ std::string DescribeC3d(const io::C3dFile& c3d) {
 }
 
 // Fetches the robot (for its marker map) and maps the C3D points to it.
-absl::StatusOr<client::C3dMocap> MapC3d(CommandContext& ctx, client::Connection& connection,
-                                        const std::string& session, const std::string& path,
-                                        const io::C3dFile& c3d, const MocapSourceFlags& source) {
-  absl::StatusOr<calib::v1::Robot> got = GetRobotOfSession(ctx, connection, session);
+absl::StatusOr<client::C3dMocap> MapC3d(SessionRobot& session_robot, const std::string& session,
+                                        const std::string& path, const io::C3dFile& c3d,
+                                        const MocapSourceFlags& source) {
+  const absl::StatusOr<calib::v1::Robot>& got = session_robot.Get();
   if (!got.ok()) {
     return absl::Status(got.status().code(),
                         absl::StrCat("reading the marker map of ", client::ParentOfSession(session),
@@ -259,11 +275,12 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags,
 
   absl::StatusOr<client::Connection*> connection = ctx.Connect();
   if (!connection.ok()) return connection.status();
+  SessionRobot session_robot(ctx, **connection, *session);
   // C3D points become markers through the robot's marker map.
   std::optional<client::C3dMocap> mapped;
   if (c3d) {
     absl::StatusOr<client::C3dMocap> result =
-        MapC3d(ctx, **connection, *session, flags.mocap_path, *c3d, source);
+        MapC3d(session_robot, *session, flags.mocap_path, *c3d, source);
     if (!result.ok()) return result.status();
     mapped = *std::move(result);
     mocap = std::move(mapped->table);
@@ -276,8 +293,8 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags,
     return absl::InvalidArgumentError("nothing to upload: the files have no data rows");
   }
   // The C3D table's ids come from the config; only CSV columns need checking.
-  if (absl::Status status = CheckColumns(ctx, **connection, *session, flags,
-                                         c3d ? nullptr : mocap_table, sensor_table);
+  if (absl::Status status =
+          CheckColumns(session_robot, flags, c3d ? nullptr : mocap_table, sensor_table);
       !status.ok()) {
     return status;
   }

@@ -32,6 +32,6 @@ calib_test(calibration_jobs_test DEPS calib_server)
 # Exporting a calibration result as files: JSON, Shadow calibration.yaml, paper form.
 add_library(calib_export STATIC calibration_export.cc)
 target_link_libraries(calib_export PUBLIC
-  calib_messages calib_fit nlohmann_json::nlohmann_json
+  calib_messages calib_fit calib_curve_proto nlohmann_json::nlohmann_json
   absl::status absl::statusor absl::strings absl::str_format absl::flat_hash_set)
 calib_test(calibration_export_test DEPS calib_export yaml-cpp)

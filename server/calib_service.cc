@@ -181,30 +181,30 @@ grpc::Status CalibServiceImpl::ListRobots(grpc::ServerContext* context,
                                           v1::ListRobotsResponse* response) {
   absl::StatusOr<Principal> who = Authenticate(context);
   if (!who.ok()) return ToGrpcStatus(who.status());
-  absl::StatusOr<int> page_size = NormalizePageSize(request->page_size());
-  if (!page_size.ok()) return ToGrpcStatus(page_size.status());
-  absl::StatusOr<std::string> after = DecodePageToken(request->page_token());
-  if (!after.ok()) return ToGrpcStatus(after.status());
+  absl::StatusOr<PageRequest> page = ParsePageRequest(request->page_size(), request->page_token());
+  if (!page.ok()) return ToGrpcStatus(page.status());
 
   // A robot token sees only its own robot.
   if (who->role == storage::Role::kRobot) {
-    if (after->empty()) {
+    if (page->after_id.empty()) {
       absl::StatusOr<v1::Robot> robot = LoadRobot(who->robot_id);
       if (robot.ok()) *response->add_robots() = std::move(*robot);
     }
     return grpc::Status::OK;
   }
   // Fetch one extra row to know whether another page follows.
-  absl::StatusOr<std::vector<storage::RobotRow>> rows = db_->ListRobots(*after, *page_size + 1);
+  absl::StatusOr<std::vector<storage::RobotRow>> rows =
+      db_->ListRobots(page->after_id, page->size + 1);
   if (!rows.ok()) return ToGrpcStatus(rows.status());
-  for (int i = 0; i < static_cast<int>(rows->size()) && i < *page_size; ++i) {
-    absl::StatusOr<v1::Robot> robot = LoadRobot((*rows)[i].id);
-    if (!robot.ok()) return ToGrpcStatus(robot.status());
-    *response->add_robots() = std::move(*robot);
-  }
-  if (static_cast<int>(rows->size()) > *page_size) {
-    response->set_next_page_token(EncodePageToken((*rows)[*page_size - 1].id));
-  }
+  absl::StatusOr<std::string> next =
+      AddPage(*rows, *page, [&](const storage::RobotRow& row) -> absl::Status {
+        absl::StatusOr<v1::Robot> robot = LoadRobot(row.id);
+        if (!robot.ok()) return robot.status();
+        *response->add_robots() = std::move(*robot);
+        return absl::OkStatus();
+      });
+  if (!next.ok()) return ToGrpcStatus(next.status());
+  response->set_next_page_token(*next);
   return grpc::Status::OK;
 }
 
@@ -334,24 +334,23 @@ grpc::Status CalibServiceImpl::ListSessions(grpc::ServerContext* context,
   absl::StatusOr<std::string> robot_id =
       AuthorizeRobot(context, request->parent(), "parent", Action::kReadRobot);
   if (!robot_id.ok()) return ToGrpcStatus(robot_id.status());
-  absl::StatusOr<int> page_size = NormalizePageSize(request->page_size());
-  if (!page_size.ok()) return ToGrpcStatus(page_size.status());
-  absl::StatusOr<std::string> after = DecodePageToken(request->page_token());
-  if (!after.ok()) return ToGrpcStatus(after.status());
+  absl::StatusOr<PageRequest> page = ParsePageRequest(request->page_size(), request->page_token());
+  if (!page.ok()) return ToGrpcStatus(page.status());
   absl::StatusOr<v1::Robot> robot = LoadRobot(*robot_id);
   if (!robot.ok()) return ToGrpcStatus(robot.status());
 
   absl::StatusOr<std::vector<storage::SessionRow>> rows =
-      db_->ListSessions(*robot_id, *after, *page_size + 1);
+      db_->ListSessions(*robot_id, page->after_id, page->size + 1);
   if (!rows.ok()) return ToGrpcStatus(rows.status());
-  for (int i = 0; i < static_cast<int>(rows->size()) && i < *page_size; ++i) {
-    absl::StatusOr<v1::Session> session = ToSession((*rows)[i], robot->config());
-    if (!session.ok()) return ToGrpcStatus(session.status());
-    *response->add_sessions() = std::move(*session);
-  }
-  if (static_cast<int>(rows->size()) > *page_size) {
-    response->set_next_page_token(EncodePageToken((*rows)[*page_size - 1].id));
-  }
+  absl::StatusOr<std::string> next =
+      AddPage(*rows, *page, [&](const storage::SessionRow& row) -> absl::Status {
+        absl::StatusOr<v1::Session> session = ToSession(row, robot->config());
+        if (!session.ok()) return session.status();
+        *response->add_sessions() = std::move(*session);
+        return absl::OkStatus();
+      });
+  if (!next.ok()) return ToGrpcStatus(next.status());
+  response->set_next_page_token(*next);
   return grpc::Status::OK;
 }
 

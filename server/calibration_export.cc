@@ -11,8 +11,8 @@
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "calib/fit/curve_proto.h"
 #include "calib/fit/manual_calibration.h"
-#include "calib/fit/sensor_models.h"
 
 namespace calib::server {
 namespace {
@@ -24,7 +24,6 @@ using ::calib::v1::RobotConfig;
 // ordered_json keeps insertion order, which is the documented key order.
 using Json = nlohmann::ordered_json;
 
-constexpr double kDegPerRad = 180.0 / M_PI;
 // Spacing of the grid on which monotonicity and interpolation error are
 // checked, counts: ADC readings are whole counts, so a quarter count also
 // sees the curve between readings.
@@ -68,54 +67,32 @@ const JointSensor* FindSensor(const RobotConfig& config, const std::string& join
   return nullptr;
 }
 
-// A fitted joint's parameters in the paper's form, named as in the paper-form
-// export and in error messages (the rational curve must have 4 p and 2 q).
-std::vector<std::pair<std::string, double>> PaperParams(const JointResult& j) {
-  std::vector<std::pair<std::string, double>> out;
-  if (j.has_affine()) {
-    out = {{"slope_rad_per_count", j.affine().slope_rad_per_count()},
-           {"offset_rad", j.affine().offset_rad()}};
-  } else {
-    const v1::RationalCurve& r = j.rational();
-    out = {{"mu", r.mu()},           {"sigma", r.sigma()},    {"p1", r.p(0)}, {"p2", r.p(1)},
-           {"p3", r.p(2)},           {"p4", r.p(3)},          {"q1", r.q(0)}, {"q2", r.q(1)},
-           {"raw_min", r.raw_min()}, {"raw_max", r.raw_max()}};
-  }
-  out.push_back({"correction_offset_rad", j.correction_offset_rad()});
-  out.push_back({"correction_gain", j.correction_gain()});
-  return out;
-}
-
 // One joint's calibration, validated once and then evaluated many times.
 class JointCurve {
  public:
   static absl::StatusOr<JointCurve> Make(const JointResult& j, const RobotConfig& config,
                                          const std::string& label);
 
-  bool fitted() const { return form_ != Form::kManual; }
+  bool fitted() const { return fitted_.has_value(); }
   const char* form_name() const {
-    return form_ == Form::kAffine ? "affine" : form_ == Form::kRational ? "rational" : "manual";
+    if (!fitted_) return "manual";
+    return fitted_->fit.kind == SensorKind::kHall ? "rational" : "affine";
   }
   const JointSensor& sensor() const { return *sensor_; }
   // Where the rational form (not its linear extension) is used.
   std::optional<Range> rational_range() const {
-    if (form_ != Form::kRational) return std::nullopt;
-    return Range{rational_.raw_min, rational_.raw_max};
+    if (!fitted_ || fitted_->fit.kind != SensorKind::kHall) return std::nullopt;
+    return Range{fitted_->fit.rational.raw_min, fitted_->fit.rational.raw_max};
   }
   // The raw range a table must cover before joint limits widen it; beyond it
   // the calibration is linear (see TableRange).
   const std::optional<Range>& base_range() const { return base_; }
 
   double Deg(double raw) const {
-    if (form_ == Form::kManual) return manual_->AngleDegFromRaw(raw);
-    const double curve =
-        form_ == Form::kAffine ? affine_.AngleRadFromRaw(raw) : rational_.AngleRadFromRaw(raw);
-    return (offset_rad_ + gain_ * curve) * kDegPerRad;
+    return fitted_ ? fitted_->AngleDegFromRaw(raw) : manual_->AngleDegFromRaw(raw);
   }
 
  private:
-  enum class Form { kAffine, kRational, kManual };
-
   void Cover(double lo, double hi) {
     if (!std::isfinite(lo) || !std::isfinite(hi) || !(hi > lo)) return;
     if (!base_) {
@@ -126,13 +103,9 @@ class JointCurve {
     }
   }
 
-  Form form_ = Form::kManual;
   const JointSensor* sensor_ = nullptr;
-  fit::AffineModel affine_;
-  fit::RationalHallModel rational_;
+  std::optional<fit::FittedCurve> fitted_;
   std::optional<fit::PiecewiseLinearCalibration> manual_;
-  double offset_rad_ = 0;
-  double gain_ = 1;
   std::optional<Range> base_;
 };
 
@@ -156,52 +129,12 @@ absl::StatusOr<JointCurve> JointCurve::Make(const JointResult& j, const RobotCon
     c.Cover(c.manual_->raw_min(), c.manual_->raw_max());
     return c;
   }
-  if (j.curve_case() == JointResult::CURVE_NOT_SET) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(label, ": status is \"ok\" but no curve (affine or rational) is set"));
-  }
-  const v1::RationalCurve& r = j.rational();
-  if (j.has_rational() && (r.p_size() != 4 || r.q_size() != 2)) {
-    return absl::InvalidArgumentError(absl::StrFormat(
-        "%s: rational curve has %d p and %d q coefficients; need 4 (p1..p4) and 2 (q1, q2)", label,
-        r.p_size(), r.q_size()));
-  }
-  for (const auto& [field, v] : PaperParams(j)) {
-    if (!std::isfinite(v)) {
-      return absl::InvalidArgumentError(absl::StrFormat("%s: parameter %s is %g", label, field, v));
-    }
-  }
-  // Gain 0 is proto3's default: more likely an unset field than a calibration
-  // that maps every raw to one angle. Guessing 1 could hide a real bug.
-  if (j.correction_gain() == 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(label, ": correction_gain is 0 (the identity correction is gain 1)"));
-  }
-  if (j.has_affine()) {
-    c.form_ = Form::kAffine;
-    c.affine_ = {j.affine().slope_rad_per_count(), j.affine().offset_rad()};
-  } else {
-    if (!(r.sigma() > 0) || !(r.raw_max() > r.raw_min())) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "%s: rational curve needs sigma > 0 and raw_min < raw_max (sigma %g, raw %g..%g)", label,
-          r.sigma(), r.raw_min(), r.raw_max()));
-    }
-    c.form_ = Form::kRational;
-    c.rational_ = {r.mu(),           r.sigma(),   {r.p(0), r.p(1), r.p(2), r.p(3)},
-                   {r.q(0), r.q(1)}, r.raw_min(), r.raw_max()};
-    // A root of the denominator is a pole: the curve would be garbage.
-    if (!c.rational_.DenominatorPositive()) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "%s: rational curve's denominator x^2 + q1 x + q2 reaches %g on raw %g..%g (a pole); "
-          "it must stay positive",
-          label, c.rational_.MinDenominator(r.raw_min(), r.raw_max()), r.raw_min(), r.raw_max()));
-    }
-    // A count of the linear extension on each side: a table then always has
-    // rows beyond the rational form (see BuildTable).
-    c.Cover(r.raw_min() - 1, r.raw_max() + 1);
-  }
-  c.offset_rad_ = j.correction_offset_rad();
-  c.gain_ = j.correction_gain();
+  absl::StatusOr<fit::FittedCurve> fitted = fit::FittedCurveFromProto(j, label);
+  if (!fitted.ok()) return fitted.status();
+  c.fitted_ = *std::move(fitted);
+  // A count of the linear extension on each side of a rational form: a table
+  // then always has rows beyond it (see BuildTable).
+  if (std::optional<Range> rr = c.rational_range()) c.Cover(rr->lo - 1, rr->hi + 1);
   c.Cover(j.raw_min(), j.raw_max());
   if (manual.ok()) c.Cover(manual->raw_min(), manual->raw_max());
   return c;
@@ -655,7 +588,7 @@ absl::StatusOr<std::string> ExportPaperForm(const calib::v1::CalibrationResult& 
       absl::StrAppend(&y, "    manual_table: ", YamlRows(TableFromProto(pj.curve.sensor())), "\n");
       continue;
     }
-    for (const auto& [key, v] : PaperParams(j)) {
+    for (const auto& [key, v] : fit::PaperParams(j)) {
       absl::StrAppend(&y, "    ", key, ": ", YamlNumber(v), "\n");
     }
   }

@@ -10,6 +10,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "calib/fit/curve_proto.h"
 #include "calib/pipeline/hand_kinematics.h"
 #include "calib/pipeline/joint_calibration.h"
 #include "calib/pipeline/loop/loop_test.h"
@@ -51,28 +52,12 @@ bool Terminal(storage::CalibrationState s) {
 absl::StatusOr<pipeline::JointCalibration> JointFromProto(
     const v1::JointResult& j, const pipeline::JointCalibration& manual) {
   if (j.status() != "ok" || j.curve_case() == v1::JointResult::CURVE_NOT_SET) return manual;
-  fit::SensorFit f;
-  if (j.curve_case() == v1::JointResult::kAffine) {
-    f.kind = SensorKind::kPotentiometer;
-    f.affine.a = j.affine().slope_rad_per_count();
-    f.affine.b = j.affine().offset_rad();
-  } else {
-    const v1::RationalCurve& r = j.rational();
-    if (r.p_size() != 4 || r.q_size() != 2) {
-      return absl::InternalError(absl::StrCat("stored curve of ", j.joint(), " is malformed"));
-    }
-    f.kind = SensorKind::kHall;
-    f.rational.mu = r.mu();
-    f.rational.sigma = r.sigma();
-    for (int i = 0; i < 4; ++i) f.rational.p[i] = r.p(i);
-    for (int i = 0; i < 2; ++i) f.rational.q[i] = r.q(i);
-    f.rational.raw_min = r.raw_min();
-    f.rational.raw_max = r.raw_max();
-  }
-  f.raw_min = j.raw_min();
-  f.raw_max = j.raw_max();
-  pipeline::JointCalibration c = pipeline::JointCalibration::Fitted(std::move(f));
-  c.SetCorrection(j.correction_offset_rad(), j.correction_gain());
+  absl::StatusOr<fit::FittedCurve> curve =
+      fit::FittedCurveFromProto(j, absl::StrCat("stored curve of ", j.joint()));
+  // The server wrote the result itself: a malformed one is its own fault.
+  if (!curve.ok()) return absl::InternalError(curve.status().message());
+  pipeline::JointCalibration c = pipeline::JointCalibration::Fitted(std::move(curve->fit));
+  c.SetCorrection(curve->correction_offset_rad, curve->correction_gain);
   return c;
 }
 
@@ -204,10 +189,8 @@ grpc::Status CalibServiceImpl::ListCalibrations(grpc::ServerContext* context,
   absl::StatusOr<std::string> robot_id =
       AuthorizeRobot(context, request->parent(), "parent", Action::kReadRobot);
   if (!robot_id.ok()) return ToGrpcStatus(robot_id.status());
-  absl::StatusOr<int> page_size = NormalizePageSize(request->page_size());
-  if (!page_size.ok()) return ToGrpcStatus(page_size.status());
-  absl::StatusOr<std::string> after = DecodePageToken(request->page_token());
-  if (!after.ok()) return ToGrpcStatus(after.status());
+  absl::StatusOr<PageRequest> page = ParsePageRequest(request->page_size(), request->page_token());
+  if (!page.ok()) return ToGrpcStatus(page.status());
   std::optional<storage::CalibrationState> state;
   if (request->state() != v1::Calibration::STATE_UNSPECIFIED) {
     if (!v1::Calibration::State_IsValid(request->state())) {
@@ -217,16 +200,17 @@ grpc::Status CalibServiceImpl::ListCalibrations(grpc::ServerContext* context,
     state = static_cast<storage::CalibrationState>(request->state());
   }
   absl::StatusOr<std::vector<storage::CalibrationRow>> rows =
-      db_->ListCalibrations(*robot_id, *after, *page_size + 1, state);
+      db_->ListCalibrations(*robot_id, page->after_id, page->size + 1, state);
   if (!rows.ok()) return ToGrpcStatus(rows.status());
-  for (int i = 0; i < static_cast<int>(rows->size()) && i < *page_size; ++i) {
-    absl::StatusOr<v1::Calibration> c = ToCalibration((*rows)[i]);
-    if (!c.ok()) return ToGrpcStatus(c.status());
-    *response->add_calibrations() = std::move(*c);
-  }
-  if (static_cast<int>(rows->size()) > *page_size) {
-    response->set_next_page_token(EncodePageToken((*rows)[*page_size - 1].id));
-  }
+  absl::StatusOr<std::string> next =
+      AddPage(*rows, *page, [&](const storage::CalibrationRow& row) -> absl::Status {
+        absl::StatusOr<v1::Calibration> c = ToCalibration(row);
+        if (!c.ok()) return c.status();
+        *response->add_calibrations() = std::move(*c);
+        return absl::OkStatus();
+      });
+  if (!next.ok()) return ToGrpcStatus(next.status());
+  response->set_next_page_token(*next);
   return grpc::Status::OK;
 }
 

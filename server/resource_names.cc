@@ -101,6 +101,14 @@ absl::StatusOr<std::string> DecodePageToken(absl::string_view token) {
   return decoded.substr(kPageTokenPrefix.size());
 }
 
+absl::StatusOr<PageRequest> ParsePageRequest(int page_size, absl::string_view page_token) {
+  absl::StatusOr<int> size = NormalizePageSize(page_size);
+  if (!size.ok()) return size.status();
+  absl::StatusOr<std::string> after = DecodePageToken(page_token);
+  if (!after.ok()) return after.status();
+  return PageRequest{*size, *std::move(after)};
+}
+
 absl::StatusOr<int> NormalizePageSize(int page_size) {
   if (page_size < 0) {
     return absl::InvalidArgumentError(

@@ -8,7 +8,9 @@
 #define CALIB_SERVER_RESOURCE_NAMES_H_
 
 #include <string>
+#include <vector>
 
+#include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 
@@ -45,6 +47,27 @@ absl::StatusOr<std::string> DecodePageToken(absl::string_view token);
 
 // page_size 0 -> 50; above 1000 -> 1000; negative -> INVALID_ARGUMENT.
 absl::StatusOr<int> NormalizePageSize(int page_size);
+
+// A List request's paging: its normalized size and the id the page starts
+// after ("" for the first page).
+struct PageRequest {
+  int size = 0;
+  std::string after_id;
+};
+absl::StatusOr<PageRequest> ParsePageRequest(int page_size, absl::string_view page_token);
+
+// Adds the first page.size of `rows` through `add(row)` (an absl::Status)
+// and returns the next page token, "" on the last page. `rows` is fetched
+// with page.size + 1 rows: the extra one tells whether another page follows.
+template <typename Row, typename AddFn>
+absl::StatusOr<std::string> AddPage(const std::vector<Row>& rows, const PageRequest& page,
+                                    AddFn add) {
+  for (size_t i = 0; i < rows.size() && i < static_cast<size_t>(page.size); ++i) {
+    if (absl::Status s = add(rows[i]); !s.ok()) return s;
+  }
+  if (rows.size() > static_cast<size_t>(page.size)) return EncodePageToken(rows[page.size - 1].id);
+  return std::string();
+}
 
 // A fresh id for resources created without one: "<prefix>-<12 hex>".
 std::string GenerateId(absl::string_view prefix);

@@ -50,6 +50,31 @@ TEST(ResourceNamesTest, PageSizeDefaultsAndCaps) {
   EXPECT_FALSE(NormalizePageSize(-1).ok());
 }
 
+// A page holds page.size rows; the extra fetched row only yields the token.
+TEST(ResourceNamesTest, AddPageStopsAtTheSizeAndTokensTheLastRow) {
+  struct Row {
+    std::string id;
+  };
+  absl::StatusOr<PageRequest> page = ParsePageRequest(2, EncodePageToken("a"));
+  ASSERT_TRUE(page.ok());
+  EXPECT_EQ(page->size, 2);
+  EXPECT_EQ(page->after_id, "a");
+  std::vector<std::string> added;
+  auto add = [&](const Row& r) {
+    added.push_back(r.id);
+    return absl::OkStatus();
+  };
+  absl::StatusOr<std::string> next = AddPage(std::vector<Row>{{"b"}, {"c"}, {"d"}}, *page, add);
+  ASSERT_TRUE(next.ok());
+  EXPECT_EQ(added, (std::vector<std::string>{"b", "c"}));
+  EXPECT_EQ(*DecodePageToken(*next), "c");
+  EXPECT_EQ(*AddPage(std::vector<Row>{{"e"}}, *page, add), "");
+  EXPECT_FALSE(ParsePageRequest(-1, "").ok());
+  EXPECT_FALSE(AddPage(std::vector<Row>{{"f"}}, *page, [](const Row&) {
+                 return absl::InternalError("x");
+               }).ok());
+}
+
 TEST(ResourceNamesTest, GeneratedIdsAreValidAndDistinct) {
   std::string a = GenerateId("robot"), b = GenerateId("robot");
   EXPECT_TRUE(ValidateId(a, "id").ok()) << a;

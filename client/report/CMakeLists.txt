@@ -5,6 +5,7 @@ add_library(calib_report STATIC svg_plot.cc joint_series.cc report_html.cc)
 target_link_libraries(calib_report PUBLIC
   calib_messages
   calib_fit
+  calib_curve_proto
   absl::status
   absl::statusor
   absl::strings

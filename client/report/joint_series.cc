@@ -12,7 +12,6 @@ namespace calib::report {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-constexpr double kDegPerRad = 180.0 / M_PI;
 
 // The median step of non-decreasing timestamps (0 when fewer than 2).
 double MedianStep(const std::vector<double>& t) {
@@ -54,48 +53,6 @@ int ColumnOf(const std::vector<std::string>& names, const std::string& name) {
 }
 
 }  // namespace
-
-absl::StatusOr<NewCalibration> NewCalibration::FromResult(const calib::v1::JointResult& joint) {
-  const std::string& name = joint.joint();
-  if (joint.status() != "ok") {
-    return absl::InvalidArgumentError(absl::StrFormat(
-        "joint %s: status \"%s\": it kept its manual calibration", name, joint.status()));
-  }
-  NewCalibration c;
-  if (joint.has_affine()) {
-    c.affine_ = fit::AffineModel{joint.affine().slope_rad_per_count(), joint.affine().offset_rad()};
-  } else if (joint.has_rational()) {
-    const calib::v1::RationalCurve& r = joint.rational();
-    if (r.p_size() != 4 || r.q_size() != 2) {
-      return absl::InvalidArgumentError(
-          absl::StrFormat("joint %s: rational curve has %d p and %d q coefficients; need 4 and 2",
-                          name, r.p_size(), r.q_size()));
-    }
-    if (!(r.sigma() > 0)) {
-      return absl::InvalidArgumentError(
-          absl::StrFormat("joint %s: rational curve has sigma %g; must be > 0", name, r.sigma()));
-    }
-    c.rational_ =
-        fit::RationalHallModel{r.mu(),           r.sigma(),   {r.p(0), r.p(1), r.p(2), r.p(3)},
-                               {r.q(0), r.q(1)}, r.raw_min(), r.raw_max()};
-  } else {
-    return absl::InvalidArgumentError(
-        absl::StrFormat("joint %s: status \"ok\" but no curve (affine or rational) is set", name));
-  }
-  // 0 is proto3's unset value; the identity correction is gain 1.
-  if (joint.correction_gain() == 0) {
-    return absl::InvalidArgumentError(
-        absl::StrFormat("joint %s: correction_gain is 0 (the identity is 1)", name));
-  }
-  c.offset_rad_ = joint.correction_offset_rad();
-  c.gain_ = joint.correction_gain();
-  return c;
-}
-
-double NewCalibration::AngleDegFromRaw(double raw) const {
-  const double base = affine_ ? affine_->AngleRadFromRaw(raw) : rational_->AngleRadFromRaw(raw);
-  return (offset_rad_ + gain_ * base) * kDegPerRad;
-}
 
 absl::StatusOr<fit::PiecewiseLinearCalibration> ManualTable(const calib::v1::JointSensor& sensor) {
   std::vector<CalibrationPoint> table;

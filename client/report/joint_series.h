@@ -11,7 +11,7 @@
 // marker estimates (SessionAngles, mocap clock).
 //
 // Example:
-//   absl::StatusOr<NewCalibration> fresh = NewCalibration::FromResult(joint_result);
+//   absl::StatusOr<fit::FittedCurve> fresh = fit::FittedCurveFromProto(joint_result, "FFJ3");
 //   absl::StatusOr<fit::PiecewiseLinearCalibration> manual = ManualTable(sensor);
 //   TimeSeriesOptions options{.clock_offset_s = result.clock_offset_s, .buckets = 480};
 //   absl::StatusOr<SessionTimeSeries> series =
@@ -24,35 +24,14 @@
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "calib/fit/curve_proto.h"
 #include "calib/fit/manual_calibration.h"
-#include "calib/fit/sensor_models.h"
 #include "calib/v1/calibration.pb.h"
 #include "calib/v1/robot.pb.h"
 #include "client/csv.h"
 #include "client/report/svg_plot.h"
 
 namespace calib::report {
-
-// The calibration a JointResult with status "ok" describes:
-//   angle_rad = correction_offset_rad + correction_gain * curve(raw)
-// with the affine or rational curve of the message (the rational one linear
-// beyond its raw range, calib/fit/sensor_models.h).
-class NewCalibration {
- public:
-  // INVALID_ARGUMENT naming the joint when the status is not "ok", no curve
-  // is set, a rational curve lacks coefficients or has sigma <= 0, or the
-  // gain is 0 (proto3's unset value).
-  static absl::StatusOr<NewCalibration> FromResult(const calib::v1::JointResult& joint);
-
-  double AngleDegFromRaw(double raw) const;
-
- private:
-  NewCalibration() = default;
-  std::optional<fit::AffineModel> affine_;
-  std::optional<fit::RationalHallModel> rational_;
-  double offset_rad_ = 0;
-  double gain_ = 1;
-};
 
 // The robot's manual (jig) table of `sensor`, evaluated by Shadow's rule;
 // INVALID_ARGUMENT naming the joint and the rule a bad table breaks.
@@ -62,7 +41,7 @@ absl::StatusOr<fit::PiecewiseLinearCalibration> ManualTable(const calib::v1::Joi
 // joint has no new one, a robot without a valid table no manual one).
 struct JointCalibrations {
   std::optional<fit::PiecewiseLinearCalibration> manual;
-  std::optional<NewCalibration> fresh;
+  std::optional<fit::FittedCurve> fresh;
 };
 
 struct TimeSeriesOptions {

@@ -214,7 +214,7 @@ std::pair<double, double> CurveRange(const JointView& v) {
 // The new calibration over [lo, hi]: solid inside the covered raw range,
 // dashed (extrapolated) outside it. `minus_manual` plots new - manual.
 void AddNewCurve(LineChart& chart, const JointView& v, double lo, double hi, bool minus_manual) {
-  const NewCalibration& fresh = *v.calibrations.fresh;
+  const fit::FittedCurve& fresh = *v.calibrations.fresh;
   const JointResult& j = *v.result;
   const bool has_range = j.raw_max() > j.raw_min();
   Series inside = Line(minus_manual ? "new − manual" : "new", {}, {}, kNewColor, 2);
@@ -539,7 +539,8 @@ absl::StatusOr<std::string> BuildReportHtml(const ReportInput& in) {
                                         in.robot.name(), ": no manual table to compare with"));
     }
     if (j.status() == "ok") {
-      absl::StatusOr<NewCalibration> fresh = NewCalibration::FromResult(j);
+      absl::StatusOr<fit::FittedCurve> fresh =
+          fit::FittedCurveFromProto(j, absl::StrCat("joint ", j.joint()));
       if (fresh.ok()) {
         // The server samples the same calibration into curve_points: a
         // disagreement means the parameters are read differently here.
