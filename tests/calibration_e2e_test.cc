@@ -2,6 +2,7 @@
 // file, sessions simulated and uploaded by the real calibctl, driven through
 // the generated stubs. Accuracy is checked against the simulator's truth.
 #include <gmock/gmock.h>
+#include <google/protobuf/util/time_util.h>
 #include <gtest/gtest.h>
 #include <sys/times.h>
 #include <unistd.h>
@@ -12,7 +13,6 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
-#include <thread>
 
 #include "tests/calibd_process.h"
 
@@ -267,25 +267,23 @@ TEST_F(CalibrationE2eTest, FourJobsStayWithinTheCoreBudget) {
   const double cpu0 = ProcessCpuSeconds(calibd.pid());
   const auto t0 = std::chrono::steady_clock::now();
   for (int r = 0; r < 4; ++r) Create(*stub, calibd, "hand" + std::to_string(r), "c", {"tracking"});
-  int max_running = 0;
-  int finished = 0;
-  while (finished < 4) {
-    int running = 0;
-    finished = 0;
-    for (int r = 0; r < 4; ++r) {
-      grpc::ClientContext context;
-      calibd.Authorize(context);
-      v1::GetCalibrationRequest get;
-      get.set_name("robots/hand" + std::to_string(r) + "/calibrations/c");
-      v1::Calibration c;
-      ASSERT_TRUE(stub->GetCalibration(&context, get, &c).ok());
-      running += c.state() == v1::Calibration::RUNNING;
-      finished += c.state() == v1::Calibration::SUCCEEDED || c.state() == v1::Calibration::FAILED;
-    }
-    max_running = std::max(max_running, running);
-    ASSERT_LT(std::chrono::steady_clock::now() - t0, std::chrono::minutes(5));
-    std::this_thread::sleep_for(std::chrono::milliseconds(200));  // polling a status, not sync
+  // Each job's own start and finish times say how many ran at once: sweep
+  // them in time order, a finish before a start at the same instant.
+  std::vector<std::pair<int64_t, int>> events;
+  for (int r = 0; r < 4; ++r) {
+    const v1::Calibration c =
+        Watch(*stub, calibd, "robots/hand" + std::to_string(r) + "/calibrations/c");
+    // Finished, as SUCCEEDED or FAILED (a cut watch would leave no finish time).
+    ASSERT_TRUE(c.has_finish_time()) << v1::Calibration::State_Name(c.state());
+    events.push_back(
+        {google::protobuf::util::TimeUtil::TimestampToMicroseconds(c.start_time()), +1});
+    events.push_back(
+        {google::protobuf::util::TimeUtil::TimestampToMicroseconds(c.finish_time()), -1});
   }
+  std::sort(events.begin(), events.end());
+  int max_running = 0, running = 0;
+  for (const auto& [time_us, change] : events)
+    max_running = std::max(max_running, running += change);
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const double cpu = ProcessCpuSeconds(calibd.pid()) - cpu0;
   std::printf("4 jobs on 1 core: %.1f s wall, %.1f s CPU (%.2f cores), max %d running\n", wall, cpu,
