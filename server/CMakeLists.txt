@@ -11,7 +11,9 @@ add_library(calib_server STATIC
   robot_validation.cc
   sample_batches.cc
   sample_service.cc
-  server.cc)
+  server.cc
+  stream_reactors.cc
+  stream_supervisor.cc)
 target_link_libraries(calib_server PUBLIC
   calib_proto calib_engine calib_storage calib_calibrate calib_spec_proto calib_export
   gRPC::grpc++ gRPC::grpc++_reflection protobuf::libprotobuf
@@ -28,6 +30,7 @@ calib_test(resource_names_test DEPS calib_server)
 calib_test(sample_batches_test DEPS calib_server)
 calib_test(robot_validation_test DEPS calib_server)
 calib_test(calibration_jobs_test DEPS calib_server)
+calib_test(stream_supervisor_test DEPS calib_server)
 
 # Exporting a calibration result as files: JSON, Shadow calibration.yaml, paper form.
 add_library(calib_export STATIC calibration_export.cc)

@@ -4,6 +4,7 @@
 #include <google/protobuf/util/json_util.h>
 #include <google/protobuf/util/time_util.h>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "calib/model.h"
@@ -38,17 +39,25 @@ absl::Status ServiceOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrFormat("upload_window is %d; must be >= 1", upload_window));
   }
+  if (absl::Status s = streams.Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("streams.", s.message()));
+  }
   return absl::OkStatus();
 }
 
 CalibServiceImpl::CalibServiceImpl(storage::Database* db, ServiceOptions options)
-    : db_(db), options_(std::move(options)), auth_(db) {}
+    : db_(db),
+      options_(std::move(options)),
+      auth_(db),
+      streams_(options_.streams, [this](bool can_take_work) {
+        if (capacity_listener_) capacity_listener_(can_take_work);
+      }) {}
 
-absl::StatusOr<Principal> CalibServiceImpl::Authenticate(const grpc::ServerContext* context) const {
+absl::StatusOr<Principal> CalibServiceImpl::Authenticate(const grpc::ServerContextBase* context) const {
   return auth_.Authenticate(context->client_metadata());
 }
 
-absl::StatusOr<std::string> CalibServiceImpl::AuthorizeRobot(const grpc::ServerContext* context,
+absl::StatusOr<std::string> CalibServiceImpl::AuthorizeRobot(const grpc::ServerContextBase* context,
                                                              const std::string& name,
                                                              const char* field,
                                                              Action action) const {
@@ -60,7 +69,7 @@ absl::StatusOr<std::string> CalibServiceImpl::AuthorizeRobot(const grpc::ServerC
   return robot_id;
 }
 
-absl::StatusOr<SessionName> CalibServiceImpl::AuthorizeSession(const grpc::ServerContext* context,
+absl::StatusOr<SessionName> CalibServiceImpl::AuthorizeSession(const grpc::ServerContextBase* context,
                                                                const std::string& name,
                                                                const char* field,
                                                                Action action) const {

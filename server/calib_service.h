@@ -18,6 +18,7 @@
 #define CALIB_SERVER_CALIB_SERVICE_H_
 
 #include <atomic>
+#include <functional>
 #include <string>
 
 #include "absl/status/statusor.h"
@@ -25,6 +26,7 @@
 #include "server/auth.h"
 #include "server/resource_names.h"
 #include "server/sample_batches.h"
+#include "server/stream_supervisor.h"
 #include "storage/database.h"
 
 namespace calib::server {
@@ -36,13 +38,23 @@ struct ServiceOptions {
   BatchLimits limits;
   // Batches queued to storage but not yet acknowledged, per upload stream.
   int upload_window = 8;
+  // Per-token and total stream limits, idle timeout.
+  StreamLimits streams;
 
   absl::Status Validate() const;
 };
 
 class CalibrationJobs;
+template <typename Message>
+class SupervisedWriter;
 
-class CalibServiceImpl final : public calib::v1::CalibService::Service {
+// The streaming calls are callback (reactor) methods, so an idle stream holds
+// no thread (stream_reactors.cc); the unary calls stay synchronous.
+using CalibServiceBase = v1::CalibService::WithCallbackMethod_UploadSamples<
+    v1::CalibService::WithCallbackMethod_ReadSamples<
+        v1::CalibService::WithCallbackMethod_WatchCalibration<v1::CalibService::Service>>>;
+
+class CalibServiceImpl final : public CalibServiceBase {
  public:
   CalibServiceImpl(storage::Database* db, ServiceOptions options);
 
@@ -52,6 +64,13 @@ class CalibServiceImpl final : public calib::v1::CalibService::Service {
 
   // Uploads finish their current batch and end; new uploads are refused.
   void BeginShutdown() { shutting_down_.store(true); }
+
+  // Called with false when the server cannot take more streams and true when
+  // it can again (the server flips health with it). Set before serving.
+  void SetCapacityListener(std::function<void(bool can_take_work)> listener) {
+    capacity_listener_ = std::move(listener);
+  }
+  const StreamSupervisor& streams() const { return streams_; }
 
   grpc::Status CreateRobot(grpc::ServerContext* context, const v1::CreateRobotRequest* request,
                            v1::Robot* response) override;
@@ -73,14 +92,13 @@ class CalibServiceImpl final : public calib::v1::CalibService::Service {
   grpc::Status DeleteSession(grpc::ServerContext* context, const v1::DeleteSessionRequest* request,
                              google::protobuf::Empty* response) override;
 
-  grpc::Status UploadSamples(grpc::ServerContext* context,
-                             grpc::ServerReaderWriter<v1::UploadSamplesResponse,
-                                                      v1::UploadSamplesRequest>* stream) override;
+  grpc::ServerBidiReactor<v1::UploadSamplesRequest, v1::UploadSamplesResponse>* UploadSamples(
+      grpc::CallbackServerContext* context) override;
   grpc::Status GetUploadStatus(grpc::ServerContext* context,
                                const v1::GetUploadStatusRequest* request,
                                v1::UploadStatus* response) override;
-  grpc::Status ReadSamples(grpc::ServerContext* context, const v1::ReadSamplesRequest* request,
-                           grpc::ServerWriter<v1::SampleBatch>* writer) override;
+  grpc::ServerWriteReactor<v1::SampleBatch>* ReadSamples(
+      grpc::CallbackServerContext* context, const v1::ReadSamplesRequest* request) override;
 
   // Calibrations (calibration_handlers.cc).
   grpc::Status CreateCalibration(grpc::ServerContext* context,
@@ -95,9 +113,8 @@ class CalibServiceImpl final : public calib::v1::CalibService::Service {
   grpc::Status CancelCalibration(grpc::ServerContext* context,
                                  const v1::CancelCalibrationRequest* request,
                                  v1::Calibration* response) override;
-  grpc::Status WatchCalibration(grpc::ServerContext* context,
-                                const v1::WatchCalibrationRequest* request,
-                                grpc::ServerWriter<v1::Calibration>* writer) override;
+  grpc::ServerWriteReactor<v1::Calibration>* WatchCalibration(
+      grpc::CallbackServerContext* context, const v1::WatchCalibrationRequest* request) override;
   grpc::Status GetCalibrationResult(grpc::ServerContext* context,
                                     const v1::GetCalibrationResultRequest* request,
                                     v1::CalibrationResult* response) override;
@@ -125,20 +142,16 @@ class CalibServiceImpl final : public calib::v1::CalibService::Service {
   absl::StatusOr<v1::Robot> DoCreateRobot(const Principal& who, const v1::CreateRobotRequest& r);
   absl::StatusOr<v1::Session> DoCreateSession(const Principal& who,
                                               const v1::CreateSessionRequest& r);
-  absl::Status DoUpload(
-      const Principal& who,
-      grpc::ServerReaderWriter<v1::UploadSamplesResponse, v1::UploadSamplesRequest>* stream);
-
-  absl::StatusOr<Principal> Authenticate(const grpc::ServerContext* context) const;
+  absl::StatusOr<Principal> Authenticate(const grpc::ServerContextBase* context) const;
   // Authenticates the caller, parses the robot or session name in request
   // field `field` and authorises `action` on it: the preamble of most calls.
-  absl::StatusOr<std::string> AuthorizeRobot(const grpc::ServerContext* context,
+  absl::StatusOr<std::string> AuthorizeRobot(const grpc::ServerContextBase* context,
                                              const std::string& name, const char* field,
                                              Action action) const;
-  absl::StatusOr<SessionName> AuthorizeSession(const grpc::ServerContext* context,
+  absl::StatusOr<SessionName> AuthorizeSession(const grpc::ServerContextBase* context,
                                                const std::string& name, const char* field,
                                                Action action) const;
-  absl::StatusOr<CalibrationName> AuthorizeCalibration(const grpc::ServerContext* context,
+  absl::StatusOr<CalibrationName> AuthorizeCalibration(const grpc::ServerContextBase* context,
                                                        const std::string& name, const char* field,
                                                        Action action) const;
   // The stored robot, with its output-only fields filled in.
@@ -154,6 +167,15 @@ class CalibServiceImpl final : public calib::v1::CalibService::Service {
   Authenticator auth_;
   std::atomic<bool> shutting_down_{false};
   CalibrationJobs* jobs_ = nullptr;
+  std::function<void(bool)> capacity_listener_;
+  StreamSupervisor streams_;  // after everything its reactors use
+
+  // The streaming calls (stream_reactors.cc).
+  friend class UploadReactor;
+  template <typename Message>
+  friend class SupervisedWriter;
+  friend class ReadSamplesReactor;
+  friend class WatchReactor;
 };
 
 }  // namespace calib::server

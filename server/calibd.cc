@@ -21,6 +21,7 @@
 namespace {
 
 using calib::server::ServerOptions;
+using calib::server::StreamLimits;
 
 #ifndef CALIB_DEFAULT_MODELS_DIR
 #define CALIB_DEFAULT_MODELS_DIR "models"
@@ -129,6 +130,17 @@ int main(int argc, char** argv) {
   app.add_option("--shutdown-grace-s", options.shutdown_grace_s,
                  "seconds in-flight calls get on SIGTERM")
       ->capture_default_str();
+  StreamLimits& streams = options.service.streams;
+  double idle_timeout_s = absl::ToDoubleSeconds(streams.idle_timeout);
+  app.add_option("--max-streams-per-token", streams.max_streams_per_principal,
+                 "open streaming calls (uploads, reads, watches) one token may hold")
+      ->capture_default_str();
+  app.add_option("--max-streams", streams.max_streams_total,
+                 "open streaming calls in all; health is NOT_SERVING while full")
+      ->capture_default_str();
+  app.add_option("--stream-idle-timeout-s", idle_timeout_s,
+                 "end a stream with no progress for this long (UNAVAILABLE, with where to resume)")
+      ->capture_default_str();
 
   // calibd token create|list|revoke: local administration on the database file.
   CLI::App* token = app.add_subcommand("token", "manage API tokens (works beside a running server)");
@@ -156,5 +168,6 @@ int main(int argc, char** argv) {
   if (*list) return TokenList(token_db);
   if (*revoke) return TokenRevoke(token_db, revoke_id);
   options.service.limits.max_batch_bytes = max_batch_bytes;
+  streams.idle_timeout = absl::Seconds(idle_timeout_s);
   return Serve(options);
 }

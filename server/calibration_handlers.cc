@@ -42,11 +42,6 @@ v1::Calibration::State StateToProto(storage::CalibrationState s) {
   return v1::Calibration::STATE_UNSPECIFIED;
 }
 
-bool Terminal(storage::CalibrationState s) {
-  return s == storage::CalibrationState::kSucceeded || s == storage::CalibrationState::kFailed ||
-         s == storage::CalibrationState::kCancelled;
-}
-
 // A JointResult as an engine JointCalibration: its fitted curve and
 // corrections, or the manual table when the joint kept it.
 absl::StatusOr<pipeline::JointCalibration> JointFromProto(
@@ -64,7 +59,7 @@ absl::StatusOr<pipeline::JointCalibration> JointFromProto(
 }  // namespace
 
 absl::StatusOr<CalibrationName> CalibServiceImpl::AuthorizeCalibration(
-    const grpc::ServerContext* context, const std::string& name, const char* field,
+    const grpc::ServerContextBase* context, const std::string& name, const char* field,
     Action action) const {
   absl::StatusOr<Principal> who = Authenticate(context);
   if (!who.ok()) return who.status();
@@ -228,39 +223,6 @@ grpc::Status CalibServiceImpl::CancelCalibration(grpc::ServerContext* context,
   if (!c.ok()) return ToGrpcStatus(c.status());
   *response = std::move(*c);
   return grpc::Status::OK;
-}
-
-grpc::Status CalibServiceImpl::WatchCalibration(grpc::ServerContext* context,
-                                                const v1::WatchCalibrationRequest* request,
-                                                grpc::ServerWriter<v1::Calibration>* writer) {
-  absl::StatusOr<CalibrationName> name =
-      AuthorizeCalibration(context, request->name(), "name", Action::kReadRobot);
-  if (!name.ok()) return ToGrpcStatus(name.status());
-  // One message per change of state, stage or progress; the last one is
-  // terminal. Between changes the call waits on the job pool's notifier (with
-  // a timeout, so a job finished by another process is seen too).
-  std::string last;
-  uint64_t seen = jobs_ != nullptr ? jobs_->version() : 0;
-  while (true) {
-    absl::StatusOr<storage::CalibrationRow> row =
-        db_->GetCalibration(name->robot_id, name->calibration_id);
-    if (!row.ok()) return ToGrpcStatus(row.status());
-    const std::string fingerprint =
-        absl::StrFormat("%d|%s|%.4f", static_cast<int>(row->state), row->stage, row->progress);
-    if (fingerprint != last) {
-      absl::StatusOr<v1::Calibration> c = ToCalibration(*row);
-      if (!c.ok()) return ToGrpcStatus(c.status());
-      if (!writer->Write(*c)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
-      last = fingerprint;
-    }
-    if (Terminal(row->state)) return grpc::Status::OK;
-    if (context->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "cancelled");
-    if (shutting_down_.load()) {
-      return grpc::Status(grpc::StatusCode::UNAVAILABLE,
-                          "server shutting down; watch again after it restarts");
-    }
-    seen = jobs_ != nullptr ? jobs_->WaitForChange(seen, absl::Milliseconds(500)) : seen;
-  }
 }
 
 grpc::Status CalibServiceImpl::GetCalibrationResult(grpc::ServerContext* context,

@@ -121,6 +121,9 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
       JobsOptions{.workers = budget->cores(), .models_dir = options.service.models_dir});
   if (absl::Status s = server->jobs_->Start(); !s.ok()) return s;
   server->service_->AttachJobs(server->jobs_.get());
+  // Health says NOT_SERVING while every stream slot is taken.
+  server->service_->SetCapacityListener(
+      [raw = server.get()](bool can_take_work) { raw->SetStreamsAvailable(can_take_work); });
 
   // Credentials: TLS when configured, else plaintext (loopback-only unless
   // allowed above).
@@ -154,7 +157,11 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
     return absl::UnavailableError(
         absl::StrFormat("cannot listen on %s (in use, or not a local address?)", options.listen));
   }
-  server->grpc_server_->GetHealthCheckService()->SetServingStatus(true);
+  {
+    absl::MutexLock lock(&server->health_mu_);
+    server->health_ = server->grpc_server_->GetHealthCheckService();
+    server->health_->SetServingStatus(server->streams_available_);
+  }
 
   if (!options.port_file.empty()) {
     if (absl::Status s =
@@ -173,12 +180,22 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   return server;
 }
 
+void Server::SetStreamsAvailable(bool available) {
+  absl::MutexLock lock(&health_mu_);
+  streams_available_ = available;
+  if (health_ != nullptr) health_->SetServingStatus(available);
+}
+
 void Server::Shutdown() {
   if (shut_down_) return;
   shut_down_ = true;
   CALIB_LOG("shutting down: health NOT_SERVING, finishing in-flight batches (grace %.1f s)",
             shutdown_grace_s_);
-  grpc_server_->GetHealthCheckService()->SetServingStatus(false);
+  {
+    absl::MutexLock lock(&health_mu_);
+    health_->SetServingStatus(false);
+    health_ = nullptr;  // stays NOT_SERVING: streams ending now do not flip it back
+  }
   service_->BeginShutdown();
   grpc_server_->Shutdown(std::chrono::system_clock::now() +
                          std::chrono::milliseconds(static_cast<int64_t>(shutdown_grace_s_ * 1000)));

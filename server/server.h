@@ -16,11 +16,13 @@
 #define CALIB_SERVER_SERVER_H_
 
 #include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
 
 #include <memory>
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "server/calib_service.h"
 #include "server/calibration_jobs.h"
 #include "server/core_budget.h"
@@ -64,6 +66,9 @@ class Server {
 
  private:
   Server(CoreBudget budget) : budget_(budget) {}
+  // Health follows the stream supervisor's capacity until shutdown.
+  void SetStreamsAvailable(bool available);
+
   CoreBudget budget_;
   std::unique_ptr<storage::Database> db_;
   std::unique_ptr<CalibServiceImpl> service_;
@@ -72,6 +77,9 @@ class Server {
   double shutdown_grace_s_ = 10;
   int port_ = 0;
   bool shut_down_ = false;
+  absl::Mutex health_mu_;
+  grpc::HealthCheckServiceInterface* health_ ABSL_GUARDED_BY(health_mu_) = nullptr;
+  bool streams_available_ ABSL_GUARDED_BY(health_mu_) = true;
 };
 
 // Where the first admin token is written: "<db_path>.admin-token".

@@ -1,6 +1,8 @@
 // Batch uploads through the Database API: AppendBatch's checks and totals,
 // GetUploadStatus, ReadBatches and BatchSummaries.
 #include <cmath>
+#include <future>
+#include <memory>
 #include <limits>
 #include <random>
 #include <string>
@@ -228,6 +230,50 @@ TEST_F(BatchTest, RejectedBatchesAmongQueuedOnesAffectNothing) {
                                })
                   .ok());
   EXPECT_THAT(hashes, ElementsAre(1000, 1001, 1002, 1003, 1004));
+}
+
+// The same queue as one upload stream's chain: after the first refusal
+// nothing more is stored, whether the later batches share its transaction or
+// not, so a stream never has a batch stored behind a refused one.
+TEST_F(BatchTest, AChainStoresNothingAfterItsFirstRefusal) {
+  BatchRow clash = Batch(1);
+  clash.content_hash = 5;
+  std::vector<BatchRow> rows = {Batch(0), Batch(1), clash, Batch(2), Batch(3)};
+  auto chain = std::make_shared<AppendChain>();
+  std::vector<std::promise<absl::StatusOr<AppendResult>>> promises(rows.size());
+  for (size_t i = 0; i < rows.size(); ++i) {
+    db_->AppendBatch(rows[i], chain, [&promises, i](absl::StatusOr<AppendResult> r) {
+      promises[i].set_value(std::move(r));
+    });
+  }
+  std::vector<absl::StatusCode> codes;
+  std::vector<std::string> messages;
+  for (auto& promise : promises) {
+    absl::StatusOr<AppendResult> r = promise.get_future().get();
+    codes.push_back(r.status().code());
+    messages.emplace_back(r.status().message());
+  }
+  using enum absl::StatusCode;
+  EXPECT_THAT(codes, ElementsAre(kOk, kOk, kAlreadyExists, kFailedPrecondition,
+                                 kFailedPrecondition));
+  EXPECT_THAT(messages[3], HasSubstr("batch seq=2 not stored: batch seq=1 of the same stream"));
+  EXPECT_EQ(chain->refused_seq(), 1);
+  EXPECT_THAT(Seqs(0), ElementsAre(0, 1));
+
+  // A malformed row refuses at once, and its chain stays refused.
+  auto chain2 = std::make_shared<AppendChain>();
+  BatchRow malformed = Batch(2);
+  malformed.mocap_frames = -1;
+  absl::Status inline_result;
+  db_->AppendBatch(malformed, chain2, [&](absl::StatusOr<AppendResult> r) {
+    inline_result = r.status();
+  });
+  EXPECT_EQ(inline_result.code(), kInvalidArgument);
+  std::promise<absl::StatusOr<AppendResult>> after;
+  db_->AppendBatch(Batch(2), chain2,
+                   [&](absl::StatusOr<AppendResult> r) { after.set_value(std::move(r)); });
+  EXPECT_EQ(after.get_future().get().status().code(), kFailedPrecondition);
+  EXPECT_THAT(Seqs(0), ElementsAre(0, 1));
 }
 
 TEST_F(BatchTest, ReadBatchesInOrderFromStartSeq) {

@@ -5,6 +5,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "storage/migrations.h"
 #include "storage/ops.h"
 #include "storage/reader_pool.h"
@@ -220,6 +221,36 @@ std::future<absl::StatusOr<AppendResult>> Database::AppendBatch(BatchRow batch) 
   return impl_->writer().Submit(bytes, [batch = std::move(batch)](Connection& conn) {
     return internal::AppendBatch(conn, batch);
   });
+}
+
+void Database::AppendBatch(BatchRow batch, std::shared_ptr<AppendChain> chain, AppendDone done) {
+  const int64_t seq = batch.seq;
+  if (absl::Status s = internal::ValidateBatch(batch); !s.ok()) {
+    if (chain != nullptr) chain->Refuse(seq);
+    done(s);
+    return;
+  }
+  const int64_t bytes = static_cast<int64_t>(batch.payload.size() + batch.summary.size());
+  // The chain is marked inside the transaction too, so that a later batch
+  // coalesced into the same transaction already sees the refusal.
+  impl_->writer().SubmitThen(
+      bytes,
+      [batch = std::move(batch), chain](Connection& conn) -> absl::StatusOr<AppendResult> {
+        if (chain != nullptr && chain->refused_seq() >= 0) {
+          return absl::FailedPreconditionError(
+              absl::StrFormat("batch seq=%d not stored: batch seq=%d of the same stream was "
+                              "refused before it",
+                              batch.seq, chain->refused_seq()));
+        }
+        absl::StatusOr<AppendResult> result = internal::AppendBatch(conn, batch);
+        if (!result.ok() && chain != nullptr) chain->Refuse(batch.seq);
+        return result;
+      },
+      std::function<void(absl::StatusOr<AppendResult>)>(
+          [chain, seq, done = std::move(done)](absl::StatusOr<AppendResult> result) {
+            if (!result.ok() && chain != nullptr) chain->Refuse(seq);
+            done(std::move(result));
+          }));
 }
 
 absl::StatusOr<UploadStatusRow> Database::GetUploadStatus(const std::string& robot_id,

@@ -27,6 +27,8 @@
 
 #include <cstdint>
 #include <functional>
+#include <atomic>
+#include <functional>
 #include <future>
 #include <memory>
 #include <optional>
@@ -96,6 +98,26 @@ struct AppendResult {
   // Session totals after this batch.
   int64_t mocap_frames = 0;
   int64_t sensor_samples = 0;
+};
+
+// The appends of one upload stream, in the order they were queued. Once one
+// of them is refused (its own checks, or its transaction's commit failed),
+// every later append of the chain is refused too, FAILED_PRECONDITION naming
+// the refused seq, and stores nothing: a stream never has a batch stored
+// behind one it was told was refused. Shared by the caller and the queued
+// appends; only the writer thread changes it after construction.
+class AppendChain {
+ public:
+  // -1 while every append so far was stored.
+  int64_t refused_seq() const { return refused_seq_.load(); }
+  // Records the first refusal; later ones keep the first.
+  void Refuse(int64_t seq) {
+    int64_t none = -1;
+    refused_seq_.compare_exchange_strong(none, seq);
+  }
+
+ private:
+  std::atomic<int64_t> refused_seq_{-1};
 };
 
 struct UploadStatusRow {
@@ -209,6 +231,11 @@ class Database {
   // non-finite or first > last timestamps) is INVALID_ARGUMENT at once, unqueued.
   // A stream with count 0 stores zero timestamps.
   std::future<absl::StatusOr<AppendResult>> AppendBatch(BatchRow batch);
+  // The same, as part of `chain` (see AppendChain; nullptr for none), with
+  // the result handed to `done` on the writer thread after the commit (at
+  // once on the caller's thread for a malformed row). `done` must not block.
+  using AppendDone = std::function<void(absl::StatusOr<AppendResult>)>;
+  void AppendBatch(BatchRow batch, std::shared_ptr<AppendChain> chain, AppendDone done);
   // NOT_FOUND naming the session when absent. stored_bytes counts payload and
   // summary bytes.
   absl::StatusOr<UploadStatusRow> GetUploadStatus(const std::string& robot_id,

@@ -10,6 +10,7 @@
 
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <future>
 #include <memory>
 #include <thread>
@@ -75,6 +76,13 @@ class Writer {
   template <typename F, typename R = std::invoke_result_t<F&, Connection&>>
   std::future<R> Submit(int64_t bytes, F fn);
 
+  // As Submit, but hands the same result to `done` instead of a future.
+  // `done` runs once, on the writer thread after the transaction (or at once
+  // on the caller's thread when shutdown has begun): it must not block, and
+  // must not call back into the writer synchronously.
+  template <typename F, typename R = std::invoke_result_t<F&, Connection&>>
+  void SubmitThen(int64_t bytes, F fn, std::function<void(R)> done);
+
   // Blocks until every op queued before the call is finished. Not callable
   // from an op.
   void Flush();
@@ -110,9 +118,8 @@ class Writer {
 template <typename F, typename R>
 class Writer::FnOp final : public WriteOp {
  public:
-  FnOp(int64_t bytes, F fn) : WriteOp(bytes), fn_(std::move(fn)) {}
-
-  std::future<R> future() { return promise_.get_future(); }
+  FnOp(int64_t bytes, F fn, std::function<void(R)> done)
+      : WriteOp(bytes), fn_(std::move(fn)), done_(std::move(done)) {}
 
   absl::Status Apply(Connection& conn) override {
     result_ = fn_(conn);
@@ -128,28 +135,33 @@ class Writer::FnOp final : public WriteOp {
     // A closure that failed keeps its own (more precise) error; one that
     // succeeded reports the transaction's failure, since nothing was stored.
     if (!applied_ || (result_.ok() && !txn.ok())) {
-      promise_.set_value(
-          R(txn.ok() ? absl::InternalError("write op finished without running") : txn));
+      done_(R(txn.ok() ? absl::InternalError("write op finished without running") : txn));
     } else {
-      promise_.set_value(std::move(result_));
+      done_(std::move(result_));
     }
   }
 
  private:
   F fn_;
+  std::function<void(R)> done_;
   R result_ = R(absl::UnknownError("not run"));
   bool applied_ = false;
-  std::promise<R> promise_;
 };
 
 template <typename F, typename R>
 std::future<R> Writer::Submit(int64_t bytes, F fn) {
+  auto promise = std::make_shared<std::promise<R>>();
+  std::future<R> future = promise->get_future();
+  SubmitThen<F, R>(bytes, std::move(fn),
+                   [promise](R result) { promise->set_value(std::move(result)); });
+  return future;
+}
+
+template <typename F, typename R>
+void Writer::SubmitThen(int64_t bytes, F fn, std::function<void(R)> done) {
   static_assert(std::is_same_v<R, absl::Status> || std::is_constructible_v<R, absl::Status>,
                 "fn must return absl::Status or absl::StatusOr<T>");
-  auto op = std::make_unique<FnOp<F, R>>(bytes, std::move(fn));
-  std::future<R> future = op->future();
-  Enqueue(std::move(op));
-  return future;
+  Enqueue(std::make_unique<FnOp<F, R>>(bytes, std::move(fn), std::move(done)));
 }
 
 }  // namespace calib::storage::internal

@@ -5,7 +5,7 @@ target_link_libraries(calib_test_support PUBLIC calib_proto gRPC::grpc++ protobu
   nlohmann_json::nlohmann_json
   absl::strings GTest::gtest Threads::Threads)
 
-foreach(t api_test upload_test lifecycle_test auth_matrix_test simulate_e2e_test calibration_e2e_test)
+foreach(t api_test upload_test lifecycle_test auth_matrix_test stream_limits_test simulate_e2e_test calibration_e2e_test)
   calib_test(${t} DEPS calib_test_support LABELS integration)
 endforeach()
 # calibctl report rendered by headless Chromium (skips without /usr/bin/chromium).

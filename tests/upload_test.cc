@@ -2,6 +2,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "absl/strings/str_cat.h"
 #include "tests/calibd_process.h"
 #include "tests/test_data.h"
 
@@ -156,6 +157,55 @@ TEST_F(UploadTest, GapsAreRefused) {
   EXPECT_EQ(gap.status.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
   EXPECT_THAT(gap.status.error_message(), HasSubstr("0"));
   EXPECT_EQ(Status().next_seq(), 0);
+}
+
+// Uploads are pipelined (a batch is queued before the previous one's commit
+// is known), yet nothing behind a refused batch may be stored: every stored
+// batch was acked. Each case is a sequence a confused client might send.
+TEST_F(UploadTest, NothingBehindARefusedBatchIsStored) {
+  struct Case {
+    const char* name;
+    std::vector<v1::SampleBatch> batches;
+    grpc::StatusCode code;
+    int acks;  // = batches stored
+  };
+  std::vector<v1::SampleBatch> zero_then_clash = Batches(0, 1);
+  zero_then_clash.push_back(Batches(0, 1, /*seed=*/9)[0]);
+  zero_then_clash.push_back(Batches(1, 1)[0]);
+  std::vector<v1::SampleBatch> one_then_zero = Batches(1, 1);
+  one_then_zero.push_back(Batches(0, 1)[0]);
+  std::vector<v1::SampleBatch> zero_two_one = Batches(0, 1);
+  zero_two_one.push_back(Batches(2, 1)[0]);
+  zero_two_one.push_back(Batches(1, 1)[0]);
+  const std::vector<Case> cases = {
+      {"[1, 0]", one_then_zero, grpc::StatusCode::FAILED_PRECONDITION, 0},
+      {"[0, 2, 1]", zero_two_one, grpc::StatusCode::FAILED_PRECONDITION, 1},
+      {"[0, 0', 1]", zero_then_clash, grpc::StatusCode::ALREADY_EXISTS, 1},
+  };
+  int session = 0;
+  for (const Case& c : cases) {
+    // A fresh session per case.
+    const std::string id = absl::StrCat("seq", session++);
+    grpc::ClientContext context;
+    calibd_->Authorize(context);
+    v1::CreateSessionRequest create;
+    create.set_parent("robots/hand-1");
+    create.set_session_id(id);
+    create.mutable_session()->set_kind(v1::Session::TRACKING);
+    v1::Session out;
+    ASSERT_TRUE(stub_->CreateSession(&context, create, &out).ok());
+    const std::string name = "robots/hand-1/sessions/" + id;
+    UploadOutcome outcome = UploadBatches(*stub_, calibd_->admin_token(), name, c.batches);
+    EXPECT_EQ(outcome.status.error_code(), c.code) << c.name << ": " << outcome.status.error_message();
+    EXPECT_EQ(static_cast<int>(outcome.acks.size()), c.acks) << c.name;
+    grpc::ClientContext status_context;
+    calibd_->Authorize(status_context);
+    v1::GetUploadStatusRequest request;
+    request.set_session(name);
+    v1::UploadStatus status;
+    ASSERT_TRUE(stub_->GetUploadStatus(&status_context, request, &status).ok());
+    EXPECT_EQ(status.next_seq(), c.acks) << c.name << ": stored batches must equal acked ones";
+  }
 }
 
 TEST_F(UploadTest, BadBatchesAreRefusedNamingBatchIndexAndField) {

@@ -1,0 +1,513 @@
+// The streaming calls of CalibServiceImpl on gRPC's callback API:
+// UploadSamples (bidi), ReadSamples and WatchCalibration (server streams).
+//
+// Each call is a reactor object: gRPC invokes its reactions (OnReadDone,
+// OnWriteDone, OnDone) on its own threads, the storage writer invokes commit
+// callbacks, and the StreamSupervisor ticks it; no thread waits on a client.
+// Each reactor guards its state with one mutex, never held while calling into
+// storage's writer (whose callback may run inline) or admitting to the
+// supervisor (whose ticks lock the supervisor, then the reactor).
+#include <deque>
+#include <optional>
+
+#include "absl/strings/str_format.h"
+#include "absl/synchronization/mutex.h"
+#include "server/calib_service.h"
+#include "server/calibration_jobs.h"
+#include "server/resource_names.h"
+#include "server/status_convert.h"
+
+namespace calib::server {
+namespace {
+
+std::string FullName(const SessionName& name) {
+  return SessionResourceName(name.robot_id, name.session_id);
+}
+
+bool Terminal(storage::CalibrationState s) {
+  return s == storage::CalibrationState::kSucceeded || s == storage::CalibrationState::kFailed ||
+         s == storage::CalibrationState::kCancelled;
+}
+
+storage::BatchRow ToBatchRow(const SessionName& name, const v1::SampleBatch& batch,
+                             const BatchChecker& checker) {
+  storage::BatchRow row;
+  row.robot_id = name.robot_id;
+  row.session_id = name.session_id;
+  row.seq = batch.seq();
+  row.payload = batch.SerializeAsString();
+  row.content_hash = ContentHash(row.payload);
+  row.summary = checker.Summarize(batch).SerializeAsString();
+  row.mocap_frames = batch.mocap().timestamps_s_size();
+  row.sensor_samples = batch.sensors().timestamps_s_size();
+  if (row.mocap_frames > 0) {
+    row.mocap_first_s = batch.mocap().timestamps_s(0);
+    row.mocap_last_s = batch.mocap().timestamps_s(row.mocap_frames - 1);
+  }
+  if (row.sensor_samples > 0) {
+    row.sensor_first_s = batch.sensors().timestamps_s(0);
+    row.sensor_last_s = batch.sensors().timestamps_s(row.sensor_samples - 1);
+  }
+  return row;
+}
+
+std::string IdleMessage(const StreamLimits& limits) {
+  return absl::StrFormat("stream idle for %s, the limit (--stream-idle-timeout-s)",
+                         absl::FormatDuration(limits.idle_timeout));
+}
+
+}  // namespace
+
+// --- UploadSamples ----------------------------------------------------------
+
+// Reads batches, checks each and queues it to storage at once (at most
+// `upload_window` awaiting their commit: past that it stops reading, which is
+// backpressure on the client), and acks each in order as its commit completes.
+// All of a stream's batches form one storage AppendChain, so once one is
+// refused nothing after it is stored: every stored batch was acked, unless
+// the client went away before reading its ack (then GetUploadStatus tells).
+// The stream ends when the client half-closes, on the first refusal, on
+// shutdown (after the batches in flight, with where to resume) or when idle.
+class UploadReactor final
+    : public grpc::ServerBidiReactor<v1::UploadSamplesRequest, v1::UploadSamplesResponse>,
+      public SupervisedStream {
+ public:
+  UploadReactor(CalibServiceImpl* service, grpc::CallbackServerContext* context)
+      : service_(service), context_(context), last_progress_(absl::Now()) {
+    absl::StatusOr<Principal> who = service_->Authenticate(context_);
+    absl::Status admitted = who.status();
+    if (admitted.ok()) {
+      who_ = *who;
+      admitted = service_->shutting_down_.load()
+                     ? absl::UnavailableError(
+                           "calibd is shutting down; retry against the restarted server")
+                     : service_->streams_.Admit(who_.token_id, this);
+    }
+    absl::MutexLock lock(&mu_);
+    if (!admitted.ok()) {
+      finished_ = true;
+      Finish(ToGrpcStatus(admitted));
+      return;
+    }
+    reading_ = true;
+    StartRead(&request_);
+  }
+
+  void OnReadDone(bool ok) override {
+    std::optional<storage::BatchRow> row;
+    {
+      absl::MutexLock lock(&mu_);
+      reading_ = false;
+      last_progress_ = absl::Now();
+      if (!ok) {
+        client_done_ = true;  // half-close, or the call was cancelled
+        MaybeFinishLocked();
+        return;
+      }
+      if (absl::Status s = AcceptLocked(); !s.ok()) {
+        if (rejected_.ok()) rejected_ = s;
+        MaybeFinishLocked();
+        return;
+      }
+      row = ToBatchRow(*name_, request_.batch(), *checker_);
+      ++pending_;
+    }
+    // Outside the lock: a malformed row calls back at once, on this thread.
+    service_->db_->AppendBatch(
+        std::move(*row), chain_,
+        [this](absl::StatusOr<storage::AppendResult> result) { OnCommitted(std::move(result)); });
+    absl::MutexLock lock(&mu_);
+    // On shutdown the batch in flight is finished, then the stream ends.
+    if (service_->shutting_down_.load()) stopping_ = true;
+    MaybeReadLocked();
+    MaybeFinishLocked();
+  }
+
+  void OnWriteDone(bool ok) override {
+    absl::MutexLock lock(&mu_);
+    writing_ = false;
+    last_progress_ = absl::Now();
+    if (!ok) {
+      client_gone_ = true;  // nothing more can be acked; the commits still finish
+      acks_.clear();
+    }
+    MaybeWriteLocked();
+    MaybeFinishLocked();
+  }
+
+  void OnTick(absl::Time now) override {
+    absl::MutexLock lock(&mu_);
+    if (finished_) return;
+    if (service_->shutting_down_.load()) stopping_ = true;
+    if (pending_ == 0 && now - last_progress_ > service_->streams_.limits().idle_timeout) {
+      idle_ = true;
+      // A write stuck on a client that does not read cannot be finished
+      // cleanly; cancelling fails it, and OnWriteDone then finishes.
+      if (writing_) context_->TryCancel();
+    }
+    MaybeFinishLocked();
+  }
+
+  void OnDone() override {
+    service_->streams_.Release(this);
+    delete this;
+  }
+
+ private:
+  // Checks the message just read; on the first one, sets up the stream.
+  absl::Status AcceptLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (!name_.has_value()) {
+      // The first message names the session; everything about it is checked once.
+      absl::StatusOr<SessionName> name = ParseSessionName(request_.session(), "session");
+      if (!name.ok()) return name.status();
+      if (absl::Status s = Authorize(who_, Action::kWriteSession, name->robot_id); !s.ok()) {
+        return s;
+      }
+      absl::StatusOr<v1::Robot> robot = service_->LoadRobot(name->robot_id);
+      if (!robot.ok()) return robot.status();
+      absl::StatusOr<storage::SessionRow> session =
+          service_->db_->GetSession(name->robot_id, name->session_id);
+      if (!session.ok()) return session.status();
+      if (session->state == storage::SessionState::kSealed) {
+        return absl::FailedPreconditionError(absl::StrFormat(
+            "session \"%s\" is sealed; uploads are refused", FullName(*name)));
+      }
+      name_ = *name;
+      checker_.emplace(robot->config(), service_->options_.limits);
+    }
+    if (!request_.session().empty() && request_.session() != FullName(*name_)) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("batch seq=%d: session \"%s\" differs from the stream's session \"%s\"",
+                          request_.batch().seq(), request_.session(), FullName(*name_)));
+    }
+    return checker_->Check(request_.batch());
+  }
+
+  // Runs on the storage writer thread (or inline for a malformed row).
+  void OnCommitted(absl::StatusOr<storage::AppendResult> result) {
+    absl::MutexLock lock(&mu_);
+    --pending_;
+    last_progress_ = absl::Now();
+    if (!failure_.ok()) {
+      // Past a refusal nothing is acked (and the chain stored nothing).
+    } else if (!result.ok()) {
+      failure_ = result.status();
+    } else if (!client_gone_) {
+      v1::UploadSamplesResponse& ack = acks_.emplace_back();
+      ack.set_seq(result->seq);
+      ack.set_duplicate(result->duplicate);
+      ack.set_mocap_frames(result->mocap_frames);
+      ack.set_sensor_samples(result->sensor_samples);
+    }
+    MaybeWriteLocked();
+    MaybeReadLocked();
+    MaybeFinishLocked();
+  }
+
+  bool StoppingLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    return client_done_ || client_gone_ || stopping_ || idle_ || !rejected_.ok() ||
+           !failure_.ok();
+  }
+
+  void MaybeReadLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (reading_ || finished_ || StoppingLocked()) return;
+    if (pending_ >= service_->options_.upload_window) return;  // resumed by OnCommitted
+    reading_ = true;
+    StartRead(&request_);
+  }
+
+  void MaybeWriteLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (writing_ || acks_.empty() || finished_) return;
+    writing_ = true;
+    current_ack_ = std::move(acks_.front());
+    acks_.pop_front();
+    StartWrite(&current_ack_);
+  }
+
+  // Finishes once the stream is stopping and nothing is in flight: no commit
+  // pending (its callback needs this object), no ack left to write.
+  void MaybeFinishLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (finished_ || !StoppingLocked()) return;
+    if (pending_ > 0 || writing_ || !acks_.empty()) return;
+    finished_ = true;
+    Finish(ToGrpcStatus(FinalStatusLocked()));
+  }
+
+  absl::Status FinalStatusLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    // A refused commit explains the session's state better than a later
+    // batch's own refusal.
+    if (!failure_.ok()) return failure_;
+    if (!rejected_.ok()) return rejected_;
+    if (client_done_ || client_gone_) return absl::OkStatus();
+    std::string resume;
+    if (name_.has_value()) {
+      absl::StatusOr<storage::UploadStatusRow> status =
+          service_->db_->GetUploadStatus(name_->robot_id, name_->session_id);
+      if (status.ok()) {
+        resume = absl::StrFormat("; batches up to seq %d are committed; resume at seq %d",
+                                 status->next_seq - 1, status->next_seq);
+      }
+    }
+    if (stopping_) return absl::UnavailableError("calibd is shutting down" + resume);
+    return absl::UnavailableError(IdleMessage(service_->streams_.limits()) + resume);
+  }
+
+  CalibServiceImpl* const service_;
+  grpc::CallbackServerContext* const context_;
+  Principal who_;
+  const std::shared_ptr<storage::AppendChain> chain_ = std::make_shared<storage::AppendChain>();
+
+  absl::Mutex mu_;
+  v1::UploadSamplesRequest request_ ABSL_GUARDED_BY(mu_);
+  std::optional<SessionName> name_ ABSL_GUARDED_BY(mu_);
+  std::optional<BatchChecker> checker_ ABSL_GUARDED_BY(mu_);
+  std::deque<v1::UploadSamplesResponse> acks_ ABSL_GUARDED_BY(mu_);
+  v1::UploadSamplesResponse current_ack_ ABSL_GUARDED_BY(mu_);
+  int pending_ ABSL_GUARDED_BY(mu_) = 0;  // queued to storage, not yet committed
+  bool reading_ ABSL_GUARDED_BY(mu_) = false;
+  bool writing_ ABSL_GUARDED_BY(mu_) = false;
+  bool finished_ ABSL_GUARDED_BY(mu_) = false;
+  bool client_done_ ABSL_GUARDED_BY(mu_) = false;  // no more messages will come
+  bool client_gone_ ABSL_GUARDED_BY(mu_) = false;  // acks can no longer be sent
+  bool stopping_ ABSL_GUARDED_BY(mu_) = false;     // server shutdown
+  bool idle_ ABSL_GUARDED_BY(mu_) = false;
+  absl::Status rejected_ ABSL_GUARDED_BY(mu_);  // a batch refused by the checks
+  absl::Status failure_ ABSL_GUARDED_BY(mu_);   // a batch refused by storage
+  absl::Time last_progress_ ABSL_GUARDED_BY(mu_);
+};
+
+grpc::ServerBidiReactor<v1::UploadSamplesRequest, v1::UploadSamplesResponse>*
+CalibServiceImpl::UploadSamples(grpc::CallbackServerContext* context) {
+  return new UploadReactor(this, context);
+}
+
+// --- Server-streaming calls -------------------------------------------------
+
+// What ReadSamples and WatchCalibration share: admission, one write at a
+// time, cancelling a write the client has not taken for the idle timeout,
+// and release on OnDone. A subclass opens in its constructor and then calls
+// Begin(); it writes with WriteLocked() and ends with FinishLocked().
+template <typename Message>
+class SupervisedWriter : public grpc::ServerWriteReactor<Message>, public SupervisedStream {
+ public:
+  void OnWriteDone(bool ok) override {
+    absl::MutexLock lock(&mu_);
+    writing_ = false;
+    if (!ok) {
+      FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
+      return;
+    }
+    AfterWriteLocked();
+  }
+
+  void OnTick(absl::Time now) override {
+    absl::MutexLock lock(&mu_);
+    if (finished_) return;
+    if (writing_) {
+      // The client stopped reading; cancelling fails the write and
+      // OnWriteDone(false) then ends the call.
+      if (now - write_start_ > service_->streams_.limits().idle_timeout) context_->TryCancel();
+      return;
+    }
+    TickLocked(now);
+  }
+
+  void OnDone() override {
+    service_->streams_.Release(this);
+    delete this;
+  }
+
+ protected:
+  SupervisedWriter(CalibServiceImpl* service, grpc::CallbackServerContext* context)
+      : service_(service), context_(context) {}
+
+  // Admits the stream for the caller's token.
+  absl::Status Admit() {
+    absl::StatusOr<Principal> who = service_->Authenticate(context_);
+    if (!who.ok()) return who.status();
+    return service_->streams_.Admit(who->token_id, this);
+  }
+
+  // Ends the call with `opened`'s error, or starts it.
+  void Begin(const absl::Status& opened) {
+    absl::MutexLock lock(&mu_);
+    if (!opened.ok()) {
+      FinishLocked(ToGrpcStatus(opened));
+      return;
+    }
+    if (!writing_ && !finished_) AfterWriteLocked();
+  }
+
+  // The next step after the start and after each completed write.
+  virtual void AfterWriteLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) = 0;
+  // A tick while no write is in flight.
+  virtual void TickLocked(absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {}
+
+  void WriteLocked(const Message* message) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    writing_ = true;
+    write_start_ = absl::Now();
+    this->StartWrite(message);
+  }
+
+  void FinishLocked(grpc::Status status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (finished_) return;
+    finished_ = true;
+    this->Finish(std::move(status));
+  }
+
+  CalibServiceImpl* const service_;
+  grpc::CallbackServerContext* const context_;
+  absl::Mutex mu_;
+  bool writing_ ABSL_GUARDED_BY(mu_) = false;
+  bool finished_ ABSL_GUARDED_BY(mu_) = false;
+  absl::Time write_start_ ABSL_GUARDED_BY(mu_);
+};
+
+// --- ReadSamples ------------------------------------------------------------
+
+// Reads a few batches at a time and writes them with no storage connection
+// held, so slow clients cannot pin the reader pool or the WAL. Committed
+// batches never change, so chunked reads see the same data one read would.
+class ReadSamplesReactor final : public SupervisedWriter<v1::SampleBatch> {
+ public:
+  ReadSamplesReactor(CalibServiceImpl* service, grpc::CallbackServerContext* context,
+                     const v1::ReadSamplesRequest& request)
+      : SupervisedWriter(service, context) {
+    Begin(Open(request));
+  }
+
+ private:
+  absl::Status Open(const v1::ReadSamplesRequest& request) {
+    absl::StatusOr<SessionName> name =
+        service_->AuthorizeSession(context_, request.session(), "session", Action::kReadRobot);
+    if (!name.ok()) return name.status();
+    if (request.start_seq() < 0) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("start_seq is %d; must be >= 0", request.start_seq()));
+    }
+    // Existence first, so an unknown session is NOT_FOUND rather than empty.
+    absl::StatusOr<storage::SessionRow> session =
+        service_->db_->GetSession(name->robot_id, name->session_id);
+    if (!session.ok()) return session.status();
+    name_ = *name;
+    {
+      absl::MutexLock lock(&mu_);
+      next_seq_ = request.start_seq();
+    }
+    return Admit();
+  }
+
+  // Writes the next batch, reading the next chunk when the current one is
+  // done; finishes after the last.
+  void AfterWriteLocked() override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (started_) {
+      chunk_.pop_front();  // the batch just written
+    }
+    started_ = true;
+    if (chunk_.empty() && !last_chunk_) {
+      absl::Status corrupt;
+      absl::Status read = service_->db_->ReadBatches(
+          name_.robot_id, name_.session_id, next_seq_, [&](storage::BatchRow& row) {
+            if (!chunk_.emplace_back().ParseFromString(row.payload)) {
+              corrupt = absl::DataLossError(
+                  absl::StrFormat("batch seq=%d: stored payload is corrupt", row.seq));
+              return false;
+            }
+            return static_cast<int>(chunk_.size()) < kBatchesPerRead;
+          });
+      if (read.ok()) read = corrupt;
+      if (!read.ok()) return FinishLocked(ToGrpcStatus(read));
+      last_chunk_ = static_cast<int>(chunk_.size()) < kBatchesPerRead;
+      if (!chunk_.empty()) next_seq_ = chunk_.back().seq() + 1;
+    }
+    if (chunk_.empty()) return FinishLocked(grpc::Status::OK);
+    WriteLocked(&chunk_.front());
+  }
+
+  static constexpr int kBatchesPerRead = 8;
+  SessionName name_;
+  bool started_ ABSL_GUARDED_BY(mu_) = false;
+  std::deque<v1::SampleBatch> chunk_ ABSL_GUARDED_BY(mu_);
+  int64_t next_seq_ ABSL_GUARDED_BY(mu_) = 0;
+  bool last_chunk_ ABSL_GUARDED_BY(mu_) = false;
+};
+
+grpc::ServerWriteReactor<v1::SampleBatch>* CalibServiceImpl::ReadSamples(
+    grpc::CallbackServerContext* context, const v1::ReadSamplesRequest* request) {
+  return new ReadSamplesReactor(this, context, *request);
+}
+
+// --- WatchCalibration -------------------------------------------------------
+
+// One message per change of state, stage or progress; the last one is
+// terminal. Between changes the supervisor's ticks poll the stored row: at
+// once when the job pool's change counter moved, and every few seconds
+// regardless, so a job finished by another process is seen too.
+class WatchReactor final : public SupervisedWriter<v1::Calibration> {
+ public:
+  WatchReactor(CalibServiceImpl* service, grpc::CallbackServerContext* context,
+               const v1::WatchCalibrationRequest& request)
+      : SupervisedWriter(service, context) {
+    Begin(Open(request));
+  }
+
+ private:
+  static constexpr absl::Duration kPollEvery = absl::Seconds(2);
+
+  absl::Status Open(const v1::WatchCalibrationRequest& request) {
+    absl::StatusOr<CalibrationName> name =
+        service_->AuthorizeCalibration(context_, request.name(), "name", Action::kReadRobot);
+    if (!name.ok()) return name.status();
+    name_ = *name;
+    return Admit();
+  }
+
+  uint64_t JobsVersion() const {
+    return service_->jobs_ != nullptr ? service_->jobs_->version() : 0;
+  }
+
+  void AfterWriteLocked() override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (sent_terminal_) return FinishLocked(grpc::Status::OK);
+    PollLocked(absl::Now());
+  }
+
+  void TickLocked(absl::Time now) override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (service_->shutting_down_.load()) {
+      return FinishLocked(grpc::Status(grpc::StatusCode::UNAVAILABLE,
+                                       "server shutting down; watch again after it restarts"));
+    }
+    if (JobsVersion() != seen_version_ || now - last_poll_ > kPollEvery) PollLocked(now);
+  }
+
+  void PollLocked(absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    // Read the counter first: a change after it is seen by the next tick.
+    seen_version_ = JobsVersion();
+    last_poll_ = now;
+    absl::StatusOr<storage::CalibrationRow> row =
+        service_->db_->GetCalibration(name_.robot_id, name_.calibration_id);
+    if (!row.ok()) return FinishLocked(ToGrpcStatus(row.status()));
+    const std::string fingerprint =
+        absl::StrFormat("%d|%s|%.4f", static_cast<int>(row->state), row->stage, row->progress);
+    if (fingerprint == last_fingerprint_) return;
+    absl::StatusOr<v1::Calibration> c = service_->ToCalibration(*row);
+    if (!c.ok()) return FinishLocked(ToGrpcStatus(c.status()));
+    message_ = std::move(*c);
+    last_fingerprint_ = fingerprint;
+    sent_terminal_ = Terminal(row->state);
+    WriteLocked(&message_);
+  }
+
+  CalibrationName name_;
+  v1::Calibration message_ ABSL_GUARDED_BY(mu_);
+  std::string last_fingerprint_ ABSL_GUARDED_BY(mu_);
+  uint64_t seen_version_ ABSL_GUARDED_BY(mu_) = 0;
+  absl::Time last_poll_ ABSL_GUARDED_BY(mu_);
+  bool sent_terminal_ ABSL_GUARDED_BY(mu_) = false;
+};
+
+grpc::ServerWriteReactor<v1::Calibration>* CalibServiceImpl::WatchCalibration(
+    grpc::CallbackServerContext* context, const v1::WatchCalibrationRequest* request) {
+  return new WatchReactor(this, context, *request);
+}
+
+}  // namespace calib::server
