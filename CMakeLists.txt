@@ -56,6 +56,39 @@ function(calib_test name)
   endif()
 endfunction()
 
+# Fuzz harnesses. Each harness FOO_fuzzer.cc defines LLVMFuzzerTestOneInput.
+# With -DCALIB_FUZZ=ON (clang only; scripts/fuzz.sh makes such a build in its
+# own directory) everything is compiled with ASan and UBSan and the harnesses
+# link libFuzzer. Normally (g++) each harness links a replay main instead and
+# the ctest FOO_fuzzer_corpus runs its committed corpus through it, so every
+# corpus input is a regression test of the normal build.
+option(CALIB_FUZZ "build the fuzz harnesses with libFuzzer, ASan and UBSan (clang)" OFF)
+if(CALIB_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "CALIB_FUZZ needs clang (libFuzzer); got ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  set(CALIB_SANITIZERS address,undefined,float-cast-overflow)
+  add_compile_options(-fsanitize=fuzzer-no-link,${CALIB_SANITIZERS}
+    -fno-sanitize-recover=undefined,float-cast-overflow -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=${CALIB_SANITIZERS})
+endif()
+
+# calib_fuzzer(NAME CORPUS dir [SOURCES ...] [DEPS lib...]): the harness
+# NAME.cc (plus SOURCES), its corpus folder relative to the source root.
+function(calib_fuzzer name)
+  cmake_parse_arguments(F "" "CORPUS" "SOURCES;DEPS" ${ARGN})
+  add_executable(${name} ${name}.cc ${F_SOURCES})
+  target_link_libraries(${name} PRIVATE ${F_DEPS})
+  if(CALIB_FUZZ)
+    target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+  else()
+    target_link_libraries(${name} PRIVATE calib_fuzz_replay)
+    add_test(NAME ${name}_corpus COMMAND ${name} ${F_CORPUS} WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+    set_tests_properties(${name}_corpus PROPERTIES LABELS fuzz TIMEOUT 600
+      ENVIRONMENT "CALIB_MODELS_DIR=${CALIB_MODELS_DIR}")
+  endif()
+endfunction()
+
 include_directories(${CMAKE_SOURCE_DIR})
 
 add_subdirectory(proto)

@@ -43,3 +43,6 @@ add_subdirectory(pipeline)
 
 # Readers of mocap files (C3D): calib/io/CMakeLists.txt.
 add_subdirectory(io)
+
+# Fuzz harnesses (MJCF loading and composition) and their corpus replay.
+add_subdirectory(fuzz)

@@ -6,7 +6,7 @@
 #   scripts/install-deps.sh            # build + test + runtime packages
 #   scripts/install-deps.sh --build    # the same without the browser (the image's build stage)
 #   scripts/install-deps.sh --runtime  # only what the calibd/calibctl binaries need at run time
-#   scripts/install-deps.sh --fuzz     # clang and libFuzzer for scripts/fuzz-c3d.sh
+#   scripts/install-deps.sh --fuzz     # clang and libFuzzer for scripts/fuzz.sh
 set -euo pipefail
 
 BUILD_PACKAGES=(

@@ -29,6 +29,9 @@ calib_test(sample_batches_test DEPS calib_server)
 calib_test(robot_validation_test DEPS calib_server)
 calib_test(calibration_jobs_test DEPS calib_server)
 
+# Fuzz harnesses (upload batches, robot configs) and their corpus replay.
+add_subdirectory(fuzz)
+
 # Exporting a calibration result as files: JSON, Shadow calibration.yaml, paper form.
 add_library(calib_export STATIC calibration_export.cc)
 target_link_libraries(calib_export PUBLIC

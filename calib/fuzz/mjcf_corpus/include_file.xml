@@ -1,0 +1,4 @@
+<mujoco>
+  <include file="other.xml"/>
+  <worldbody><body name="b"><geom size="0.01"/></body></worldbody>
+</mujoco>

@@ -1,0 +1,133 @@
+// libFuzzer target for MJCF loading and model composition: bytes as the mjcf
+// document of a CreateRobot request, compiled as CreateRobot does
+// (Model::FromXmlString), then composed as a calibration job does
+// (ComposeModel) with a robot spec derived from the compiled model: sensors on
+// its named hinge and slide joints, markers, an extension and a fingertip on
+// its named bodies. Documents MuJoCo rejects are composed with an empty spec,
+// which still runs the XML edits. A composed model gets an mjData and one
+// forward-kinematics pass at qpos0.
+//
+// Any input must return a status (MuJoCo must never exit the process: the
+// handlers calib/model.h installs turn its errors into statuses); a document
+// CreateRobot accepts must compose with a spec that names only its own
+// elements. A crash, a sanitizer report, an out-of-memory or a failed
+// CALIB_CHECK is a bug in calib/model.cc or calib/compose.cc (or MuJoCo).
+// MuJoCo and tinyxml2 are Debian's, not instrumented: coverage counts our code.
+//
+//   scripts/fuzz.sh mjcf 600      # corpus: calib/fuzz/mjcf_corpus
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <string_view>
+
+#include "absl/strings/str_cat.h"
+#include "calib/check.h"
+#include "calib/compose.h"
+#include "calib/model.h"
+
+namespace {
+
+// Names no fuzzed document is likely to use, so a clash is the fuzzer's doing.
+constexpr char kExtension[] = "fuzz_ext";
+
+// A spec naming only elements of `model`, at most a few of each.
+calib::RobotSpec SpecFor(const calib::Model& model) {
+  calib::RobotSpec spec;
+  for (int j = 0; j < model.num_joints() && spec.sensors.size() < 4; ++j) {
+    const calib::JointType type = model.GetJointType(j);
+    if (model.JointName(j).empty() ||
+        (type != calib::JointType::kHinge && type != calib::JointType::kSlide)) {
+      continue;
+    }
+    spec.sensors.push_back({.joint = std::string(model.JointName(j)),
+                            .manual_calibration = {{0, 0}, {4095, 90}}});
+  }
+  std::vector<std::string> bodies;
+  for (int b = 1; b < model.num_bodies() && bodies.size() < 3; ++b) {
+    if (!model.BodyName(b).empty()) bodies.emplace_back(model.BodyName(b));
+  }
+  if (bodies.empty() || model.BodyId(kExtension).has_value()) return spec;
+  for (size_t i = 0; i < bodies.size(); ++i) {
+    spec.markers.push_back({.id = absl::StrCat("fuzz_m", i),
+                            .body = bodies[i],
+                            .position_m = Eigen::Vector3d(0.01 * i, 0.005, 0),
+                            .position_sigma_m = 0.002,
+                            .extension = ""});
+  }
+  spec.extensions.push_back({.name = kExtension,
+                             .body = bodies.back(),
+                             .base_m = Eigen::Vector3d::Zero(),
+                             .tip_m = Eigen::Vector3d(0, 0, 0.1),
+                             .tip_sigma_m = 0.001});
+  spec.markers.push_back({.id = "fuzz_m_ext",
+                          .body = bodies.back(),
+                          .position_m = Eigen::Vector3d(0, 0, 0.1),
+                          .position_sigma_m = 0.001,
+                          .extension = kExtension});
+  spec.fingertips.push_back({.name = "fuzz_tip",
+                             .body = bodies.front(),
+                             .position_m = Eigen::Vector3d(0, 0, 0.02),
+                             .radius_m = 0.008});
+  return spec;
+}
+
+// True when the document already has an element named like one ComposeModel
+// adds for `spec`: composition then fails by design (a name used twice).
+bool ClashesWithAddedNames(const calib::Model& model, const calib::RobotSpec& spec) {
+  auto site = [&](const std::string& name) { return model.SiteId(name).has_value(); };
+  auto body = [&](const std::string& name) { return model.BodyId(name).has_value(); };
+  for (const auto& m : spec.markers) {
+    if (site(calib::MarkerSiteName(m.id))) return true;
+  }
+  for (const auto& e : spec.extensions) {
+    if (body(calib::ExtensionBodyName(e.name)) || site(calib::ExtensionTipSiteName(e.name))) {
+      return true;
+    }
+  }
+  for (const auto& f : spec.fingertips) {
+    if (site(calib::FingertipSiteName(f.name))) return true;
+  }
+  return false;
+}
+
+void RunKinematics(const calib::ComposedModel& composed) {
+  absl::StatusOr<calib::MjDataPtr> data = composed.model.MakeData();
+  if (!data.ok()) return;
+  const Eigen::VectorXd zeros = Eigen::VectorXd::Zero(composed.num_sensors());
+  Eigen::Matrix3Xd markers;
+  // A caller must guard MuJoCo calls on untrusted models (calib/model.h).
+  (void)calib::GuardMujoco("kinematics", [&] {
+    composed.MarkerPositions(zeros, composed.MeasuredMarkerPositions(), data->get(), &markers);
+  });
+}
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  const char* bytes = reinterpret_cast<const char*>(data);
+  absl::StatusOr<calib::Model> model =
+      calib::Model::FromXmlString(std::string_view(bytes, size), "fuzz.xml");
+  if (!model.ok()) {
+    CALIB_CHECK(model.status().code() == absl::StatusCode::kInvalidArgument) << model.status();
+  }
+  const calib::RobotSpec spec = model.ok() ? SpecFor(*model) : calib::RobotSpec{};
+  absl::StatusOr<calib::ComposedModel> composed =
+      calib::ComposeModel(absl::string_view(bytes, size), spec, {.source_name = "fuzz.xml"});
+  if (!composed.ok()) {
+    CALIB_CHECK(composed.status().code() == absl::StatusCode::kInvalidArgument ||
+                composed.status().code() == absl::StatusCode::kNotFound)
+        << composed.status();
+    CALIB_CHECK(!model.ok() || ClashesWithAddedNames(*model, spec))
+        << "CreateRobot accepts this MJCF but a job cannot compose it with "
+                             << spec.sensors.size() << " sensors, " << spec.markers.size()
+                             << " markers: " << composed.status();
+    return 0;
+  }
+  CALIB_CHECK(composed->marker_site_ids.size() == spec.markers.size());
+  CALIB_CHECK(composed->sensor_qpos_addresses.size() == spec.sensors.size());
+  for (int address : composed->sensor_qpos_addresses) {
+    CALIB_CHECK(address >= 0 && address < composed->model.num_qpos()) << address;
+  }
+  RunKinematics(*composed);
+  return 0;
+}
