@@ -1,23 +1,40 @@
 // Ingest benchmark: end-to-end upload (client -> calibd -> durable commit)
-// for one robot and for several robots at once, beside the raw SQLite floor
-// (the same bytes inserted directly as chunked BLOBs, WAL, synchronous=FULL),
-// in one run on one machine so the ratios are comparable.
+// for one robot and for a fleet of robots streaming at once, beside two floors
+// measured in the same run on the same machine so the ratios are comparable:
+// the raw SQLite floor (the same bytes inserted directly as BLOBs, one commit
+// per batch, WAL, synchronous=FULL) and a single robot's end-to-end rate.
 //
-//   build/bench/ingest_bench [--minutes 10] [--robots 4] [--batch-frames 1024]
+//   build/bench/ingest_bench [--robots 100] [--seconds 20] [--batch-frames 1024]
+//   build/bench/ingest_bench --robots 4 --minutes 10     # long sessions
 //
-// Workload (defaults): a 10-minute session, 480 Hz mocap with the built-in
-// hand's 25 markers, 1 kHz sensor samples for its 24 joints, batches of 1024
-// mocap frames with the sensor samples of the same time span.
+// Workload (defaults): 100 robots, each with its own robot token, its own
+// channel (TCP connection) and its own session of 20 s: 480 Hz mocap with the
+// built-in hand's 25 markers and 1 kHz sensor samples for its 24 joints, in
+// batches of 1024 mocap frames with the sensor samples of the same time span.
+// All robots start together and upload as fast as calibd acks. A separate
+// prober calls grpc.health.v1.Health/Check every 10 ms on its own channel
+// during the fleet ingest. The fleet runs on a fresh calibd so its peak RSS
+// (VmHWM) is the fleet's alone.
+//
+// Figures: per-robot throughput as a multiple of real time (session seconds /
+// upload wall seconds; min, median, max), health latency p50/p99/max, calibd's
+// peak RSS, and every robot whose upload failed with its status. Nothing is
+// asserted: a failure is reported, never fatal.
 #include <sqlite3.h>
 #include <sys/wait.h>
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <thread>
 
+#include "absl/strings/str_cat.h"
+#include "grpc_health/v1/health.grpc.pb.h"
 #include "tests/calibd_process.h"
 #include "tests/test_data.h"
 
@@ -27,8 +44,8 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 struct Args {
-  double minutes = 10;
-  int robots = 4;
+  double session_s = 20;
+  int robots = 100;
   int batch_frames = 1024;
 };
 
@@ -37,7 +54,7 @@ double Seconds(Clock::time_point since) {
 }
 
 std::vector<v1::SampleBatch> MakeSession(const v1::RobotConfig& config, const Args& args) {
-  const int64_t frames = static_cast<int64_t>(args.minutes * 60 * 480);
+  const int64_t frames = static_cast<int64_t>(args.session_s * 480);
   const int64_t batches = (frames + args.batch_frames - 1) / args.batch_frames;
   const int sensor_per_batch =
       static_cast<int>(args.batch_frames * 1000 / 480 + 1);  // same time span
@@ -76,65 +93,155 @@ double RawSqliteSeconds(const std::string& path, const std::vector<std::string>&
   return seconds;
 }
 
-void CreateRobotAndSession(const testing::CalibdProcess& calibd, const std::string& robot_id) {
+// A channel of its own (its own TCP connection), as a separate robot has.
+std::shared_ptr<grpc::Channel> OwnChannel(const testing::CalibdProcess& calibd, int index) {
+  grpc::ChannelArguments args;
+  args.SetInt("calib.bench.channel", index);  // distinct args: no shared subchannel
+  args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  return grpc::CreateCustomChannel(absl::StrCat("127.0.0.1:", calibd.port()),
+                                   grpc::InsecureChannelCredentials(), args);
+}
+
+struct Robot {
+  std::string id;
+  std::string token;  // a robot token bound to this robot
+  std::string session;
+  // Outcome of the upload.
+  double wall_s = 0;
+  size_t acked = 0;
+  grpc::Status status;
+  std::string setup_error;
+};
+
+// Creates the robot (admin token), its robot token and, with that token, its
+// session. Failures are recorded in robot.setup_error.
+void SetUpRobot(const testing::CalibdProcess& calibd, Robot& robot) {
   auto stub = calibd.Stub();
   grpc::ClientContext c1;
   calibd.Authorize(c1);
-  v1::CreateRobotRequest robot;
-  robot.set_robot_id(robot_id);
-  robot.mutable_robot()->set_builtin_model("shadow_hand");
+  v1::CreateRobotRequest create;
+  create.set_robot_id(robot.id);
+  create.mutable_robot()->set_builtin_model("shadow_hand");
   v1::Robot out;
-  grpc::Status s = stub->CreateRobot(&c1, robot, &out);
-  if (!s.ok()) {
-    std::fprintf(stderr, "CreateRobot: %s\n", s.error_message().c_str());
-    std::exit(1);
+  if (grpc::Status s = stub->CreateRobot(&c1, create, &out); !s.ok()) {
+    robot.setup_error = "CreateRobot: " + s.error_message();
+    return;
   }
+  robot.token = calibd.CreateToken("robot", robot.id);
   grpc::ClientContext c2;
-  calibd.Authorize(c2);
+  testing::CalibdProcess::AuthorizeWith(c2, robot.token);
   v1::CreateSessionRequest session;
-  session.set_parent("robots/" + robot_id);
+  session.set_parent("robots/" + robot.id);
   session.set_session_id("s1");
   session.mutable_session()->set_kind(v1::Session::TRACKING);
   v1::Session session_out;
-  stub->CreateSession(&c2, session, &session_out);
+  if (grpc::Status s = stub->CreateSession(&c2, session, &session_out); !s.ok()) {
+    robot.setup_error = "CreateSession: " + s.error_message();
+    return;
+  }
+  robot.session = "robots/" + robot.id + "/sessions/s1";
 }
 
-// Uploads the session to `robots` robots at once; returns wall seconds.
-double EndToEndSeconds(const testing::CalibdProcess& calibd,
-                       const std::vector<v1::SampleBatch>& session, int robots,
-                       const std::string& prefix) {
-  for (int r = 0; r < robots; ++r) CreateRobotAndSession(calibd, prefix + std::to_string(r));
+// Uploads `session` for every robot at once, each on its own channel.
+void UploadAll(const testing::CalibdProcess& calibd, const std::vector<v1::SampleBatch>& session,
+               std::vector<Robot>& robots) {
   std::vector<std::thread> uploaders;
-  std::vector<grpc::Status> statuses(robots);
-  auto start = Clock::now();
-  for (int r = 0; r < robots; ++r) {
+  for (size_t r = 0; r < robots.size(); ++r) {
+    if (!robots[r].setup_error.empty()) continue;
     uploaders.emplace_back([&, r] {
-      auto stub = calibd.Stub();
-      testing::UploadOutcome outcome = testing::UploadBatches(
-          *stub, calibd.admin_token(), "robots/" + prefix + std::to_string(r) + "/sessions/s1",
-          session);
-      statuses[r] = outcome.status;
-      if (outcome.acks.size() != session.size()) statuses[r] = grpc::Status::CANCELLED;
+      Robot& robot = robots[r];
+      auto stub = v1::CalibService::NewStub(OwnChannel(calibd, static_cast<int>(r)));
+      const auto start = Clock::now();
+      testing::UploadOutcome outcome =
+          testing::UploadBatches(*stub, robot.token, robot.session, session);
+      robot.wall_s = Seconds(start);
+      robot.acked = outcome.acks.size();
+      robot.status = outcome.status;
     });
   }
   for (auto& t : uploaders) t.join();
-  double seconds = Seconds(start);
-  for (const auto& s : statuses) {
-    if (!s.ok()) {
-      std::fprintf(stderr, "upload failed: %s\n", s.error_message().c_str());
-      std::exit(1);
-    }
-  }
-  return seconds;
 }
 
-int64_t PeakRssKb(pid_t pid) {
+// Health/Check latencies every `period` on a channel of its own, until `stop`.
+struct HealthProbe {
+  std::vector<double> latencies_ms;
+  int failures = 0;
+  std::string first_failure;
+};
+
+HealthProbe ProbeHealth(const testing::CalibdProcess& calibd, const std::atomic<bool>& stop) {
+  HealthProbe probe;
+  auto health = grpc::health::v1::Health::NewStub(OwnChannel(calibd, -1));
+  while (!stop.load()) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    grpc::health::v1::HealthCheckRequest request;
+    grpc::health::v1::HealthCheckResponse response;
+    const auto start = Clock::now();
+    grpc::Status s = health->Check(&context, request, &response);
+    const double ms = Seconds(start) * 1e3;
+    if (s.ok() && response.status() == grpc::health::v1::HealthCheckResponse::SERVING) {
+      probe.latencies_ms.push_back(ms);
+    } else {
+      if (probe.failures++ == 0) {
+        probe.first_failure = s.ok() ? "status " + std::to_string(response.status())
+                                     : absl::StrCat(s.error_code(), ": ", s.error_message());
+      }
+    }
+    // A fixed sampling period; pacing the prober, not synchronising anything.
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return probe;
+}
+
+double Percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(p * v.size()))];
+}
+
+int64_t ProcStatusKb(pid_t pid, const char* key) {
   std::ifstream status("/proc/" + std::to_string(pid) + "/status");
   std::string line;
   while (std::getline(status, line)) {
-    if (line.rfind("VmHWM:", 0) == 0) return std::atoll(line.c_str() + 6);
+    if (line.rfind(key, 0) == 0) return std::atoll(line.c_str() + std::strlen(key));
   }
   return -1;
+}
+
+void PrintFleet(const std::vector<Robot>& robots, double session_s, double fleet_wall_s,
+                int64_t bytes_per_robot) {
+  std::vector<double> multiples;
+  std::map<std::string, int> failures;  // "code: message" -> robots
+  for (const Robot& robot : robots) {
+    std::string error = robot.setup_error;
+    if (error.empty() && !robot.status.ok()) {
+      error = absl::StrCat("UploadSamples: code ", robot.status.error_code(), ": ",
+                           robot.status.error_message());
+    }
+    if (error.empty()) {
+      multiples.push_back(session_s / robot.wall_s);
+      continue;
+    }
+    ++failures[error];
+    std::printf("  robot %s FAILED after %zu acked batches, %.2f s: %s\n", robot.id.c_str(),
+                robot.acked, robot.wall_s, error.c_str());
+  }
+  std::printf("fleet: %zu robots at once, %.2f s wall, %.1f MB/s in all; %zu ok, %zu failed\n",
+              robots.size(), fleet_wall_s,
+              static_cast<double>(multiples.size()) * bytes_per_robot / 1e6 / fleet_wall_s,
+              multiples.size(), robots.size() - multiples.size());
+  for (const auto& [error, count] : failures) {
+    std::printf("  %d robots: %s\n", count, error.c_str());
+  }
+  if (!multiples.empty()) {
+    const int below = static_cast<int>(
+        std::count_if(multiples.begin(), multiples.end(), [](double x) { return x < 10; }));
+    std::printf("per-robot throughput (x real time): min %.1fx  median %.1fx  max %.1fx  "
+                "(%d of %zu below 10x)\n",
+                Percentile(multiples, 0), Percentile(multiples, 0.5), Percentile(multiples, 1),
+                below, multiples.size());
+  }
 }
 
 int Main(const Args& args) {
@@ -148,33 +255,63 @@ int Main(const Args& args) {
     frames += b.mocap().timestamps_s_size();
     samples += b.sensors().timestamps_s_size();
   }
-  const double session_s = args.minutes * 60;
-  std::printf("workload: %.1f min session, %lld mocap frames x %d markers (480 Hz), %lld sensor "
-              "samples x %d joints (1 kHz), %zu batches of %d frames, %.1f MB serialized\n",
-              args.minutes, static_cast<long long>(frames), config.markers_size(),
+  std::printf("workload: %d robots at once, each its own token, channel and session of %.0f s: "
+              "%lld mocap frames x %d markers (480 Hz), %lld sensor samples x %d joints (1 kHz), "
+              "%zu batches of %d frames, %.1f MB serialized per robot (%.0f MB in all)\n",
+              args.robots, args.session_s, static_cast<long long>(frames), config.markers_size(),
               static_cast<long long>(samples), config.sensors_size(), session.size(),
-              args.batch_frames, bytes / 1e6);
+              args.batch_frames, bytes / 1e6, args.robots * bytes / 1e6);
 
   const std::string dir = std::filesystem::temp_directory_path() / "calib_ingest_bench";
   std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir + "/server");
+  std::filesystem::create_directories(dir + "/solo");
+  std::filesystem::create_directories(dir + "/fleet");
 
   const double raw_s = RawSqliteSeconds(dir + "/raw.db", payloads);
-  std::printf("raw SQLite floor (1 commit per batch, WAL, FULL): %.2f s  %.0f frames/s  %.1f MB/s"
-              "  %.0fx real time\n",
-              raw_s, frames / raw_s, bytes / 1e6 / raw_s, session_s / raw_s);
+  std::printf("floor, raw SQLite (1 commit per batch, WAL, FULL): %.2f s  %.1f MB/s  %.0fx real "
+              "time\n",
+              raw_s, bytes / 1e6 / raw_s, args.session_s / raw_s);
 
-  testing::CalibdProcess calibd = testing::CalibdProcess::StartOrDie(dir + "/server");
-  const double one_s = EndToEndSeconds(calibd, session, 1, "solo-");
-  std::printf("end to end, 1 robot:  %.2f s  %.0f frames/s  %.1f MB/s  %.0fx real time  "
-              "= %.0f%% of the raw floor\n",
-              one_s, frames / one_s, bytes / 1e6 / one_s, session_s / one_s,
-              100 * raw_s / one_s);
-  const double many_s = EndToEndSeconds(calibd, session, args.robots, "fleet-");
-  std::printf("end to end, %d robots at once: %.2f s  %.0f frames/s in all  %.0fx real time per "
-              "robot\n",
-              args.robots, many_s, args.robots * frames / many_s, session_s / many_s);
-  std::printf("peak calibd memory (VmHWM): %.1f MB\n", PeakRssKb(calibd.pid()) / 1024.0);
+  {
+    testing::CalibdProcess calibd = testing::CalibdProcess::StartOrDie(dir + "/solo");
+    std::vector<Robot> solo(1);
+    solo[0].id = "solo-0";
+    SetUpRobot(calibd, solo[0]);
+    UploadAll(calibd, session, solo);
+    if (solo[0].setup_error.empty() && solo[0].status.ok()) {
+      std::printf("floor, 1 robot end to end: %.2f s  %.1f MB/s  %.0fx real time  = %.0f%% of "
+                  "raw SQLite\n",
+                  solo[0].wall_s, bytes / 1e6 / solo[0].wall_s, args.session_s / solo[0].wall_s,
+                  100 * raw_s / solo[0].wall_s);
+    } else {
+      PrintFleet(solo, args.session_s, solo[0].wall_s, bytes);
+    }
+    calibd.Terminate();
+  }
+
+  testing::CalibdProcess calibd = testing::CalibdProcess::StartOrDie(dir + "/fleet");
+  std::vector<Robot> robots(args.robots);
+  for (int r = 0; r < args.robots; ++r) {
+    robots[r].id = "fleet-" + std::to_string(r);
+    SetUpRobot(calibd, robots[r]);
+  }
+  const double idle_rss_mb = ProcStatusKb(calibd.pid(), "VmRSS:") / 1024.0;
+  std::atomic<bool> stop{false};
+  HealthProbe probe;
+  std::thread prober([&] { probe = ProbeHealth(calibd, stop); });
+  const auto start = Clock::now();
+  UploadAll(calibd, session, robots);
+  const double fleet_s = Seconds(start);
+  stop = true;
+  prober.join();
+  PrintFleet(robots, args.session_s, fleet_s, bytes);
+  std::printf("health during the fleet ingest: %zu checks ok, %d failed%s%s; latency p50 %.1f ms  "
+              "p99 %.1f ms  max %.1f ms\n",
+              probe.latencies_ms.size(), probe.failures, probe.failures ? ", first: " : "",
+              probe.first_failure.c_str(), Percentile(probe.latencies_ms, 0.5),
+              Percentile(probe.latencies_ms, 0.99), Percentile(probe.latencies_ms, 1));
+  std::printf("calibd memory: peak (VmHWM) %.1f MB; %.1f MB before the fleet started\n",
+              ProcStatusKb(calibd.pid(), "VmHWM:") / 1024.0, idle_rss_mb);
   calibd.Terminate();
   std::filesystem::remove_all(dir);
   return 0;
@@ -191,9 +328,15 @@ int main(int argc, char** argv) {
   }
   calib::bench::Args args;
   for (int i = 1; i + 1 < argc; i += 2) {
-    if (!std::strcmp(argv[i], "--minutes")) args.minutes = std::atof(argv[i + 1]);
+    if (!std::strcmp(argv[i], "--seconds")) args.session_s = std::atof(argv[i + 1]);
+    if (!std::strcmp(argv[i], "--minutes")) args.session_s = 60 * std::atof(argv[i + 1]);
     if (!std::strcmp(argv[i], "--robots")) args.robots = std::atoi(argv[i + 1]);
     if (!std::strcmp(argv[i], "--batch-frames")) args.batch_frames = std::atoi(argv[i + 1]);
+  }
+  if (args.robots < 1 || args.session_s <= 0 || args.batch_frames < 1) {
+    std::fprintf(stderr, "usage: %s [--robots N >= 1] [--seconds S > 0 | --minutes M] "
+                 "[--batch-frames F >= 1]\n", argv[0]);
+    return 2;
   }
   return calib::bench::Main(args);
 }

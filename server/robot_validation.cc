@@ -51,6 +51,11 @@ class Problems {
   int total_ = 0;
 };
 
+// Marker ids, extension and fingertip names become MJCF names of the elements
+// ComposeModel adds; the XML attribute would end at a NUL and the compiled
+// model would lose the element (found by server/fuzz/robot_config_fuzzer.cc).
+bool HasNul(const std::string& name) { return name.find('\0') != std::string::npos; }
+
 // A user-supplied name, quoted and escaped for a one-line message.
 std::string Quote(const std::string& name) { return absl::StrCat("\"", absl::CEscape(name), "\""); }
 
@@ -226,6 +231,8 @@ void CheckMarkers(const RobotConfig& config, const Model& model, Problems& probl
     const std::string label = Label("markers", i, "id", marker.id());
     if (marker.id().empty()) {
       problems.Add(absl::StrCat(label, ": id is empty"));
+    } else if (HasNul(marker.id())) {
+      problems.Add(absl::StrCat(label, ": id contains a NUL character"));
     } else if (auto [it, inserted] = first_by_id.emplace(marker.id(), i); !inserted) {
       problems.Add(absl::StrCat(label, ": id already used by config.markers[", it->second, "]"));
     }
@@ -290,6 +297,8 @@ void CheckExtensions(const RobotConfig& config, const Model& model, Problems& pr
     const std::string label = Label("extensions", i, "name", extension.name());
     if (extension.name().empty()) {
       problems.Add(absl::StrCat(label, ": name is empty"));
+    } else if (HasNul(extension.name())) {
+      problems.Add(absl::StrCat(label, ": name contains a NUL character"));
     } else if (auto [it, inserted] = first_by_name.emplace(extension.name(), i); !inserted) {
       problems.Add(
           absl::StrCat(label, ": name already used by config.extensions[", it->second, "]"));
@@ -323,6 +332,8 @@ void CheckFingertips(const RobotConfig& config, const Model& model, Problems& pr
     const std::string label = Label("fingertips", i, "name", fingertip.name());
     if (fingertip.name().empty()) {
       problems.Add(absl::StrCat(label, ": name is empty"));
+    } else if (HasNul(fingertip.name())) {
+      problems.Add(absl::StrCat(label, ": name contains a NUL character"));
     } else if (auto [it, inserted] = first_by_name.emplace(fingertip.name(), i); !inserted) {
       problems.Add(
           absl::StrCat(label, ": name already used by config.fingertips[", it->second, "]"));

@@ -11,12 +11,14 @@
 // server/robot_validation.cc, calib/robot_spec_proto.cc or calib/compose.cc.
 //
 //   scripts/fuzz.sh robot_config 600      # corpus: server/fuzz/robot_config_corpus
+#include <google/protobuf/stubs/logging.h>
 #include <google/protobuf/util/json_util.h>
 
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
 #include <string>
+#include <vector>
 
 #include "absl/strings/match.h"
 #include "calib/check.h"
@@ -53,6 +55,9 @@ bool Parse(absl::string_view bytes, calib::v1::RobotConfig* config) {
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  // Invalid UTF-8 in a string field is logged per parse: noise at 10k inputs/s.
+  static const bool quiet = (google::protobuf::SetLogHandler(nullptr), true);
+  (void)quiet;
   const calib::Model& model = ShadowHandModel();
   calib::v1::RobotConfig config;
   if (!Parse(absl::string_view(reinterpret_cast<const char*>(data), size), &config)) return 0;
@@ -72,5 +77,12 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   CALIB_CHECK(composed->sensor_joint_ids.size() == spec->sensors.size());
   CALIB_CHECK(composed->fingertip_site_ids.size() == spec->fingertips.size());
   CALIB_CHECK(composed->extension_tip_site_ids.size() == spec->extensions.size());
+  // -1 is the composer's "not found" for an element it added (an assert in
+  // debug builds): the compiled model lost it, e.g. a name cut at a NUL.
+  for (const std::vector<int>* ids :
+       {&composed->marker_site_ids, &composed->extension_body_ids,
+        &composed->extension_tip_site_ids, &composed->fingertip_site_ids}) {
+    for (int id : *ids) CALIB_CHECK(id >= 0) << "an added element is missing from the model";
+  }
   return 0;
 }

@@ -10,6 +10,8 @@
 // failed CALIB_CHECK is a bug in server/sample_batches.cc.
 //
 //   scripts/fuzz.sh upload_batch 600      # corpus: server/fuzz/upload_batch_corpus
+#include <google/protobuf/stubs/logging.h>
+
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -79,6 +81,9 @@ void CheckStats(const calib::v1::RobotConfig& config,
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  // Invalid UTF-8 in a string field is logged per parse: noise at 10k inputs/s.
+  static const bool quiet = (google::protobuf::SetLogHandler(nullptr), true);
+  (void)quiet;
   const calib::v1::RobotConfig& config = ShadowHandConfig();
   static const calib::server::BatchChecker* checker =
       new calib::server::BatchChecker(config, {.max_batch_bytes = kMaxBatchBytes});
