@@ -32,6 +32,9 @@ calib_test(robot_validation_test DEPS calib_server)
 calib_test(calibration_jobs_test DEPS calib_server)
 calib_test(stream_supervisor_test DEPS calib_server)
 
+# Fuzz harnesses (upload batches, robot configs) and their corpus replay.
+add_subdirectory(fuzz)
+
 # Exporting a calibration result as files: JSON, Shadow calibration.yaml, paper form.
 add_library(calib_export STATIC calibration_export.cc)
 target_link_libraries(calib_export PUBLIC
