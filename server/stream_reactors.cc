@@ -111,12 +111,16 @@ class UploadReactor final
       }
       row = ToBatchRow(*name_, request_.batch(), *checker_);
       ++pending_;
+      // No next read until this batch is queued, so batches reach storage in
+      // stream order.
+      queuing_ = true;
     }
     // Outside the lock: a malformed row calls back at once, on this thread.
     service_->db_->AppendBatch(
         std::move(*row), chain_,
         [this](absl::StatusOr<storage::AppendResult> result) { OnCommitted(std::move(result)); });
     absl::MutexLock lock(&mu_);
+    queuing_ = false;
     // On shutdown the batch in flight is finished, then the stream ends.
     if (service_->shutting_down_.load()) stopping_ = true;
     MaybeReadLocked();
@@ -210,7 +214,7 @@ class UploadReactor final
   }
 
   void MaybeReadLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (reading_ || finished_ || StoppingLocked()) return;
+    if (reading_ || queuing_ || finished_ || StoppingLocked()) return;
     if (pending_ >= service_->options_.upload_window) return;  // resumed by OnCommitted
     reading_ = true;
     StartRead(&request_);
@@ -265,6 +269,7 @@ class UploadReactor final
   v1::UploadSamplesResponse current_ack_ ABSL_GUARDED_BY(mu_);
   int pending_ ABSL_GUARDED_BY(mu_) = 0;  // queued to storage, not yet committed
   bool reading_ ABSL_GUARDED_BY(mu_) = false;
+  bool queuing_ ABSL_GUARDED_BY(mu_) = false;  // a read batch not yet handed to storage
   bool writing_ ABSL_GUARDED_BY(mu_) = false;
   bool finished_ ABSL_GUARDED_BY(mu_) = false;
   bool client_done_ ABSL_GUARDED_BY(mu_) = false;  // no more messages will come
