@@ -113,7 +113,7 @@ TEST_F(BuiltinHandTest, ExtensionTipsAreTenCentimetresFromTheFingertips) {
 }
 
 TEST_F(BuiltinHandTest, ZeroPoseGeometryMatchesFieldNotes) {
-  // FIELD-NOTES §1, computed independently: forearm at the world origin,
+  // docs/formats.md §1, computed independently: forearm at the world origin,
   // WRJ2 0.21 up, WRJ1 0.034 further, all frames parallel at the zero pose.
   const Eigen::Vector3d palm(0, 0, 0.21 + 0.034);
   const double finger_length = 0.045 + 0.025 + 0.026;

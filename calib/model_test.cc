@@ -51,7 +51,7 @@ std::string OneJointXml(std::string_view joint_extra, std::string_view body_extr
          "</mujoco>\n";
 }
 
-// Joint names in model order with their Shadow ranges (FIELD-NOTES §1), degrees.
+// Joint names in model order with their Shadow ranges (docs/formats.md §1), degrees.
 struct ExpectedJoint {
   const char* name;
   double lower_deg;
@@ -154,7 +154,7 @@ TEST_F(HandTest, LooksUpBodiesAndSitesByName) {
   EXPECT_EQ(model_->num_sites(), model_->mj().nsite);
 }
 
-// FIELD-NOTES §1 geometry, computed here independently of the MJCF.
+// docs/formats.md §1 geometry, computed here independently of the MJCF.
 TEST_F(HandTest, ZeroPoseMatchesFieldNotesGeometry) {
   Kinematics();
   constexpr double kFingerLengthM = 0.045 + 0.025 + 0.026;  // proximal + middle + distal

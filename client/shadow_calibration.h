@@ -1,5 +1,5 @@
 // Importing manual (jig) calibrations from Shadow's `calibration.yaml`
-// (FIELD-NOTES §2) into a robot config, for
+// (docs/formats.md §2) into a robot config, for
 // `calibctl robot create ... --manual-calibration calibration.yaml`.
 //
 // Purpose: labs keep their jig calibrations in the file Shadow's driver reads.

@@ -296,7 +296,7 @@ ShadowJointTable Table(std::vector<std::pair<double, double>> rows) {
 }
 
 TEST(ShadowCalibrationTest, RepairKeepsTheJigEndpointsAmongEquallyLongChains) {
-  // FIELD-NOTES §2: 1162 at 0, 2612 at 22.5, 2164 at 45. Any two rows are
+  // docs/formats.md §2: 1162 at 0, 2612 at 22.5, 2164 at 45. Any two rows are
   // monotonic; 0 and 45 deg are the jig's end positions.
   ShadowRepair repair = RepairShadowTable(Table({{1162, 0}, {2612, 22.5}, {2164, 45}}));
   EXPECT_THAT(Pairs(repair.kept), ElementsAre(std::pair(1162.0, 0.0), std::pair(2164.0, 45.0)));

@@ -1,5 +1,5 @@
 // Exporting a calibration result as files: calib's own JSON (schema
-// "calib.calibration/1"), Shadow's calibration.yaml (FIELD-NOTES §2) and the
+// "calib.calibration/1"), Shadow's calibration.yaml (docs/formats.md §2) and the
 // paper's parameter form. The layouts are documented field by field in
 // docs/export.md.
 //

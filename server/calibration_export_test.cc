@@ -478,7 +478,7 @@ TEST(ExportErrors, NameTheJointAndTheProblem) {
                     "joints[3] (joint \"FFJ3\"): appears twice");
   }
   {
-    Fixture f;  // the real-world defect of FIELD-NOTES §2, on the joint kept manual
+    Fixture f;  // the real-world defect of docs/formats.md §2, on the joint kept manual
     auto* rows = f.robot.mutable_config()->mutable_sensors(2)->mutable_manual_calibration();
     rows->Mutable(1)->set_raw(3000);
     ExpectAllReject(

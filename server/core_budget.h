@@ -6,7 +6,7 @@
 // container the process runs in (cgroup v2 cpu.max or v1 cfs_quota/period,
 // rounded up) and the CPUs the scheduler lets the process use.
 // std::thread::hardware_concurrency() ignores container quotas, so it is not
-// used (FIELD-NOTES §7).
+// used (docs/packages.md).
 //
 // Example:
 //   absl::StatusOr<CoreBudget> budget = CoreBudget::Detect(/*requested_cores=*/2);

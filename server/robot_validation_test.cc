@@ -215,7 +215,7 @@ TEST_F(RobotValidationTest, TableAngleMonotonicInRaw) {
   ExpectProblem(
       "config.sensors[5] (joint \"FFJ1\").manual_calibration: not monotonic: angle goes 0 -> 22.5 "
       "-> 10 deg as raw increases (raw 100 -> 200 -> 300)");
-  // The defect seen in a real calibration.yaml (FIELD-NOTES §2).
+  // The defect seen in a real calibration.yaml (docs/formats.md §2).
   SetPoints(*config_.mutable_sensors(5), {{1162, 0}, {2612, 22.5}, {2164, 45}});
   ExpectProblem("not monotonic: angle goes 0 -> 45 -> 22.5 deg as raw increases");
 }

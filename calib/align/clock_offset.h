@@ -1,5 +1,5 @@
 // Estimation of the fixed offset between the sensor clock and the mocap clock
-// (pipeline step 2; FIELD-NOTES §3: a fixed latency becomes an angle error
+// (pipeline step 2; docs/formats.md §3: a fixed latency becomes an angle error
 // proportional to joint speed, so it must be known to well under 1 ms).
 //
 // Inputs, per joint: angles from the markers on the mocap clock (noisy,

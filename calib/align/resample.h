@@ -1,5 +1,5 @@
 // Resampling of the 1 kHz sensor stream at mocap timestamps (pipeline step 2,
-// time alignment; DESIGN.md).
+// time alignment; docs/design.md).
 //
 // The sensor stream and the mocap stream are stamped by different clocks.
 // With sensor_clock = mocap_clock + offset_s, the sensor value that belongs

@@ -1,6 +1,6 @@
 // PiecewiseLinearCalibration: a Shadow-style manual calibration table (raw
 // count -> angle in degrees) evaluated the way Shadow's driver does it
-// (FIELD-NOTES §2): piecewise-linear interpolation over the points sorted by
+// (docs/formats.md §2): piecewise-linear interpolation over the points sorted by
 // raw value, extrapolated along the two end segments.
 //
 // Purpose: the manual (jig) calibration is the sensor fit's starting point

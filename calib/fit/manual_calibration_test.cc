@@ -7,7 +7,7 @@
 namespace calib::fit {
 namespace {
 
-// FFJ1's row of FIELD-NOTES §2 (decreasing raw with angle).
+// FFJ1's row of docs/formats.md §2 (decreasing raw with angle).
 const std::vector<CalibrationPoint> kFfj1 = {
     {3001, 0}, {2319, 22.5}, {1484, 45}, {689, 67.5}, {195, 90}};
 
@@ -56,7 +56,7 @@ TEST(PiecewiseLinearCalibration, ValidateRejectsBadTables) {
             absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(PiecewiseLinearCalibration::Validate({{100, 0}, {NAN, 10}}).code(),
             absl::StatusCode::kInvalidArgument);
-  // The real-world defect of FIELD-NOTES §2.
+  // The real-world defect of docs/formats.md §2.
   absl::Status s = PiecewiseLinearCalibration::Validate({{1162, 0}, {2612, 22.5}, {2164, 45}});
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(s.message().find("monotonic"), std::string::npos) << s;

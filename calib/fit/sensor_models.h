@@ -5,7 +5,7 @@
 //  - RationalHallModel (Hall sensors): with x = (raw - mu) / sigma,
 //      angle_rad = (p1 x^3 + p2 x^2 + p3 x + p4) / (x^2 + q1 x + q2).
 //    mu and sigma are NOT free parameters: an affine change of x is absorbed
-//    exactly by p and q (DESIGN.md, "a second, smaller trap"), so they are
+//    exactly by p and q (docs/design.md, "The Hall model's redundant parameters"), so they are
 //    fixed to the mean and standard deviation of the raw values the model was
 //    fitted on, and only p, q are fitted. Compare models by their curves
 //    (Curve / AngleRadFromRaw), never by raw coefficients.

@@ -3,7 +3,7 @@
 //
 // The paper alternates between sites/transform given angles and angles given
 // sites. That is coordinate descent, and it crawls exactly where it matters:
-// along the gauge valley (DESIGN.md; offsetting joint k by d and rotating the
+// along the gauge valley (docs/design.md; offsetting joint k by d and rotating the
 // sites distal to k by -d about its axis fit the markers equally well) only
 // the site priors pull, ~0.1% per round for a 0.2 mm extension prior against
 // thousands of frames, so the joint zeros would stay where the manual

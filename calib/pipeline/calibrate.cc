@@ -90,7 +90,7 @@ absl::StatusOr<Eigen::MatrixXd> ResampledRaw(const SessionData& s,
   return out;
 }
 
-// How far only the site priors fix each joint's zero (DESIGN.md, the gauge).
+// How far only the site priors fix each joint's zero (docs/design.md, the gauge).
 // Two motions leave every marker fit unchanged in every frame:
 //  - offset joint k by d and rotate the sites on k's own body by -d about
 //    k's axis: exact only when every marker k moves sits on that body (a

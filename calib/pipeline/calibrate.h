@@ -122,7 +122,7 @@ struct JointResult {
   // (where the driver extrapolates).
   double raw_outside_table_fraction = 0;
   // 1-sigma of the joint's zero where only the site priors determine it (an
-  // exact gauge, DESIGN.md; 0 when the data fix it), deg. On the built-in
+  // exact gauge, docs/design.md; 0 when the data fix it), deg. On the built-in
   // hand: 0.09 for each J1 (its extension tip's 0.2 mm), 0.5 for WRJ2 (only
   // the four forearm markers' 2 mm priors fix the transform's rotation
   // about its axis), 0 for the rest.

@@ -148,7 +148,7 @@ ComposedModel HandWithPriors(double hand_placed_sigma_m, double extension_sigma_
   return *std::move(c);
 }
 
-// The gauge test (DESIGN.md): hand-placed sites 8 mm off their measured
+// The gauge test (docs/design.md): hand-placed sites 8 mm off their measured
 // positions (3x the simulator's default; the priors say 8 mm), extension
 // tips within their machined 0.2 mm. The J1 zeros, which markers alone
 // cannot tell from a rotation of the extension tip's site, must still come

@@ -1,4 +1,4 @@
-// Direct refinement (beyond the paper; DESIGN.md "direct estimation of
+// Direct refinement (beyond the paper; docs/design.md: "direct estimation of
 // sensor parameters from markers in one problem"): after the sensor fits,
 // each joint's curve gets an affine correction, angle = a + b * curve(raw),
 // estimated together with the mocap transform and the sites from the marker

@@ -7,7 +7,7 @@
 // joints the Jacobian column of a point x is axis x (x - anchor) or the axis,
 // with the axis and anchor MuJoCo computed in mj_kinematics (xaxis, xanchor).
 // That is exactly what mj_jac computes, without the mj_comPos pass it needs
-// (FIELD-NOTES §6: 2.9 us for mj_kinematics alone, 4.4 us with comPos and 16
+// (docs/design.md, "Measured costs": 2.9 us for mj_kinematics alone, 4.4 us with comPos and 16
 // site Jacobians), and only for the joints that move the point, which is how
 // the solvers exploit that the digits are independent given the palm.
 //

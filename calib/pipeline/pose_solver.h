@@ -10,7 +10,7 @@
 //    gradient pushes outward is held there for the step and the rest solve
 //    on; steps are clamped to the box. This never stalls at a limit, which is
 //    what made one generic Ceres Solve per frame cost 310-450 us
-//    (FIELD-NOTES §6);
+//    (docs/design.md, "Measured costs");
 //  - analytic Jacobians (HandKinematics: MuJoCo's joint axes and anchors);
 //  - occluded markers left out.
 // One mj_kinematics per iteration serves all digits at once: each marker's

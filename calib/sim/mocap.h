@@ -1,10 +1,10 @@
 // The motion-capture side of the session simulator: true marker sites, the
 // mocap->model transform, what the mocap system reports, and the clocks.
 //
-// Purpose: produce PhaseSpace-like observations (FIELD-NOTES §3) of markers
+// Purpose: produce PhaseSpace-like observations (docs/formats.md §3) of markers
 // whose true positions are known, with the defects the engine must survive:
 // noise, occlusion in runs (worse on the thumb), ghost markers, an unknown
-// rigid transform, perturbed sites (DESIGN.md, the gauge trap), and separate
+// rigid transform, perturbed sites (docs/design.md, the gauge trap), and separate
 // clocks with a fixed offset.
 //
 // Units: model-side inputs in metres, seconds; the mocap output in

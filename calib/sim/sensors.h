@@ -3,7 +3,7 @@
 //
 // Purpose: calibration accuracy is measured against these curves, so they
 // must be realistic and must NOT belong to the model family the calibration
-// fits (DESIGN.md, step 6): a potentiometer is affine; a Hall sensor is
+// fits (docs/design.md, step 6): a potentiometer is affine; a Hall sensor is
 //   raw = c + A * tanh((angle_deg - a0_deg) / w_deg) + b * (angle_deg - a0_deg)
 // with A and b of one sign (strictly monotonic, S-shaped like the Hall tables
 // in models/shadow_hand/robot.json). tanh is not a ratio of polynomials, so

@@ -31,7 +31,7 @@ TEST(ManualTableTest, EvaluatesByShadowsRuleAndNamesTheJointOfABadTable) {
   EXPECT_DOUBLE_EQ(t->AngleDegFromRaw(1500), 15);
   EXPECT_DOUBLE_EQ(t->AngleDegFromRaw(500), -15);
   EXPECT_DOUBLE_EQ(t->AngleDegFromRaw(3500), 120);
-  // The real-world defect of FIELD-NOTES §2: not monotonic.
+  // The real-world defect of docs/formats.md §2: not monotonic.
   absl::StatusOr<fit::PiecewiseLinearCalibration> bad =
       ManualTable(Sensor("THJ2", {{1162, 0}, {2612, 22.5}, {2164, 45}}));
   EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);

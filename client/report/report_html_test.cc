@@ -244,7 +244,7 @@ TEST(BuildReportHtmlTest, KeptJointsSayWhyAndLoopPairsAreListed) {
 
 TEST(BuildReportHtmlTest, ProblemsOfOneJointAreShownOnItsCard) {
   ReportInput in = MakeInput();
-  // A non-monotonic manual table (FIELD-NOTES §2) for MFJ3.
+  // A non-monotonic manual table (docs/formats.md §2) for MFJ3.
   calib::v1::JointSensor* s = in.robot.mutable_config()->mutable_sensors(1);
   s->clear_manual_calibration();
   AddPoint(s->mutable_manual_calibration(), 1162, 0);
