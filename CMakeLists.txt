@@ -42,7 +42,7 @@ enable_testing()
 
 # calib_test(NAME [DEPS lib...] [ARGS ...]): the unit test NAME.cc beside the
 # unit it tests, linked with gtest_main, run from the source root so tests can
-# find models/ and ../shared/.
+# find models/ and tests/data/.
 function(calib_test name)
   cmake_parse_arguments(T "" "" "DEPS;ARGS;LABELS" ${ARGN})
   add_executable(${name} ${name}.cc)

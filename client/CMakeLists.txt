@@ -61,5 +61,5 @@ calib_test(shadow_calibration_test DEPS calib_client calib_export)
 calib_test(calibctl_e2e_test DEPS calib_client calib_test_support LABELS integration)
 calib_test(calibctl_robot_import_e2e_test DEPS calib_client calib_test_support
   LABELS integration)
-# calibctl upload --mocap file.c3d end to end, on ../shared/data/c3d samples.
+# calibctl upload --mocap file.c3d end to end, on the tests/data/c3d samples.
 calib_test(calibctl_c3d_e2e_test DEPS calib_client calib_test_support LABELS integration)

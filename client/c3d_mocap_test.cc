@@ -3,7 +3,6 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -155,8 +154,7 @@ TEST(C3dMocapTest, MarkerSourcesFromTheConfig) {
 
 // The real sample: labels RFT1.. and the lower-case "pv4".
 TEST(C3dMocapTest, SampleFile) {
-  const std::string path = "../shared/data/c3d/Eb015pr.c3d";
-  if (!std::filesystem::exists(path)) GTEST_SKIP() << path << " is absent";
+  const std::string path = "tests/data/c3d/Eb015pr.c3d";  // a missing file fails below
   absl::StatusOr<io::C3dFile> file = io::ReadC3dFile(path);
   ASSERT_TRUE(file.ok()) << file.status();
   absl::StatusOr<C3dMocap> mocap =

@@ -1,6 +1,6 @@
 // calibctl upload --mocap file.c3d as a user runs it: the real binary
 // ($CALIBCTL) against a real calibd ($CALIBD) on loopback, with the sample
-// C3D files of ../shared/data/c3d mapped to the built-in hand's markers.
+// C3D files of tests/data/c3d mapped to the built-in hand's markers.
 
 #include <gmock/gmock.h>
 #include <google/protobuf/util/json_util.h>
@@ -22,7 +22,7 @@ using ::testing::HasSubstr;
 using ::testing::Not;
 using ::testing::StartsWith;
 
-const char kSampleDir[] = "../shared/data/c3d";
+const char kSampleDir[] = "tests/data/c3d";
 
 using calib::testing::CommandRun;
 std::string ReadAll(const std::string& path) { return calib::testing::ReadWholeFile(path); }
@@ -30,9 +30,8 @@ std::string ReadAll(const std::string& path) { return calib::testing::ReadWholeF
 class CalibctlC3dTest : public calib::testing::CalibctlFixture {
  protected:
   void SetUp() override {
-    if (!std::filesystem::exists(kSampleDir)) {
-      GTEST_SKIP() << kSampleDir << " is absent (the shared sample C3D files)";
-    }
+    // Part of the repository: missing files fail the test, never skip it.
+    ASSERT_TRUE(std::filesystem::exists(kSampleDir)) << kSampleDir << " is missing from the tree";
     CalibctlFixture::SetUp();
   }
 

@@ -23,7 +23,7 @@ using ::testing::HasSubstr;
 using testing::TestC3dWriter;
 using testing::TestPoint;
 
-const char kSampleDir[] = "../shared/data/c3d";
+const char kSampleDir[] = "tests/data/c3d";
 const char kCorpusDir[] = "calib/io/fuzz/c3d_corpus";
 
 // Three points over four frames, the second point invalid in the second
@@ -421,16 +421,13 @@ TEST(C3dTest, MissingFileIsNotFound) {
   EXPECT_THAT(file.status().message(), HasSubstr("/nonexistent/x.c3d"));
 }
 
-// --- The sample files in ../shared/data/c3d -------------------------------
+// --- The sample files in tests/data/c3d -----------------------------------
 
+// The files are part of the repository, so a missing one fails the test
+// (NOT_FOUND naming the path) instead of skipping it.
 absl::StatusOr<C3dFile> Sample(const std::string& name) {
   return ReadC3dFile(std::string(kSampleDir) + "/" + name);
 }
-
-#define SKIP_WITHOUT_SAMPLES()                                                \
-  if (!std::filesystem::exists(kSampleDir)) {                                 \
-    GTEST_SKIP() << kSampleDir << " is absent (the shared sample C3D files)"; \
-  }
 
 void Describe(const std::string& name, const C3dFile& file) {
   std::cout << name << ": " << C3dProcessorName(file.processor) << " "
@@ -477,7 +474,6 @@ void ExpectSameRecording(const C3dFile& a, const C3dFile& b, double max_steps = 
 }
 
 TEST(C3dSampleTest, Eb015VariantsReadAlike) {
-  SKIP_WITHOUT_SAMPLES();
   absl::StatusOr<C3dFile> pi = Sample("Eb015pi.c3d"), pr = Sample("Eb015pr.c3d"),
                           vr = Sample("Eb015vr.c3d");
   ASSERT_TRUE(pi.ok()) << pi.status();
@@ -507,7 +503,6 @@ TEST(C3dSampleTest, Eb015VariantsReadAlike) {
 }
 
 TEST(C3dSampleTest, Sample01VariantsReadAlike) {
-  SKIP_WITHOUT_SAMPLES();
   absl::StatusOr<C3dFile> pc = Sample("pc_int.c3d"), dec = Sample("Dec_real.c3d"),
                           sgi = Sample("sgi_real.c3d");
   ASSERT_TRUE(pc.ok()) << pc.status();
@@ -530,7 +525,6 @@ TEST(C3dSampleTest, Sample01VariantsReadAlike) {
 }
 
 TEST(C3dSampleTest, PhaseSpaceFileWithoutParameters) {
-  SKIP_WITHOUT_SAMPLES();
   absl::StatusOr<C3dFile> file = Sample("phasespace_sample.c3d");
   ASSERT_TRUE(file.ok()) << file.status();
   Describe("phasespace_sample", *file);
@@ -551,7 +545,6 @@ TEST(C3dSampleTest, PhaseSpaceFileWithoutParameters) {
 }
 
 TEST(C3dSampleTest, BadParameterSectionRecovers) {
-  SKIP_WITHOUT_SAMPLES();
   absl::StatusOr<C3dFile> file = Sample("bad_parameter_section.c3d");
   ASSERT_TRUE(file.ok()) << file.status();
   Describe("bad_parameter_section", *file);
@@ -607,7 +600,7 @@ TEST(C3dSampleTest, BadParameterSectionRecovers) {
 // --- The fuzzer's corpus, replayed -----------------------------------------
 
 TEST(C3dCorpusTest, EveryCorpusFileReturns) {
-  if (!std::filesystem::exists(kCorpusDir)) GTEST_SKIP() << kCorpusDir << " is absent";
+  ASSERT_TRUE(std::filesystem::exists(kCorpusDir)) << kCorpusDir << " is missing from the tree";
   int files = 0, ok = 0;
   for (const auto& entry : std::filesystem::directory_iterator(kCorpusDir)) {
     if (!entry.is_regular_file()) continue;

@@ -9,17 +9,18 @@
 #   CALIBCTL=/path/to/calibctl tests/container/container_test.sh
 #   CALIB_IMAGE=calib-dev tests/container/container_test.sh
 #
-# Needs ../shared/tools/container-env.sh beside the repository (it installs and
-# configures podman and bootstraps the debian:bookworm base image). Without it, or when
-# podman cannot be set up, the test prints SKIP and exits 0.
+# Runs scripts/container-env.sh first (it installs and configures podman and bootstraps the
+# debian:bookworm base image; docs/packages.md). That script is part of the repository: if it
+# is missing the test FAILS. Only when podman cannot be set up on this machine (or does not
+# work once installed) does the test print SKIP and exit 0.
 # The host calibctl is build/client/calibctl (scripts/build.sh); when it is missing the
 # test uses the calibctl copied out of the image (same Debian 12, same libraries).
-# Exit status: 0 all checks passed (or skipped), 1 a check failed.
+# Exit status: 0 all checks passed (or skipped), 1 a check failed (or the set-up script is missing).
 set -euo pipefail
 
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
 ROOT=$PWD
-ENV_SCRIPT=$(cd "$ROOT/.." && pwd)/shared/tools/container-env.sh
+ENV_SCRIPT=$ROOT/scripts/container-env.sh
 IMAGE=${CALIB_IMAGE:-calib}
 CPUS=2
 # The timeouts are generous: the machines are shared and the first start creates the db.
@@ -82,7 +83,7 @@ skip() {
 # ---------------------------------------------------------------- setup
 phase setup
 if [[ ! -f "$ENV_SCRIPT" ]]; then
-  skip "$ENV_SCRIPT not found (it sits beside the repository as ../shared); no container tooling"
+  fatal "$ENV_SCRIPT not found: it is part of the repository"
 fi
 if ! bash "$ENV_SCRIPT" >"$WORK/container-env.log" 2>&1; then
   sed 's/^/  | /' "$WORK/container-env.log" | tail -20
