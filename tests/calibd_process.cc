@@ -151,6 +151,37 @@ std::string CalibdProcess::CreateToken(const std::string& role, const std::strin
   return std::string(absl::StripTrailingAsciiWhitespace(out));
 }
 
+v1::UploadStatus GetUploadStatus(v1::CalibService::Stub& stub, const std::string& token,
+                                 const std::string& session) {
+  grpc::ClientContext context;
+  CalibdProcess::AuthorizeWith(context, token);
+  v1::GetUploadStatusRequest request;
+  request.set_session(session);
+  v1::UploadStatus status;
+  const grpc::Status s = stub.GetUploadStatus(&context, request, &status);
+  EXPECT_TRUE(s.ok()) << session << ": " << s.error_message();
+  return status;
+}
+
+std::vector<v1::SampleBatch> ReadAllBatches(v1::CalibService::Stub& stub, const std::string& token,
+                                            const std::string& session, grpc::Status* status) {
+  grpc::ClientContext context;
+  CalibdProcess::AuthorizeWith(context, token);
+  v1::ReadSamplesRequest request;
+  request.set_session(session);
+  auto reader = stub.ReadSamples(&context, request);
+  std::vector<v1::SampleBatch> batches;
+  v1::SampleBatch batch;
+  while (reader->Read(&batch)) batches.push_back(batch);
+  const grpc::Status s = reader->Finish();
+  if (status != nullptr) {
+    *status = s;
+  } else {
+    EXPECT_TRUE(s.ok()) << session << ": " << s.error_message();
+  }
+  return batches;
+}
+
 UploadOutcome UploadBatches(v1::CalibService::Stub& stub, const std::string& token,
                             const std::string& session,
                             const std::vector<v1::SampleBatch>& batches, int stop_after_acks) {

@@ -79,6 +79,16 @@ UploadOutcome UploadBatches(v1::CalibService::Stub& stub, const std::string& tok
                             const std::string& session,
                             const std::vector<v1::SampleBatch>& batches, int stop_after_acks = 0);
 
+// GetUploadStatus of `session` with `token` (the call must succeed).
+v1::UploadStatus GetUploadStatus(v1::CalibService::Stub& stub, const std::string& token,
+                                 const std::string& session);
+
+// ReadSamples of `session` with `token`: every batch streamed, in order.
+// The call's final status goes to `status` when given, else it must be OK.
+std::vector<v1::SampleBatch> ReadAllBatches(v1::CalibService::Stub& stub, const std::string& token,
+                                            const std::string& session,
+                                            grpc::Status* status = nullptr);
+
 // Runs a command, returns its exit status and captures stdout (tests only).
 int RunCommand(const std::vector<std::string>& argv, std::string* out = nullptr);
 

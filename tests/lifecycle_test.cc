@@ -43,28 +43,11 @@ std::vector<v1::SampleBatch> Batches(int count) {
 }
 
 std::vector<v1::SampleBatch> ReadBack(const CalibdProcess& calibd) {
-  auto stub = calibd.Stub();
-  grpc::ClientContext context;
-  calibd.Authorize(context);
-  v1::ReadSamplesRequest request;
-  request.set_session(kSession);
-  auto reader = stub->ReadSamples(&context, request);
-  std::vector<v1::SampleBatch> batches;
-  v1::SampleBatch batch;
-  while (reader->Read(&batch)) batches.push_back(batch);
-  EXPECT_TRUE(reader->Finish().ok());
-  return batches;
+  return ReadAllBatches(*calibd.Stub(), calibd.admin_token(), kSession);
 }
 
 int64_t NextSeq(const CalibdProcess& calibd) {
-  auto stub = calibd.Stub();
-  grpc::ClientContext context;
-  calibd.Authorize(context);
-  v1::GetUploadStatusRequest request;
-  request.set_session(kSession);
-  v1::UploadStatus status;
-  EXPECT_TRUE(stub->GetUploadStatus(&context, request, &status).ok());
-  return status.next_seq();
+  return GetUploadStatus(*calibd.Stub(), calibd.admin_token(), kSession).next_seq();
 }
 
 using UploadStream = grpc::ClientReaderWriter<v1::UploadSamplesRequest, v1::UploadSamplesResponse>;

@@ -49,27 +49,10 @@ class UploadTest : public ::testing::Test {
     return UploadBatches(*stub_, calibd_->admin_token(), kSession, batches);
   }
 
-  v1::UploadStatus Status() {
-    grpc::ClientContext context;
-    calibd_->Authorize(context);
-    v1::GetUploadStatusRequest request;
-    request.set_session(kSession);
-    v1::UploadStatus status;
-    EXPECT_TRUE(stub_->GetUploadStatus(&context, request, &status).ok());
-    return status;
-  }
+  v1::UploadStatus Status() { return GetUploadStatus(*stub_, calibd_->admin_token(), kSession); }
 
   std::vector<v1::SampleBatch> ReadBack() {
-    grpc::ClientContext context;
-    calibd_->Authorize(context);
-    v1::ReadSamplesRequest request;
-    request.set_session(kSession);
-    auto reader = stub_->ReadSamples(&context, request);
-    std::vector<v1::SampleBatch> batches;
-    v1::SampleBatch batch;
-    while (reader->Read(&batch)) batches.push_back(batch);
-    EXPECT_TRUE(reader->Finish().ok());
-    return batches;
+    return ReadAllBatches(*stub_, calibd_->admin_token(), kSession);
   }
 
   // A bad batch in the middle: earlier batches stored, it and later ones not.
