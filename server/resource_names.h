@@ -16,6 +16,17 @@
 
 namespace calib::server {
 
+// Longest prefix of a user-supplied string echoed in an error, in bytes.
+inline constexpr size_t kMaxEchoedBytes = 64;
+
+// A user-supplied string (an id, a name, a token) for an error message:
+// quoted, control characters escaped, UTF-8 kept as is, and cut after at most
+// kMaxEchoedBytes bytes at a character boundary, with the full length, e.g.
+//   "aaaaaaaa...a"... (8000 bytes)
+// An error travels in gRPC metadata (8 KiB by default): echoing a huge id
+// whole would make the client see RESOURCE_EXHAUSTED instead of the error.
+std::string QuoteForError(absl::string_view value);
+
 struct SessionName {
   std::string robot_id;
   std::string session_id;

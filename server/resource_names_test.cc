@@ -3,6 +3,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "absl/strings/str_cat.h"
+
 namespace calib::server {
 namespace {
 
@@ -73,6 +75,39 @@ TEST(ResourceNamesTest, AddPageStopsAtTheSizeAndTokensTheLastRow) {
   EXPECT_FALSE(AddPage(std::vector<Row>{{"f"}}, *page, [](const Row&) {
                  return absl::InternalError("x");
                }).ok());
+}
+
+TEST(ResourceNamesTest, QuoteForErrorCapsLongStringsAtACharacterBoundary) {
+  EXPECT_EQ(QuoteForError("hand-1"), "\"hand-1\"");
+  EXPECT_EQ(QuoteForError("a\nb"), "\"a\\nb\"");
+  EXPECT_EQ(QuoteForError(std::string(8000, 'a')),
+            absl::StrCat("\"", std::string(kMaxEchoedBytes, 'a'), "\"... (8000 bytes)"));
+  // 63 ASCII bytes then 'é' (2 bytes) straddling the 64-byte cut: the cut
+  // backs off to before the 'é' instead of keeping half of it.
+  const std::string straddling = std::string(63, 'a') + "\xc3\xa9" + std::string(100, 'b');
+  EXPECT_EQ(QuoteForError(straddling),
+            absl::StrCat("\"", std::string(63, 'a'), "\"... (", straddling.size(), " bytes)"));
+  // A 4-byte character at the cut.
+  const std::string emoji = std::string(62, 'a') + "\xf0\x9f\x98\x80" + "zz";
+  EXPECT_EQ(QuoteForError(emoji),
+            absl::StrCat("\"", std::string(62, 'a'), "\"... (", emoji.size(), " bytes)"));
+}
+
+TEST(ResourceNamesTest, ErrorsEchoAtMostACappedId) {
+  const std::string huge(8000, 'x');
+  for (absl::Status status :
+       {ValidateId(huge, "robot_id"), ParseRobotName("robots/" + huge, "name").status(),
+        ParseSessionName(huge, "name").status(), ParseCalibrationName(huge, "name").status(),
+        DecodePageToken(huge).status()}) {
+    EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_LT(status.message().size(), 300u) << status.message().substr(0, 300);
+    EXPECT_THAT(status.message(), HasSubstr(" bytes)"));
+  }
+}
+
+TEST(ResourceNamesTest, ABadUtf8CharacterIsNamedWhole) {
+  absl::Status status = ValidateId("h\xc3\xa4nd", "robot_id");
+  EXPECT_THAT(status.message(), HasSubstr("contains \"\xc3\xa4\" at byte 1")) << status;
 }
 
 TEST(ResourceNamesTest, GeneratedIdsAreValidAndDistinct) {
