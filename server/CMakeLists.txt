@@ -28,6 +28,7 @@ calib_test(resource_names_test DEPS calib_server)
 calib_test(sample_batches_test DEPS calib_server)
 calib_test(robot_validation_test DEPS calib_server)
 calib_test(calibration_jobs_test DEPS calib_server)
+calib_test(server_test DEPS calib_server)
 
 # Exporting a calibration result as files: JSON, Shadow calibration.yaml, paper form.
 add_library(calib_export STATIC calibration_export.cc)
