@@ -1,5 +1,6 @@
 #include "calib/model.h"
 
+#include <algorithm>
 #include <cassert>
 #include <cstdint>
 #include <cstdio>
@@ -15,6 +16,7 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
@@ -116,12 +118,39 @@ absl::StatusOr<std::pair<MjModelPtr, std::string>> LoadXml(const char* filename,
   return std::make_pair(std::move(model), std::move(warning));
 }
 
+// The number of bodies (or joints) a <composite> generates: the product of
+// its `count` attribute (up to 3 integers), at least 1.
+int64_t CompositeCount(const tinyxml2::XMLElement& composite) {
+  const char* count = composite.Attribute("count");
+  if (count == nullptr) return 1;
+  int64_t product = 1;
+  for (absl::string_view part : absl::StrSplit(count, ' ', absl::SkipWhitespace())) {
+    int64_t n = 0;
+    if (absl::SimpleAtoi(part, &n) && n > 1) product = std::min<int64_t>(product * n, 1LL << 40);
+  }
+  return product;
+}
+
 // An MJCF given as a string must be self-contained: MuJoCo would otherwise
 // read any path named in a file attribute (include, mesh, texture, hfield,
-// skin) from this machine's disk. Syntax errors are left for MuJoCo to report.
-absl::Status CheckSelfContained(std::string_view xml, std::string_view source_name) {
+// skin) from this machine's disk. It must also be within `limits`. Syntax
+// errors are left for MuJoCo to report.
+absl::Status CheckDocument(std::string_view xml, std::string_view source_name,
+                           const MjcfLimits& limits) {
+  if (static_cast<int64_t>(xml.size()) > limits.max_bytes) {
+    return absl::InvalidArgumentError(absl::StrCat(ToAbsl(source_name), ": MJCF is ", xml.size(),
+                                                   " bytes; the limit is ", limits.max_bytes,
+                                                   " (max_bytes)"));
+  }
   tinyxml2::XMLDocument doc;
   if (doc.Parse(xml.data(), xml.size()) != tinyxml2::XML_SUCCESS) return absl::OkStatus();
+  int64_t elements = 0, bodies = 0, joints = 0;
+  // Counting stops at the first limit passed: the rest is never walked.
+  auto over = [&](const char* what, int64_t limit, const char* field) {
+    return absl::InvalidArgumentError(absl::StrCat(ToAbsl(source_name), ": MJCF has more than ",
+                                                   limit, " ", what, "; the limit is ", limit,
+                                                   " (", field, ")"));
+  };
   std::vector<const tinyxml2::XMLElement*> pending = {doc.RootElement()};
   while (!pending.empty()) {
     const tinyxml2::XMLElement* element = pending.back();
@@ -135,6 +164,23 @@ absl::Status CheckSelfContained(std::string_view xml, std::string_view source_na
             "\"); an MJCF given as a document must be self-contained (use primitive geoms, "
             "not meshes or includes)"));
       }
+    }
+    const absl::string_view name = element->Name();
+    if (name == "body") ++bodies;
+    if (name == "joint" || name == "freejoint") ++joints;
+    if (name == "composite") {
+      const int64_t generated = CompositeCount(*element);
+      bodies += generated;
+      joints += generated;
+    }
+    if (++elements > limits.max_elements) {
+      return over("elements", limits.max_elements, "max_elements");
+    }
+    if (bodies > limits.max_bodies) {
+      return over("<body> elements", limits.max_bodies, "max_bodies");
+    }
+    if (joints > limits.max_joints) {
+      return over("<joint> elements", limits.max_joints, "max_joints");
     }
     for (const tinyxml2::XMLElement* child = element->FirstChildElement(); child != nullptr;
          child = child->NextSiblingElement()) {
@@ -212,7 +258,20 @@ Model::Model(MjModelPtr model, std::string source_name, std::string load_warning
       body_ids_(IndexNames(*model_, mjOBJ_BODY, model_->nbody)),
       site_ids_(IndexNames(*model_, mjOBJ_SITE, model_->nsite)) {}
 
-absl::StatusOr<Model> Model::FromXmlString(std::string_view xml, std::string_view source_name) {
+absl::Status MjcfLimits::Validate() const {
+  for (auto [field, value] : {std::pair<const char*, int64_t>{"max_bytes", max_bytes},
+                              {"max_bodies", max_bodies},
+                              {"max_joints", max_joints},
+                              {"max_elements", max_elements}}) {
+    if (value < 1) {
+      return absl::InvalidArgumentError(absl::StrCat(field, " is ", value, "; must be >= 1"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<Model> Model::FromXmlString(std::string_view xml, std::string_view source_name,
+                                           const MjcfLimits& limits) {
   InstallMujocoHandlers();
   // The parser stops at a NUL; refuse instead of silently compiling a prefix.
   if (xml.find('\0') != std::string_view::npos) {
@@ -222,7 +281,7 @@ absl::StatusOr<Model> Model::FromXmlString(std::string_view xml, std::string_vie
   if (xml.size() >= static_cast<size_t>(INT32_MAX)) {
     return absl::InvalidArgumentError(absl::StrCat(ToAbsl(source_name), ": MJCF is too large"));
   }
-  if (absl::Status s = CheckSelfContained(xml, source_name); !s.ok()) return s;
+  if (absl::Status s = CheckDocument(xml, source_name, limits); !s.ok()) return s;
   ScopedVfs vfs;
   if (!vfs.AddFile(kVfsFileName, xml)) {
     return absl::InternalError(

@@ -77,17 +77,43 @@ struct JointRange {
   double upper = 0;
 };
 
+// Size limits on an MJCF given as a document (it may come from the network).
+// MuJoCo compiles under a process-wide lock and allocates in proportion to
+// the model: a 100k-body document held that lock for 115 s and 434 MB before
+// failing. Counted in the XML (tinyxml2) before MuJoCo sees it, so a document
+// over a limit costs one parse. The built-in hand has 25 bodies, 29 joints and
+// ~150 elements in 10 KB; these defaults leave room for 20 such hands.
+struct MjcfLimits {
+  int64_t max_bytes = 1 << 20;
+  // <body> elements (the implicit world body not counted); a <composite>
+  // counts as the product of its `count` attribute.
+  int max_bodies = 1000;
+  // <joint> and <freejoint> elements; a <composite> as for bodies.
+  int max_joints = 1000;
+  // All elements (geoms, sites, defaults, ...).
+  int max_elements = 20000;
+
+  // INVALID_ARGUMENT naming the field, the value and the rule (each >= 1).
+  absl::Status Validate() const;
+};
+
 class Model {
  public:
   // Parses and compiles the MJCF document `xml`. `source_name` (a file name,
   // "robots/hand-1", ...) only labels error messages. The document must be
   // self-contained: an attribute naming a file (<include file>, mesh, texture,
   // hfield, skin) is rejected, since it may come from the network and would
-  // otherwise read this machine's disk. Errors: INVALID_ARGUMENT with
-  // source_name and MuJoCo's message (which names the element and line), e.g.
+  // otherwise read this machine's disk. A document over one of `limits` is
+  // rejected before compiling, naming the limit:
+  //   "robots/x: MJCF has more than 1000 <body> elements; the limit is 1000
+  //    (max_bodies)"
+  // Errors: INVALID_ARGUMENT with source_name and MuJoCo's message (which
+  // names the element and line), e.g.
   //   "robots/x: MJCF rejected by MuJoCo: XML Error: Schema violation:
   //    unrecognized attribute: 'foo' Element 'joint', line 12"
-  static absl::StatusOr<Model> FromXmlString(std::string_view xml, std::string_view source_name);
+  // `limits` must be valid (Validate()).
+  static absl::StatusOr<Model> FromXmlString(std::string_view xml, std::string_view source_name,
+                                             const MjcfLimits& limits = {});
 
   // Loads an MJCF file from trusted local storage; it may include files and
   // use meshes, resolved against its directory.

@@ -309,6 +309,51 @@ TEST(ModelTest, EmptyAndNulDocumentsAreRejected) {
   EXPECT_THAT(std::string(nul.status().message()), HasSubstr("NUL"));
 }
 
+// A chain of `bodies` bodies, each with a hinge and a geom.
+std::string ChainXml(int bodies) {
+  std::string xml = "<mujoco><worldbody>";
+  for (int i = 0; i < bodies; ++i) {
+    xml += "<body name=\"b" + std::to_string(i) +
+           "\"><joint type=\"hinge\"/><geom size=\"0.01\"/>";
+  }
+  for (int i = 0; i < bodies; ++i) xml += "</body>";
+  return xml + "</worldbody></mujoco>";
+}
+
+// Oversized documents are refused before MuJoCo compiles them (which holds a
+// process-wide lock), naming the limit.
+TEST(ModelTest, DocumentsOverTheSizeLimitsAreRefusedNamingTheLimit) {
+  const MjcfLimits limits{.max_bytes = 1 << 20, .max_bodies = 50, .max_joints = 40,
+                          .max_elements = 200};
+  ASSERT_TRUE(limits.Validate().ok());
+  EXPECT_TRUE(Model::FromXmlString(ChainXml(40), "ok.xml", limits).ok());
+
+  auto bodies = Model::FromXmlString(ChainXml(51), "big.xml", {.max_bodies = 50});
+  EXPECT_EQ(bodies.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(bodies.status().message(),
+            "big.xml: MJCF has more than 50 <body> elements; the limit is 50 (max_bodies)");
+  auto joints = Model::FromXmlString(ChainXml(41), "big.xml", limits);
+  EXPECT_THAT(joints.status().message(), HasSubstr("more than 40 <joint> elements; the limit is "
+                                                   "40 (max_joints)"));
+  auto elements = Model::FromXmlString(ChainXml(45), "big.xml",
+                                       {.max_bodies = 1000, .max_joints = 1000, .max_elements = 100});
+  EXPECT_THAT(elements.status().message(), HasSubstr("(max_elements)"));
+  auto bytes = Model::FromXmlString(ChainXml(10), "big.xml", {.max_bytes = 100});
+  EXPECT_THAT(bytes.status().message(), HasSubstr("bytes; the limit is 100 (max_bytes)"));
+  // A composite generates its bodies from one element.
+  const std::string composite =
+      "<mujoco><worldbody><composite type=\"grid\" count=\"100 100 1\" spacing=\"0.01\">"
+      "<geom size=\"0.001\"/></composite></worldbody></mujoco>";
+  auto grid = Model::FromXmlString(composite, "grid.xml");
+  EXPECT_THAT(grid.status().message(), HasSubstr("(max_bodies)"));
+
+  // The defaults hold a 100k-body document off MuJoCo (which took 115 s).
+  auto huge = Model::FromXmlString(ChainXml(100000), "huge.xml");
+  EXPECT_THAT(huge.status().message(), HasSubstr("the limit is"));
+
+  EXPECT_EQ(MjcfLimits{.max_joints = 0}.Validate().message(), "max_joints is 0; must be >= 1");
+}
+
 TEST(ModelTest, LoadsFromStringAndReportsCounts) {
   auto model = Model::FromXmlString(OneJointXml("range=\"-1 1\" limited=\"true\""), "one");
   ASSERT_TRUE(model.ok()) << model.status();
