@@ -4,6 +4,7 @@
 #include <google/protobuf/util/json_util.h>
 #include <google/protobuf/util/time_util.h>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "calib/model.h"
@@ -37,6 +38,9 @@ absl::Status ServiceOptions::Validate() const {
   if (upload_window < 1) {
     return absl::InvalidArgumentError(
         absl::StrFormat("upload_window is %d; must be >= 1", upload_window));
+  }
+  if (absl::Status s = mjcf_limits.Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("mjcf_limits.", s.message()));
   }
   return absl::OkStatus();
 }
@@ -99,7 +103,7 @@ absl::Status CalibServiceImpl::ResolveAndValidateModel(v1::Robot& robot) const {
     }
     case v1::Robot::kMjcf:
       if (robot.mjcf().empty()) return absl::InvalidArgumentError("robot.mjcf is empty");
-      model = Model::FromXmlString(robot.mjcf(), "robot.mjcf");
+      model = Model::FromXmlString(robot.mjcf(), "robot.mjcf", options_.mjcf_limits);
       break;
     case v1::Robot::MODEL_NOT_SET:
       return absl::InvalidArgumentError(
@@ -279,8 +283,8 @@ absl::StatusOr<v1::Session> CalibServiceImpl::DoCreateSession(
       }
       if (!known) {
         return absl::InvalidArgumentError(absl::StrFormat(
-            "session.loop_fingertips[%d]: \"%s\" is not a fingertip of %s (has: %s)", i,
-            in.loop_fingertips(i), robot->name(), absl::StrJoin(names, ", ")));
+            "session.loop_fingertips[%d]: %s is not a fingertip of %s (has: %s)", i,
+            QuoteForError(in.loop_fingertips(i)), robot->name(), absl::StrJoin(names, ", ")));
       }
     }
   }

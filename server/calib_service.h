@@ -21,6 +21,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "calib/model.h"
 #include "calib/v1/calib_service.grpc.pb.h"
 #include "server/auth.h"
 #include "server/resource_names.h"
@@ -34,6 +35,8 @@ struct ServiceOptions {
   // robot.json.
   std::string models_dir = "models";
   BatchLimits limits;
+  // Size caps on an uploaded robot MJCF (calib/model.h).
+  MjcfLimits mjcf_limits;
   // Batches queued to storage but not yet acknowledged, per upload stream.
   int upload_window = 8;
 

@@ -8,9 +8,9 @@
 #include <vector>
 
 #include "absl/container/flat_hash_map.h"
-#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "server/resource_names.h"
 
 namespace calib::server {
 namespace {
@@ -51,8 +51,8 @@ class Problems {
   int total_ = 0;
 };
 
-// A user-supplied name, quoted and escaped for a one-line message.
-std::string Quote(const std::string& name) { return absl::StrCat("\"", absl::CEscape(name), "\""); }
+// A user-supplied name, quoted, escaped and capped for a one-line message.
+std::string Quote(const std::string& name) { return QuoteForError(name); }
 
 // `config.<field>[i] (<key> "<value>")`, or without the parenthesis when the
 // key is empty.
@@ -207,6 +207,13 @@ void CheckSensors(const RobotConfig& config, const Model& model, Problems& probl
       problems.Add(absl::StrCat(label, ".kind: unknown sensor kind ", sensor.kind()));
     }
     CheckTable(sensor.manual_calibration(), label, problems);
+    if (sensor.has_raw_range()) {
+      const double lo = sensor.raw_range().min(), hi = sensor.raw_range().max();
+      if (!std::isfinite(lo) || !std::isfinite(hi) || !(lo < hi)) {
+        problems.Add(absl::StrCat(label, ".raw_range: min ", lo, ", max ", hi,
+                                  "; need finite values with min < max (unset: 0..4095)"));
+      }
+    }
   }
 }
 
@@ -336,6 +343,26 @@ void CheckFingertips(const RobotConfig& config, const Model& model, Problems& pr
   }
 }
 
+// The upload bounds: the workspace ball and the clock range.
+void CheckInputBounds(const RobotConfig& config, Problems& problems) {
+  const v1::MocapWorkspace& workspace = config.mocap_workspace();
+  if (workspace.center_m_size() != 0) {
+    CheckVec3(workspace.center_m(), "config.mocap_workspace", "center_m", problems);
+  }
+  const double radius_m = workspace.radius_m();
+  if (!std::isfinite(radius_m) || radius_m < 0) {
+    problems.Add(absl::StrCat("config.mocap_workspace: radius_m is ", radius_m,
+                              "; need a finite value > 0 (0 = the default 10 m)"));
+  }
+  if (config.has_timestamp_bounds()) {
+    const double lo = config.timestamp_bounds().min_s(), hi = config.timestamp_bounds().max_s();
+    if (!std::isfinite(lo) || !std::isfinite(hi) || !(lo < hi)) {
+      problems.Add(absl::StrCat("config.timestamp_bounds: min_s ", lo, ", max_s ", hi,
+                                "; need finite values with min_s < max_s (unset: -60..86400)"));
+    }
+  }
+}
+
 }  // namespace
 
 absl::Status ValidateRobotConfig(const RobotConfig& config, const Model& model) {
@@ -344,6 +371,7 @@ absl::Status ValidateRobotConfig(const RobotConfig& config, const Model& model) 
   CheckMarkers(config, model, problems);
   CheckExtensions(config, model, problems);
   CheckFingertips(config, model, problems);
+  CheckInputBounds(config, problems);
   return problems.ToStatus();
 }
 

@@ -19,6 +19,10 @@
 //    than 1 nm apart); tip_sigma_m finite and > 0.
 //  * fingertips: name non-empty and unique; body exists; position_m 3 finite
 //    values; radius_m finite and >= 0.
+//  * upload bounds (robot.proto gives each default): a sensor's raw_range,
+//    when set, finite with min < max; mocap_workspace.center_m empty or 3
+//    finite values, radius_m finite and >= 0 (0 = default); timestamp_bounds,
+//    when set, finite with min_s < max_s.
 //
 // Every problem found is reported, not just the first, so one round trip is
 // enough to fix a config: the message lists them in config order joined with

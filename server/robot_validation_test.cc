@@ -390,6 +390,48 @@ TEST_F(RobotValidationTest, FingertipRadiusFiniteNonNegative) {
   ExpectProblem("radius_m is inf");
 }
 
+// --- Upload bounds ---------------------------------------------------------------
+
+TEST_F(RobotValidationTest, RawRangeFiniteAndOrdered) {
+  v1::RawRange* range = config_.mutable_sensors(2)->mutable_raw_range();
+  range->set_min(0);
+  range->set_max(65535);
+  ExpectOk();
+  range->set_max(0);
+  ExpectProblem("config.sensors[2] (joint \"FFJ4\").raw_range: min 0, max 0; need finite values "
+                "with min < max (unset: 0..4095)");
+  range->set_max(kNaN);
+  ExpectProblem("config.sensors[2] (joint \"FFJ4\").raw_range: min 0, max nan");
+}
+
+TEST_F(RobotValidationTest, MocapWorkspaceCentreAndRadius) {
+  v1::MocapWorkspace* workspace = config_.mutable_mocap_workspace();
+  workspace->set_radius_m(3);
+  SetVec(workspace->mutable_center_m(), {1, 2, 0.5});
+  ExpectOk();
+  SetVec(workspace->mutable_center_m(), {1, 2});
+  ExpectProblem("config.mocap_workspace: center_m has 2 values; need 3");
+  SetVec(workspace->mutable_center_m(), {1, kInf, 2});
+  ExpectProblem("config.mocap_workspace: center_m[1] is not finite (inf)");
+  workspace->clear_center_m();
+  workspace->set_radius_m(-1);
+  ExpectProblem("config.mocap_workspace: radius_m is -1; need a finite value > 0");
+  workspace->set_radius_m(kNaN);
+  ExpectProblem("config.mocap_workspace: radius_m is nan");
+}
+
+TEST_F(RobotValidationTest, TimestampBoundsFiniteAndOrdered) {
+  config_.mutable_timestamp_bounds()->set_min_s(1.7e9);
+  config_.mutable_timestamp_bounds()->set_max_s(1.8e9);
+  ExpectOk();
+  config_.mutable_timestamp_bounds()->set_max_s(1e9);
+  ExpectProblem("config.timestamp_bounds: min_s 1.7e+09, max_s 1e+09; need finite values with "
+                "min_s < max_s");
+  // Set but empty is 0..0, not the default.
+  config_.mutable_timestamp_bounds()->Clear();
+  ExpectProblem("config.timestamp_bounds: min_s 0, max_s 0");
+}
+
 // --- Reporting -------------------------------------------------------------------
 
 TEST_F(RobotValidationTest, ReportsEveryProblemInConfigOrder) {
@@ -414,6 +456,17 @@ TEST_F(RobotValidationTest, CapsTheNumberOfListedProblems) {
 TEST_F(RobotValidationTest, EscapesNamesInMessages) {
   config_.mutable_sensors(3)->set_joint("FF\"J3\n");
   ExpectProblem("config.sensors[3] (joint \"FF\\\"J3\\n\"): no such joint in the model");
+}
+
+TEST_F(RobotValidationTest, CapsLongNamesInMessages) {
+  config_.mutable_markers(3)->set_id(std::string(10000, 'x'));
+  absl::Status status = Validate();
+  EXPECT_TRUE(status.ok()) << status.message().substr(0, 200);
+  config_.mutable_markers(3)->set_body(std::string(10000, 'b'));
+  ExpectProblem(absl::StrCat("config.markers[3] (id \"", std::string(64, 'x'),
+                             "\"... (10000 bytes)): no body \"", std::string(64, 'b'),
+                             "\"... (10000 bytes) in the model"));
+  EXPECT_LT(Validate().message().size(), 400u);
 }
 
 }  // namespace

@@ -1,10 +1,12 @@
 #include "server/sample_batches.h"
 
+#include <openssl/sha.h>
+
 #include <cmath>
-#include <cstring>
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_format.h"
+#include "server/resource_names.h"
 
 namespace calib::server {
 namespace {
@@ -17,13 +19,21 @@ absl::Status Invalid(const SampleBatch& batch, const std::string& what) {
   return absl::InvalidArgumentError(absl::StrFormat("batch seq=%d: %s", batch.seq(), what));
 }
 
-// Timestamps must be finite and non-decreasing within the batch.
+// Timestamps must be finite, within the clock bounds and non-decreasing
+// within the batch.
 absl::Status CheckTimestamps(const SampleBatch& batch, const char* block,
-                             const google::protobuf::RepeatedField<double>& t) {
+                             const google::protobuf::RepeatedField<double>& t,
+                             const InputBounds& bounds) {
   for (int i = 0; i < t.size(); ++i) {
     if (!std::isfinite(t[i])) {
       return Invalid(batch, absl::StrFormat("%s.timestamps_s[%d] is %f; must be finite", block, i,
                                             t[i]));
+    }
+    if (t[i] < bounds.min_timestamp_s || t[i] > bounds.max_timestamp_s) {
+      return Invalid(batch, absl::StrFormat("%s.timestamps_s[%d] is %.6f s; outside the clock "
+                                            "bounds %g..%g s (config.timestamp_bounds)",
+                                            block, i, t[i], bounds.min_timestamp_s,
+                                            bounds.max_timestamp_s));
     }
     if (i > 0 && t[i] < t[i - 1]) {
       return Invalid(batch, absl::StrFormat("%s.timestamps_s[%d] = %.6f goes backwards "
@@ -41,12 +51,12 @@ absl::Status CheckColumns(const SampleBatch& batch, const char* field,
   absl::flat_hash_set<std::string_view> seen;
   for (int i = 0; i < columns.size(); ++i) {
     if (!known.contains(columns[i])) {
-      return Invalid(batch, absl::StrFormat("%s[%d] = \"%s\": unknown %s (not in the robot config)",
-                                            field, i, columns[i], what));
+      return Invalid(batch, absl::StrFormat("%s[%d] = %s: unknown %s (not in the robot config)",
+                                            field, i, QuoteForError(columns[i]), what));
     }
     if (!seen.insert(columns[i]).second) {
-      return Invalid(batch, absl::StrFormat("%s[%d] = \"%s\" is listed twice", field, i,
-                                            columns[i]));
+      return Invalid(batch, absl::StrFormat("%s[%d] = %s is listed twice", field, i,
+                                            QuoteForError(columns[i])));
     }
   }
   return absl::OkStatus();
@@ -54,8 +64,27 @@ absl::Status CheckColumns(const SampleBatch& batch, const char* field,
 
 }  // namespace
 
+InputBounds InputBounds::FromConfig(const calib::v1::RobotConfig& config) {
+  InputBounds bounds;
+  for (const auto& sensor : config.sensors()) {
+    RawRange range;
+    if (sensor.has_raw_range()) range = {sensor.raw_range().min(), sensor.raw_range().max()};
+    bounds.raw[sensor.joint()] = range;
+  }
+  const calib::v1::MocapWorkspace& workspace = config.mocap_workspace();
+  if (workspace.center_m_size() == 3) {
+    for (int a = 0; a < 3; ++a) bounds.workspace_center_m[a] = workspace.center_m(a);
+  }
+  if (workspace.radius_m() > 0) bounds.workspace_radius_m = workspace.radius_m();
+  if (config.has_timestamp_bounds()) {
+    bounds.min_timestamp_s = config.timestamp_bounds().min_s();
+    bounds.max_timestamp_s = config.timestamp_bounds().max_s();
+  }
+  return bounds;
+}
+
 BatchChecker::BatchChecker(const calib::v1::RobotConfig& config, BatchLimits limits)
-    : limits_(limits) {
+    : bounds_(InputBounds::FromConfig(config)), limits_(limits) {
   for (const auto& marker : config.markers()) marker_ids_.insert(marker.id());
   for (const auto& sensor : config.sensors()) joints_.insert(sensor.joint());
 }
@@ -97,19 +126,39 @@ absl::Status BatchChecker::CheckMocap(const SampleBatch& batch) const {
                                           "(%d frames x %d markers)",
                                           mocap.visible_size(), frames * markers, frames, markers));
   }
-  if (absl::Status s = CheckTimestamps(batch, "mocap", mocap.timestamps_s()); !s.ok()) return s;
-  // Positions of visible markers must be finite; invisible ones are ignored.
+  if (absl::Status s = CheckTimestamps(batch, "mocap", mocap.timestamps_s(), bounds_); !s.ok()) {
+    return s;
+  }
+  // Positions of visible markers must be finite and inside the workspace;
+  // invisible ones are ignored.
+  const double* center = bounds_.workspace_center_m;
   for (int64_t f = 0; f < frames; ++f) {
     for (int64_t m = 0; m < markers; ++m) {
       if (!mocap.visible(f * markers + m)) continue;
+      const int64_t first = (f * markers + m) * 3;
+      double squared_m2 = 0;
       for (int a = 0; a < 3; ++a) {
-        const int64_t i = (f * markers + m) * 3 + a;
+        const int64_t i = first + a;
         if (!std::isfinite(mocap.positions_m(i))) {
-          return Invalid(batch, absl::StrFormat("mocap.positions_m[%d] (frame %d, marker \"%s\", "
+          return Invalid(batch, absl::StrFormat("mocap.positions_m[%d] (frame %d, marker %s, "
                                                 "%s) is %f; visible markers need finite positions",
-                                                i, f, mocap.marker_ids(m), kAxis[a],
+                                                i, f, QuoteForError(mocap.marker_ids(m)), kAxis[a],
                                                 mocap.positions_m(i)));
         }
+        const double d = double{mocap.positions_m(i)} - center[a];
+        squared_m2 += d * d;
+      }
+      const double distance_m = std::sqrt(squared_m2);
+      if (distance_m > bounds_.workspace_radius_m) {
+        return Invalid(batch,
+                       absl::StrFormat("mocap.positions_m[%d..%d] (frame %d, marker %s) is "
+                                       "(%g, %g, %g) m, %g m from the workspace centre (%g, %g, "
+                                       "%g); outside the workspace radius %g m "
+                                       "(config.mocap_workspace)",
+                                       first, first + 2, f, QuoteForError(mocap.marker_ids(m)),
+                                       mocap.positions_m(first), mocap.positions_m(first + 1),
+                                       mocap.positions_m(first + 2), distance_m, center[0],
+                                       center[1], center[2], bounds_.workspace_radius_m));
       }
     }
   }
@@ -130,15 +179,29 @@ absl::Status BatchChecker::CheckSensors(const SampleBatch& batch) const {
                                           "(%d samples x %d joints)",
                                           sensors.raw_size(), samples * joints, samples, joints));
   }
-  if (absl::Status s = CheckTimestamps(batch, "sensors", sensors.timestamps_s()); !s.ok()) {
+  if (absl::Status s = CheckTimestamps(batch, "sensors", sensors.timestamps_s(), bounds_);
+      !s.ok()) {
     return s;
   }
+  // Columns are known joints (checked above), so each has a range.
+  std::vector<InputBounds::RawRange> ranges;
+  ranges.reserve(joints);
+  for (const std::string& joint : sensors.joints()) ranges.push_back(bounds_.raw.at(joint));
   for (int64_t i = 0; i < sensors.raw_size(); ++i) {
-    if (!std::isfinite(sensors.raw(i))) {
-      return Invalid(batch, absl::StrFormat("sensors.raw[%d] (sample %d, joint \"%s\") is %f; "
+    const double raw = sensors.raw(i);
+    const InputBounds::RawRange& range = ranges[i % joints];
+    if (!std::isfinite(raw)) {
+      return Invalid(batch, absl::StrFormat("sensors.raw[%d] (sample %d, joint %s) is %f; "
                                             "must be finite",
-                                            i, i / joints, sensors.joints(i % joints),
-                                            sensors.raw(i)));
+                                            i, i / joints, QuoteForError(sensors.joints(i % joints)),
+                                            raw));
+    }
+    if (raw < range.min || raw > range.max) {
+      return Invalid(batch, absl::StrFormat("sensors.raw[%d] (sample %d, joint %s) is %g; "
+                                            "outside the sensor's raw range %g..%g "
+                                            "(config.sensors[].raw_range)",
+                                            i, i / joints, QuoteForError(sensors.joints(i % joints)),
+                                            raw, range.min, range.max));
     }
   }
   return absl::OkStatus();
@@ -186,21 +249,11 @@ calib::internal::BatchSummary BatchChecker::Summarize(const SampleBatch& batch) 
   return summary;
 }
 
-uint64_t ContentHash(const std::string& bytes) {
-  // FNV-1a over 8-byte words (then the tail bytes): the same mixing as FNV-1a,
-  // eight times fewer multiplies, which matters at hundreds of MB per session.
-  // Stable across processes and builds, since it is stored.
-  constexpr uint64_t kPrime = 1099511628211ULL;
-  uint64_t hash = 1469598103934665603ULL;
-  size_t i = 0;
-  for (; i + 8 <= bytes.size(); i += 8) {
-    uint64_t word;
-    std::memcpy(&word, bytes.data() + i, 8);
-    hash = (hash ^ word) * kPrime;
-    hash ^= hash >> 29;
-  }
-  for (; i < bytes.size(); ++i) hash = (hash ^ static_cast<unsigned char>(bytes[i])) * kPrime;
-  return hash ^ bytes.size();
+std::string ContentHash(const std::string& bytes) {
+  std::string digest(SHA256_DIGEST_LENGTH, '\0');
+  SHA256(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size(),
+         reinterpret_cast<unsigned char*>(digest.data()));
+  return digest;
 }
 
 calib::v1::SessionStats AggregateStats(const calib::v1::RobotConfig& config,

@@ -2,7 +2,10 @@
 // per-batch summaries that session statistics are aggregated from.
 //
 // Only what can be judged from the batch alone is checked here (value counts,
-// NaN/inf, known marker ids and joints, timestamps within the batch, size).
+// NaN/inf, known marker ids and joints, timestamps within the batch, size)
+// and the physical bounds the robot config declares (InputBounds): raw counts
+// within each sensor's ADC range, visible markers within the mocap workspace,
+// timestamps within the clock bounds.
 // Order against batches already stored (seq gaps, timestamps going backwards
 // across batches, sealed sessions) is checked by storage, inside the commit.
 //
@@ -17,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/container/flat_hash_map.h"
 #include "absl/container/flat_hash_set.h"
 #include "absl/status/status.h"
 #include "calib/internal/batch_summary.pb.h"
@@ -24,6 +28,29 @@
 #include "calib/v1/session.pb.h"
 
 namespace calib::server {
+
+// The upload bounds of a robot config, with the defaults robot.proto documents
+// for unset fields filled in. Assumes a config ValidateRobotConfig accepted.
+struct InputBounds {
+  static constexpr double kDefaultRawMin = 0;
+  static constexpr double kDefaultRawMax = 4095;  // 12-bit ADC
+  static constexpr double kDefaultWorkspaceRadiusM = 10;
+  static constexpr double kDefaultMinTimestampS = -60;
+  static constexpr double kDefaultMaxTimestampS = 24 * 3600;
+
+  struct RawRange {
+    double min = kDefaultRawMin;
+    double max = kDefaultRawMax;
+  };
+  // By joint name.
+  absl::flat_hash_map<std::string, RawRange> raw;
+  double workspace_center_m[3] = {0, 0, 0};
+  double workspace_radius_m = kDefaultWorkspaceRadiusM;
+  double min_timestamp_s = kDefaultMinTimestampS;
+  double max_timestamp_s = kDefaultMaxTimestampS;
+
+  static InputBounds FromConfig(const calib::v1::RobotConfig& config);
+};
 
 struct BatchLimits {
   // A batch's serialized size may not exceed this (RESOURCE_EXHAUSTED).
@@ -35,7 +62,10 @@ class BatchChecker {
   BatchChecker(const calib::v1::RobotConfig& config, BatchLimits limits);
 
   // OK, RESOURCE_EXHAUSTED (too big, with the limit) or INVALID_ARGUMENT
-  // naming the batch seq, the index and the field.
+  // naming the batch seq, the index and the field; for a value outside its
+  // bound also the joint or marker, the value and the bound, e.g.
+  //   batch seq=3: sensors.raw[17] (sample 2, joint "FFJ3") is 5000; outside
+  //   the sensor's raw range 0..4095 (config.sensors[].raw_range)
   absl::Status Check(const calib::v1::SampleBatch& batch) const;
 
   calib::internal::BatchSummary Summarize(const calib::v1::SampleBatch& batch) const;
@@ -46,12 +76,13 @@ class BatchChecker {
 
   absl::flat_hash_set<std::string> marker_ids_;
   absl::flat_hash_set<std::string> joints_;
+  InputBounds bounds_;
   BatchLimits limits_;
 };
 
-// A stable 64-bit hash of the bytes (word-wise FNV-1a): tells an identical
-// re-sent batch from a clash.
-uint64_t ContentHash(const std::string& bytes);
+// SHA-256 of the bytes (32 raw bytes): tells an identical re-sent batch from
+// a clash. Cryptographic, so no clash can pass for a duplicate.
+std::string ContentHash(const std::string& bytes);
 
 // Session statistics from the stored summaries, markers and joints in config
 // order (a marker absent from a batch counts as not visible in its frames).

@@ -5,6 +5,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "absl/strings/escaping.h"
+
 namespace calib::server {
 namespace {
 
@@ -105,6 +107,91 @@ TEST_F(BatchCheckerTest, RejectsTimestampsGoingBackwards) {
   ExpectInvalid(batch, "sensors.timestamps_s[1]");
 }
 
+TEST_F(BatchCheckerTest, DefaultBoundsRejectRawCountsBeyondTwelveBits) {
+  v1::SampleBatch batch = GoodBatch();
+  batch.mutable_sensors()->set_raw(2, 4095);
+  batch.mutable_sensors()->set_raw(3, 0);
+  EXPECT_TRUE(checker_.Check(batch).ok());
+  batch.mutable_sensors()->set_raw(3, 3e38f);
+  ExpectInvalid(batch, "sensors.raw[3] (sample 1, joint \"J2\") is 3e+38; outside the sensor's "
+                       "raw range 0..4095");
+  batch.mutable_sensors()->set_raw(3, -1);
+  ExpectInvalid(batch, "sensors.raw[3] (sample 1, joint \"J2\") is -1; outside");
+}
+
+TEST_F(BatchCheckerTest, DefaultBoundsRejectVisibleMarkersFarAway) {
+  v1::SampleBatch batch = GoodBatch();
+  // Frame 1, marker b is invisible: its position is ignored.
+  batch.mutable_mocap()->set_positions_m((1 * 2 + 1) * 3 + 0, 1e30f);
+  EXPECT_TRUE(checker_.Check(batch).ok());
+  batch.mutable_mocap()->set_positions_m((2 * 2 + 1) * 3 + 1, 1e30f);
+  ExpectInvalid(batch, "mocap.positions_m[15..17] (frame 2, marker \"b\") is (0.03, 1e+30, 0.05)"
+                       " m, 1e+30 m from the workspace centre (0, 0, 0); outside the workspace "
+                       "radius 10 m");
+  batch = GoodBatch();
+  batch.mutable_mocap()->set_positions_m(0, 9.99f);
+  EXPECT_TRUE(checker_.Check(batch).ok());
+  batch.mutable_mocap()->set_positions_m(1, 1.0f);  // |(9.99, 1, 0.02)| > 10
+  ExpectInvalid(batch, "mocap.positions_m[0..2] (frame 0, marker \"a\")");
+}
+
+TEST_F(BatchCheckerTest, DefaultBoundsRejectImplausibleTimestamps) {
+  v1::SampleBatch batch = GoodBatch();
+  batch.mutable_sensors()->set_timestamps_s(1, 86400);
+  EXPECT_TRUE(checker_.Check(batch).ok());
+  batch.mutable_sensors()->set_timestamps_s(1, 86401);
+  ExpectInvalid(batch, "sensors.timestamps_s[1] is 86401.000000 s; outside the clock bounds "
+                       "-60..86400 s");
+  batch = GoodBatch();
+  batch.mutable_mocap()->set_timestamps_s(0, -61);
+  ExpectInvalid(batch, "mocap.timestamps_s[0] is -61.000000 s; outside");
+}
+
+TEST(BatchCheckerBoundsTest, TheConfigsBoundsReplaceTheDefaults) {
+  v1::RobotConfig config = TwoMarkerConfig();
+  v1::RawRange* range = config.mutable_sensors(1)->mutable_raw_range();
+  range->set_min(-100);
+  range->set_max(65535);
+  config.mutable_mocap_workspace()->set_radius_m(1);
+  for (double c : {5.0, 0.0, 0.0}) config.mutable_mocap_workspace()->add_center_m(c);
+  config.mutable_timestamp_bounds()->set_min_s(1.7e9);
+  config.mutable_timestamp_bounds()->set_max_s(1.8e9);
+  BatchChecker checker(config, {});
+
+  v1::SampleBatch batch = GoodBatch();
+  for (double& t : *batch.mutable_mocap()->mutable_timestamps_s()) t += 1.75e9;
+  for (double& t : *batch.mutable_sensors()->mutable_timestamps_s()) t += 1.75e9;
+  for (int i = 0; i < batch.mocap().positions_m_size(); i += 3) {
+    batch.mutable_mocap()->set_positions_m(i, 5.5f);
+  }
+  batch.mutable_sensors()->set_raw(1, 60000);  // J2 declares 16 bits
+  batch.mutable_sensors()->set_raw(3, -50);
+  EXPECT_TRUE(checker.Check(batch).ok()) << checker.Check(batch);
+
+  v1::SampleBatch bad = batch;
+  bad.mutable_sensors()->set_raw(0, 5000);  // J1 keeps the 12-bit default
+  EXPECT_THAT(checker.Check(bad).message(),
+              HasSubstr("sensors.raw[0] (sample 0, joint \"J1\") is 5000; outside the sensor's "
+                        "raw range 0..4095"));
+  bad = batch;
+  bad.mutable_mocap()->set_positions_m(0, 4.0f);
+  EXPECT_THAT(checker.Check(bad).message(),
+              HasSubstr("from the workspace centre (5, 0, 0); outside the workspace radius 1 m"));
+  bad = batch;
+  bad.mutable_sensors()->set_timestamps_s(0, 0.0);
+  EXPECT_THAT(checker.Check(bad).message(),
+              HasSubstr("sensors.timestamps_s[0] is 0.000000 s; outside the clock bounds "
+                        "1.7e+09..1.8e+09 s"));
+}
+
+TEST_F(BatchCheckerTest, LongColumnNamesAreEchoedCapped) {
+  v1::SampleBatch batch = GoodBatch();
+  batch.mutable_mocap()->set_marker_ids(1, std::string(3000, 'm'));
+  absl::Status status = checker_.Check(batch);
+  EXPECT_THAT(status.message(), HasSubstr("m\"... (3000 bytes): unknown marker id"));
+  EXPECT_LT(status.message().size(), 300u);
+}
+
 TEST_F(BatchCheckerTest, RejectsEmptyAndOversizedBatches) {
   v1::SampleBatch empty;
   empty.set_seq(4);
@@ -142,10 +229,11 @@ TEST_F(BatchCheckerTest, SummariesAggregateIntoSessionStats) {
   EXPECT_EQ(stats.joints(1).max_raw(), 2000);
 }
 
-TEST(ContentHashTest, DiffersOnOneByte) {
-  EXPECT_EQ(ContentHash("abc"), ContentHash("abc"));
-  EXPECT_NE(ContentHash("abc"), ContentHash("abd"));
-  // A change in the word-wise part, and a change of length only.
+TEST(ContentHashTest, IsSha256) {
+  // FIPS 180-2 test vector.
+  EXPECT_EQ(absl::BytesToHexString(ContentHash("abc")),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  EXPECT_EQ(ContentHash("").size(), 32u);
   std::string long_a(1000, 'x'), long_b = long_a;
   long_b[517] = 'y';
   EXPECT_NE(ContentHash(long_a), ContentHash(long_b));

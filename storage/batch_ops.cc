@@ -1,6 +1,8 @@
 // Sample batches and their per-session counters.
 #include <cmath>
+#include <cstring>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "storage/ops.h"
@@ -81,7 +83,37 @@ absl::Status CheckStream(const BatchRow& batch, absl::string_view stream, int64_
   return absl::OkStatus();
 }
 
+// SHA-256 digests are 32 bytes.
+constexpr size_t kContentHashBytes = 32;
+
+// A legacy 64-bit hash as the 8 big-endian bytes BatchRow carries.
+std::string LegacyHashBytes(uint64_t hash) {
+  std::string bytes(8, '\0');
+  for (int i = 0; i < 8; ++i) bytes[i] = static_cast<char>(hash >> (56 - 8 * i));
+  return bytes;
+}
+
+// A few leading bytes of a hash, in hex, for messages.
+std::string HashPrefix(absl::string_view hash) {
+  return absl::StrCat(absl::BytesToHexString(hash.substr(0, 8)), "...");
+}
+
 }  // namespace
+
+uint64_t LegacyContentHash(absl::string_view bytes) {
+  // Released in schema versions 1-2; must never change.
+  constexpr uint64_t kPrime = 1099511628211ULL;
+  uint64_t hash = 1469598103934665603ULL;
+  size_t i = 0;
+  for (; i + 8 <= bytes.size(); i += 8) {
+    uint64_t word;
+    std::memcpy(&word, bytes.data() + i, 8);
+    hash = (hash ^ word) * kPrime;
+    hash ^= hash >> 29;
+  }
+  for (; i < bytes.size(); ++i) hash = (hash ^ static_cast<unsigned char>(bytes[i])) * kPrime;
+  return hash ^ bytes.size();
+}
 
 absl::Status ValidateBatch(const BatchRow& batch) {
   if (batch.robot_id.empty() || batch.session_id.empty()) {
@@ -91,6 +123,11 @@ absl::Status ValidateBatch(const BatchRow& batch) {
     return absl::InvalidArgumentError(absl::StrCat("batch seq is ", batch.seq, " for ",
                                                    SessionName(batch.robot_id, batch.session_id),
                                                    "; must be >= 0"));
+  }
+  if (batch.content_hash.size() != kContentHashBytes) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "batch ", batch.seq, " of ", SessionName(batch.robot_id, batch.session_id),
+        ": content_hash has ", batch.content_hash.size(), " bytes; must be a SHA-256 (32 bytes)"));
   }
   CALIB_STORAGE_RETURN_IF_ERROR(
       CheckStream(batch, "mocap", batch.mocap_frames, batch.mocap_first_s, batch.mocap_last_s));
@@ -111,7 +148,7 @@ absl::StatusOr<AppendResult> AppendBatch(Connection& conn, const BatchRow& batch
   // retried upload, different content a client bug.
   if (batch.seq < counters.next_seq) {
     CALIB_STORAGE_ASSIGN_OR_RETURN(
-        Statement stmt, conn.Prepare("SELECT content_hash FROM batches "
+        Statement stmt, conn.Prepare("SELECT content_hash, content_sha256 FROM batches "
                                      "WHERE robot_id = ?1 AND session_id = ?2 AND seq = ?3"));
     stmt.BindText(1, robot_id).BindText(2, session_id).Bind(3, batch.seq);
     CALIB_STORAGE_ASSIGN_OR_RETURN(bool found, stmt.Step());
@@ -120,11 +157,25 @@ absl::StatusOr<AppendResult> AppendBatch(Connection& conn, const BatchRow& batch
                                               SessionName(robot_id, session_id),
                                               " is missing (next seq is ", counters.next_seq, ")"));
     }
-    const uint64_t stored_hash = static_cast<uint64_t>(stmt.ColumnInt64(0));
-    if (stored_hash != batch.content_hash) {
+    // A row from before schema 3 has no SHA-256: compare by its own hash.
+    bool same;
+    std::string stored, got;
+    if (stmt.ColumnIsNull(1)) {
+      const uint64_t stored_hash = static_cast<uint64_t>(stmt.ColumnInt64(0));
+      const uint64_t legacy = LegacyContentHash(batch.payload);
+      same = stored_hash == legacy;
+      stored = absl::StrFormat("fnv64 %016x", stored_hash);
+      got = absl::StrFormat("%016x", legacy);
+    } else {
+      const std::string stored_sha = stmt.ColumnString(1);
+      same = stored_sha == batch.content_hash;
+      stored = absl::StrCat("sha256 ", HashPrefix(stored_sha));
+      got = HashPrefix(batch.content_hash);
+    }
+    if (!same) {
       return absl::AlreadyExistsError(absl::StrFormat(
-          "batch %d of %s is already stored with different content (hash %016x, got %016x)",
-          batch.seq, SessionName(robot_id, session_id), stored_hash, batch.content_hash));
+          "batch %d of %s is already stored with different content (%s, got %s)", batch.seq,
+          SessionName(robot_id, session_id), stored, got));
     }
     return AppendResult{.duplicate = true,
                         .seq = batch.seq,
@@ -147,14 +198,14 @@ absl::StatusOr<AppendResult> AppendBatch(Connection& conn, const BatchRow& batch
   const bool has_sensors = batch.sensor_samples > 0;
   CALIB_STORAGE_ASSIGN_OR_RETURN(
       Statement insert,
-      conn.Prepare("INSERT INTO batches (robot_id, session_id, seq, content_hash, mocap_frames, "
-                   "sensor_samples, mocap_first_s, mocap_last_s, sensor_first_s, sensor_last_s, "
-                   "summary, payload) "
-                   "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)"));
+      conn.Prepare("INSERT INTO batches (robot_id, session_id, seq, content_hash, "
+                   "content_sha256, mocap_frames, sensor_samples, mocap_first_s, mocap_last_s, "
+                   "sensor_first_s, sensor_last_s, summary, payload) "
+                   "VALUES (?1, ?2, ?3, 0, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)"));
   insert.BindText(1, robot_id)
       .BindText(2, session_id)
       .Bind(3, batch.seq)
-      .Bind(4, static_cast<int64_t>(batch.content_hash))
+      .BindBlob(4, batch.content_hash)
       .Bind(5, batch.mocap_frames)
       .Bind(6, batch.sensor_samples)
       .Bind(7, has_mocap ? batch.mocap_first_s : 0.0)
@@ -223,7 +274,8 @@ absl::Status ReadBatches(Connection& conn, const std::string& robot_id,
   CALIB_STORAGE_ASSIGN_OR_RETURN(
       Statement stmt,
       conn.Prepare("SELECT seq, content_hash, mocap_frames, sensor_samples, mocap_first_s, "
-                   "mocap_last_s, sensor_first_s, sensor_last_s, summary, payload FROM batches "
+                   "mocap_last_s, sensor_first_s, sensor_last_s, summary, payload, "
+                   "content_sha256 FROM batches "
                    "WHERE robot_id = ?1 AND session_id = ?2 AND seq >= ?3 ORDER BY seq"));
   stmt.BindText(1, robot_id).BindText(2, session_id).Bind(3, start_seq);
   while (true) {
@@ -234,7 +286,9 @@ absl::Status ReadBatches(Connection& conn, const std::string& robot_id,
                  .seq = stmt.ColumnInt64(0),
                  .payload = stmt.ColumnString(9),
                  .summary = stmt.ColumnString(8),
-                 .content_hash = static_cast<uint64_t>(stmt.ColumnInt64(1)),
+                 .content_hash = stmt.ColumnIsNull(10)
+                                     ? LegacyHashBytes(static_cast<uint64_t>(stmt.ColumnInt64(1)))
+                                     : stmt.ColumnString(10),
                  .mocap_frames = stmt.ColumnInt64(2),
                  .sensor_samples = stmt.ColumnInt64(3),
                  .mocap_first_s = stmt.ColumnDouble(4),

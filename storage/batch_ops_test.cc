@@ -17,6 +17,7 @@ namespace {
 using ::calib::storage::testing::Batch;
 using ::calib::storage::testing::DatabaseTestBase;
 using ::calib::storage::testing::Session;
+using ::calib::storage::testing::TestHash;
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 
@@ -108,7 +109,7 @@ TEST_F(BatchTest, DifferentContentAtStoredSeqIsAlreadyExists) {
   ASSERT_TRUE(Append(Batch(0)).ok());
   ASSERT_TRUE(Append(Batch(1)).ok());
   BatchRow clash = Batch(1);
-  clash.content_hash = 77;
+  clash.content_hash = TestHash(77);
   absl::Status status = Append(clash).status();
   EXPECT_EQ(status.code(), absl::StatusCode::kAlreadyExists);
   EXPECT_THAT(status.message(), HasSubstr("batch 1 of session \"robots/hand-1/sessions/s1\""));
@@ -197,7 +198,7 @@ TEST_F(BatchTest, MalformedBatchIsInvalidBeforeQueuing) {
 // writer_test.cc forces the coalescing; here the outcome is the same either way.
 TEST_F(BatchTest, RejectedBatchesAmongQueuedOnesAffectNothing) {
   BatchRow clash = Batch(1);
-  clash.content_hash = 5;
+  clash.content_hash = TestHash(5);
   BatchRow backwards = Batch(3);
   backwards.mocap_first_s = 1.0;
   std::vector<BatchRow> rows = {Batch(0),  Batch(1), clash,    Batch(2), Batch(4),
@@ -220,14 +221,15 @@ TEST_F(BatchTest, RejectedBatchesAmongQueuedOnesAffectNothing) {
   EXPECT_EQ(status->next_seq, 5);
   EXPECT_EQ(status->mocap_frames, 50);
   EXPECT_THAT(Seqs(0), ElementsAre(0, 1, 2, 3, 4));
-  std::vector<uint64_t> hashes;
+  std::vector<std::string> hashes;
   ASSERT_TRUE(db_->ReadBatches("hand-1", "s1", 0,
                                [&](BatchRow& row) {
                                  hashes.push_back(row.content_hash);
                                  return true;
                                })
                   .ok());
-  EXPECT_THAT(hashes, ElementsAre(1000, 1001, 1002, 1003, 1004));
+  EXPECT_THAT(hashes, ElementsAre(TestHash(1000), TestHash(1001), TestHash(1002), TestHash(1003),
+                                  TestHash(1004)));
 }
 
 TEST_F(BatchTest, ReadBatchesInOrderFromStartSeq) {

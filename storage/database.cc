@@ -2,6 +2,12 @@
 // the writer thread (mutations) or the reader pool (reads).
 #include "storage/database.h"
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -21,6 +27,37 @@ namespace {
 // faster reads of 350 KB payloads than the 4 KiB default. Only takes effect
 // before the file's first table exists.
 constexpr int kPageSizeBytes = 16384;
+
+// The database holds token hashes and every sample: owner-only.
+constexpr mode_t kFileMode = 0600;
+
+// Creates the database file 0600 if absent, and tightens it (and a -wal or
+// -shm left behind) to 0600 if present. SQLite creates -wal and -shm with the
+// main file's permissions, so this covers the files it makes later too.
+absl::Status MakeFilesPrivate(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, kFileMode);
+  if (fd < 0) {
+    return absl::UnavailableError(
+        absl::StrCat("database \"", path, "\": cannot open: ", std::strerror(errno)));
+  }
+  const int rc = ::fchmod(fd, kFileMode);
+  const int chmod_errno = errno;
+  ::close(fd);
+  if (rc != 0) {
+    return absl::UnavailableError(absl::StrCat("database \"", path,
+                                               "\": cannot make it private (mode 0600): ",
+                                               std::strerror(chmod_errno)));
+  }
+  for (const char* suffix : {"-wal", "-shm"}) {
+    const std::string file = path + suffix;
+    if (::chmod(file.c_str(), kFileMode) != 0 && errno != ENOENT) {
+      return absl::UnavailableError(absl::StrCat("database file \"", file,
+                                                 "\": cannot make it private (mode 0600): ",
+                                                 std::strerror(errno)));
+    }
+  }
+  return absl::OkStatus();
+}
 
 // A future that is already resolved, for calls rejected before queuing.
 template <typename R>
@@ -117,6 +154,7 @@ class Database::Impl {
 
 absl::StatusOr<std::unique_ptr<Database>> Database::Open(const Options& options) {
   CALIB_STORAGE_RETURN_IF_ERROR(options.Validate());
+  CALIB_STORAGE_RETURN_IF_ERROR(MakeFilesPrivate(options.path));
   // The writer connection creates the file, switches it to WAL and migrates
   // it before any reader opens it.
   CALIB_STORAGE_ASSIGN_OR_RETURN(

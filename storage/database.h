@@ -81,7 +81,11 @@ struct BatchRow {
   int64_t seq = 0;
   std::string payload;        // serialized batch, opaque here
   std::string summary;        // small per-batch stats record, opaque here
-  uint64_t content_hash = 0;  // of the payload: tells a duplicate from a clash
+  // SHA-256 of the payload, 32 raw bytes: tells a duplicate from a clash.
+  // A row stored before schema version 3 has a 64-bit hash instead (word-wise
+  // FNV-1a of the payload), which ReadBatches returns as 8 big-endian bytes
+  // and a re-sent batch is compared against: the length tells the kind.
+  std::string content_hash;
   int64_t mocap_frames = 0;
   int64_t sensor_samples = 0;
   // Timestamps of the first/last frame of each stream; ignored when the
@@ -153,9 +157,10 @@ struct CalibrationRow {
 class Database {
  public:
   // Opens (creating if needed) the database, applies migrations and starts the
-  // writer thread. INVALID_ARGUMENT for bad options; UNAVAILABLE/INTERNAL with
+  // writer thread. The file and its -wal and -shm are made owner-only (0600).
+  // INVALID_ARGUMENT for bad options; UNAVAILABLE/INTERNAL with
   // the path and SQLite's message when the file cannot be opened or migrated;
-  // FAILED_PRECONDITION, without touching the file, when its schema version is
+  // FAILED_PRECONDITION, without changing its contents, when its schema version is
   // newer than this build's (written by a newer calib).
   static absl::StatusOr<std::unique_ptr<Database>> Open(const Options& options);
 
@@ -178,7 +183,8 @@ class Database {
   absl::StatusOr<std::vector<RobotRow>> ListRobots(const std::string& after_id, int limit);
   // NOT_FOUND when absent; FAILED_PRECONDITION when it has sessions or
   // calibrations and !force; with force, its sessions, batches, calibrations
-  // and results go too.
+  // and results go too. Its robot tokens always go, in the same transaction,
+  // so they cannot reach a later robot created under the same id.
   std::future<absl::Status> DeleteRobot(const std::string& id, bool force);
 
   // --- Sessions -------------------------------------------------------------
@@ -199,6 +205,7 @@ class Database {
   // --- Samples --------------------------------------------------------------
   // Queues a batch. The writer, inside the transaction, checks in this order:
   //  * session exists (NOT_FOUND) and is OPEN (FAILED_PRECONDITION "sealed");
+  //  * content_hash not 32 bytes -> INVALID_ARGUMENT;
   //  * seq already stored: same content_hash -> duplicate, nothing written;
   //    different -> ALREADY_EXISTS naming the seq;
   //  * seq != next_seq -> FAILED_PRECONDITION naming the expected seq;

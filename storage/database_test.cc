@@ -3,6 +3,7 @@
 #include "storage/database.h"
 
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -98,6 +99,37 @@ TEST(OpenTest, FileIsWalWithFullSchema) {
   EXPECT_EQ(raw.QueryText("PRAGMA journal_mode"), "wal");
   EXPECT_EQ(raw.QueryText("PRAGMA page_size"), "16384");
   EXPECT_EQ(raw.QueryText("PRAGMA user_version"), std::to_string(internal::LatestSchemaVersion()));
+}
+
+mode_t ModeOf(const std::string& path) {
+  struct stat st;
+  if (::stat(path.c_str(), &st) != 0) return 07777;  // missing: matches no mode
+  return st.st_mode & 0777;
+}
+
+// The file holds token hashes and all data: 0600, and so are the -wal and
+// -shm files SQLite makes beside it, whatever the umask lets through.
+TEST(OpenTest, DatabaseWalAndShmFilesAreOwnerOnly) {
+  const mode_t old_umask = ::umask(022);
+  ScratchDir dir;
+  const std::string path = dir.File("calib.db");
+  {
+    absl::StatusOr<std::unique_ptr<Database>> db = Database::Open({.path = path});
+    ASSERT_TRUE(db.ok()) << db.status();
+    ASSERT_TRUE((*db)->CreateRobot(Robot("hand-1")).get().ok());
+    EXPECT_EQ(ModeOf(path), 0600u);
+    EXPECT_EQ(ModeOf(path + "-wal"), 0600u);
+    EXPECT_EQ(ModeOf(path + "-shm"), 0600u);
+  }
+  // Files an older build left readable are tightened at the next open.
+  ASSERT_EQ(::chmod(path.c_str(), 0644), 0);
+  {
+    absl::StatusOr<std::unique_ptr<Database>> db = Database::Open({.path = path});
+    ASSERT_TRUE(db.ok()) << db.status();
+    EXPECT_EQ(ModeOf(path), 0600u);
+    EXPECT_EQ(ModeOf(path + "-wal"), 0600u);
+  }
+  ::umask(old_umask);
 }
 
 // --- Robots -----------------------------------------------------------------

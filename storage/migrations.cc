@@ -113,9 +113,20 @@ CREATE TABLE calibration_results(
 );
 )sql";
 
+// Version 3: SHA-256 content hashes. Duplicate detection trusted a 64-bit
+// non-cryptographic hash, under which a clashing batch could be acked as a
+// duplicate and never stored. New rows carry the payload's SHA-256 in
+// content_sha256 (and content_hash 0); rows from before keep content_sha256
+// NULL and their 64-bit content_hash, and a batch re-sent against one is
+// compared by that old hash. Adding a column rewrites no row.
+constexpr absl::string_view kV3ContentSha256 = R"sql(
+ALTER TABLE batches ADD COLUMN content_sha256 BLOB;
+)sql";
+
 constexpr Migration kMigrations[] = {
     {1, "create robots, sessions, batches and tokens", kV1Schema},
     {2, "create calibrations and calibration_results", kV2Calibrations},
+    {3, "add batches.content_sha256", kV3ContentSha256},
 };
 
 // Runs one migration and bumps user_version, all in one transaction.

@@ -2,10 +2,12 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "storage/database.h"
+#include "storage/ops.h"
 #include "storage/sqlite.h"
 #include "storage/test_util.h"
 
@@ -76,7 +78,6 @@ TEST(MigrationsTest, VersionOneUpgradesToLatest) {
 
   ASSERT_TRUE(ApplyMigrations(*conn, SchemaMigrations()).ok());
   EXPECT_EQ(*SchemaVersion(*conn), LatestSchemaVersion());
-  EXPECT_EQ(LatestSchemaVersion(), 2);
   RawDb raw(dir.File("db"));
   EXPECT_EQ(raw.QueryText("SELECT request_id FROM robots WHERE id = 'hand-1'"), "req");
   EXPECT_EQ(raw.QueryText("SELECT COUNT(*) FROM sessions"), "1");
@@ -92,6 +93,75 @@ TEST(MigrationsTest, VersionOneUpgradesToLatest) {
   // Deleting the robot cascades through the job to its result.
   ASSERT_TRUE(conn->Exec("DELETE FROM robots WHERE id = 'hand-1'").ok());
   EXPECT_EQ(raw.QueryText("SELECT COUNT(*) FROM calibration_results"), "0");
+}
+
+// The version-2 hash, pinned: rows stored with it must stay comparable.
+TEST(MigrationsTest, LegacyContentHashIsStable) {
+  EXPECT_EQ(LegacyContentHash("abc"), 0xe16801510db89efeULL);
+  EXPECT_EQ(LegacyContentHash("payload-hand-1-s1-0"), 0x5b14d5443ce8820eULL);
+}
+
+// A database written by the version-2 schema (64-bit content hashes) opens
+// at version 3: its batches read back, a re-sent old batch is still a
+// duplicate by its old hash, other content is still a clash, and new batches
+// get a SHA-256.
+TEST(MigrationsTest, VersionTwoBatchesKeepTheirHashes) {
+  ScratchDir dir;
+  const std::string path = dir.File("db");
+  const std::string old_payload = "payload-hand-1-s1-0";
+  {
+    std::unique_ptr<Connection> conn = OpenConn(path);
+    ASSERT_TRUE(ApplyMigrations(*conn, SchemaMigrations().first(2)).ok());
+    ASSERT_TRUE(conn->Exec("INSERT INTO robots VALUES ('hand-1', '', x'00', 1);"
+                           "INSERT INTO sessions VALUES ('hand-1', 's1', '', x'01', 1, 2, 0);"
+                           "INSERT INTO session_counters VALUES ('hand-1', 's1', 1, 10, 20, 30, "
+                           "0.9, 0.95);")
+                    .ok());
+    // As the version-2 writer stored it: the hash as a signed 64-bit integer.
+    absl::StatusOr<Statement> insert = conn->Prepare(
+        "INSERT INTO batches VALUES ('hand-1', 's1', 0, ?1, 10, 20, 0, 0.9, 0, 0.95, "
+        "x'73', ?2)");
+    ASSERT_TRUE(insert.ok());
+    insert->Bind(1, static_cast<int64_t>(LegacyContentHash(old_payload))).BindBlob(2, old_payload);
+    ASSERT_TRUE(insert->Run().ok());
+  }
+  absl::StatusOr<std::unique_ptr<Database>> db = Database::Open({.path = path});
+  ASSERT_TRUE(db.ok()) << db.status();
+  {
+    RawDb raw(path);
+    EXPECT_EQ(raw.QueryText("PRAGMA user_version"), "3");
+  }
+
+  BatchRow resent = ::calib::storage::testing::Batch(0);
+  ASSERT_EQ(resent.payload, old_payload);
+  resent.content_hash = std::string(32, '\x5a');  // a SHA-256 the old row cannot know
+  absl::StatusOr<AppendResult> duplicate = (*db)->AppendBatch(resent).get();
+  ASSERT_TRUE(duplicate.ok()) << duplicate.status();
+  EXPECT_TRUE(duplicate->duplicate);
+
+  BatchRow clash = resent;
+  clash.payload = "other content";
+  absl::Status status = (*db)->AppendBatch(clash).get().status();
+  EXPECT_EQ(status.code(), absl::StatusCode::kAlreadyExists) << status;
+  EXPECT_THAT(status.message(), HasSubstr("fnv64 5b14d5443ce8820e"));
+
+  BatchRow next = ::calib::storage::testing::Batch(1);
+  next.content_hash = std::string(32, '\x11');
+  ASSERT_TRUE((*db)->AppendBatch(next).get().ok());
+  clash = next;
+  clash.content_hash = std::string(32, '\x22');
+  status = (*db)->AppendBatch(clash).get().status();
+  EXPECT_EQ(status.code(), absl::StatusCode::kAlreadyExists) << status;
+  EXPECT_THAT(status.message(), HasSubstr("sha256 1111111111111111..., got 2222222222222222..."));
+
+  std::vector<std::string> hashes;
+  ASSERT_TRUE((*db)->ReadBatches("hand-1", "s1", 0, [&](BatchRow& row) {
+                     hashes.push_back(row.content_hash);
+                     return true;
+                   }).ok());
+  ASSERT_EQ(hashes.size(), 2u);
+  EXPECT_EQ(hashes[0], std::string("\x5b\x14\xd5\x44\x3c\xe8\x82\x0e", 8));
+  EXPECT_EQ(hashes[1], std::string(32, '\x11'));
 }
 
 TEST(MigrationsTest, AppliesOnlyNewerMigrations) {

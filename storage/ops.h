@@ -49,6 +49,9 @@ absl::StatusOr<std::vector<SessionRow>> ListSessions(Connection& conn, const std
 // OK, or INVALID_ARGUMENT for a batch no session could accept (checked before
 // queuing, so the writer never sees it).
 absl::Status ValidateBatch(const BatchRow& batch);
+// The 64-bit content hash of rows stored before schema version 3 (word-wise
+// FNV-1a; still needed to compare a re-sent batch against such a row).
+uint64_t LegacyContentHash(absl::string_view bytes);
 absl::StatusOr<AppendResult> AppendBatch(Connection& conn, const BatchRow& batch);
 absl::StatusOr<UploadStatusRow> GetUploadStatus(Connection& conn, const std::string& robot_id,
                                                 const std::string& session_id);

@@ -117,7 +117,15 @@ absl::Status DeleteRobot(Connection& conn, const std::string& id, bool force) {
   // calibrations and their results along.
   CALIB_STORAGE_ASSIGN_OR_RETURN(Statement del, conn.Prepare("DELETE FROM robots WHERE id = ?1"));
   del.BindText(1, id);
-  return del.Run();
+  CALIB_STORAGE_RETURN_IF_ERROR(del.Run());
+  // The robot's tokens die with it, in the same transaction: a robot created
+  // later under the same id is another robot, and must not be reachable with
+  // a token handed to the first one. (tokens has no foreign key: a token may
+  // be made before its robot exists.)
+  CALIB_STORAGE_ASSIGN_OR_RETURN(Statement tokens,
+                                 conn.Prepare("DELETE FROM tokens WHERE robot_id = ?1"));
+  tokens.BindText(1, id);
+  return tokens.Run();
 }
 
 absl::StatusOr<RobotRow> GetRobot(Connection& conn, const std::string& id) {

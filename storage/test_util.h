@@ -11,6 +11,7 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "gtest/gtest.h"
 #include "storage/database.h"
 
@@ -89,6 +90,9 @@ inline SessionRow Session(const std::string& robot_id, const std::string& id,
   return row;
 }
 
+// A stand-in for a SHA-256: 32 bytes, distinct per n ("000...01000").
+inline std::string TestHash(int64_t n) { return absl::StrFormat("%032d", n); }
+
 // Batch `seq` of hand-1/s1 covers [seq, seq + 1) seconds: 10 mocap frames
 // over [seq, seq + 0.9] and 20 sensor samples over [seq, seq + 0.95].
 inline BatchRow Batch(int64_t seq, const std::string& robot_id = "hand-1",
@@ -99,7 +103,7 @@ inline BatchRow Batch(int64_t seq, const std::string& robot_id = "hand-1",
   row.seq = seq;
   row.payload = absl::StrCat("payload-", robot_id, "-", session_id, "-", seq);
   row.summary = absl::StrCat("summary-", seq);
-  row.content_hash = 1000 + static_cast<uint64_t>(seq);
+  row.content_hash = TestHash(1000 + seq);
   row.mocap_frames = 10;
   row.sensor_samples = 20;
   row.mocap_first_s = static_cast<double>(seq);

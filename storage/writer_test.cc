@@ -204,13 +204,13 @@ TEST_F(WriterTest, RejectedAppendInCoalescedTransactionLeavesOthersIntact) {
   ASSERT_TRUE(InsertSession(**conn, session).ok());
   Writer writer(*std::move(conn), {});
 
-  auto batch = [](int64_t seq, uint64_t hash, double t0) {
+  auto batch = [](int64_t seq, int64_t hash, double t0) {
     BatchRow row;
     row.robot_id = "hand-1";
     row.session_id = "s1";
     row.seq = seq;
     row.payload = "p" + std::to_string(seq);
-    row.content_hash = hash;
+    row.content_hash = ::calib::storage::testing::TestHash(hash);
     row.mocap_frames = 1;
     row.mocap_first_s = t0;
     row.mocap_last_s = t0 + 0.5;
@@ -236,8 +236,8 @@ TEST_F(WriterTest, RejectedAppendInCoalescedTransactionLeavesOthersIntact) {
   EXPECT_EQ(last->mocap_frames, 3);
   EXPECT_EQ(writer.stats().transactions, 2);
   RawDb raw(path_);
-  EXPECT_EQ(raw.QueryText("SELECT group_concat(content_hash, ',') FROM "
-                          "(SELECT content_hash FROM batches ORDER BY seq)"),
+  EXPECT_EQ(raw.QueryText("SELECT group_concat(CAST(content_sha256 AS INTEGER), ',') FROM "
+                          "(SELECT content_sha256 FROM batches ORDER BY seq)"),
             "100,101,102");
   EXPECT_EQ(raw.QueryText("SELECT next_seq FROM session_counters"), "3");
 }

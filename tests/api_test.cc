@@ -142,6 +142,14 @@ TEST_F(ApiTest, RejectsBadRobotsNamingTheEntryAndStoresNothing) {
        },
        "markers[1]"},
   };
+  // A document over calibd's MJCF caps (default 1000 bodies) is refused
+  // before MuJoCo compiles it.
+  std::string bodies = "<mujoco><worldbody>";
+  for (int i = 0; i < 1001; ++i) bodies += "<body><geom size=\"0.01\"/></body>";
+  bodies += "</worldbody></mujoco>";
+  cases.push_back({"too many bodies", [&](v1::Robot& r) { r.set_mjcf(bodies); },
+                   "robot.mjcf: MJCF has more than 1000 <body> elements; the limit is 1000 "
+                   "(max_bodies)"});
   for (const Case& c : cases) {
     v1::Robot robot = Builtin();
     *robot.mutable_config() = BuiltinConfig();
@@ -174,6 +182,31 @@ TEST_F(ApiTest, RejectsBadIdsAndNames) {
   calibd_->Authorize(context2);
   get.set_name("robots/ghost");
   EXPECT_EQ(stub_->GetRobot(&context2, get, &out).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
+// A huge id is echoed capped: whole, it would overflow gRPC's metadata limit
+// and the client would see RESOURCE_EXHAUSTED instead of the error.
+TEST_F(ApiTest, ErrorsEchoHugeIdsCapped) {
+  const std::string huge(9000, 'h');
+  v1::Robot out;
+  grpc::Status status = CreateRobot(huge, Builtin(), &out);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << status.error_message();
+  EXPECT_THAT(status.error_message(), HasSubstr("hhh\"... (9000 bytes) has 9000 characters"));
+  EXPECT_LT(status.error_message().size(), 400u);
+  grpc::ClientContext context;
+  calibd_->Authorize(context);
+  v1::GetRobotRequest get;
+  get.set_name("robots/" + huge);
+  status = stub_->GetRobot(&context, get, &out);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << status.error_message();
+  EXPECT_LT(status.error_message().size(), 400u);
+  // A unicode id: the echo keeps whole characters and names the first bad one.
+  std::string unicode;
+  for (int i = 0; i < 100; ++i) unicode += "\xc3\xa9";  // 'é'
+  status = CreateRobot("a" + unicode, Builtin(), &out);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(status.error_message(),
+              HasSubstr("\"a" + unicode.substr(0, 62) + "\"... (201 bytes)"));
 }
 
 TEST_F(ApiTest, SessionsCreateValidateSealAndDelete) {

@@ -120,6 +120,41 @@ TEST_F(AuthMatrixTest, ReadersReadEverythingAndWriteNothing) {
   EXPECT_EQ(sessions.sessions_size(), 0);
 }
 
+// A token names its robot by id; deleting the robot must revoke it, or it
+// would reach whatever robot is created next under that id.
+TEST_F(AuthMatrixTest, RobotTokensDieWithTheirRobot) {
+  const std::string robot2 = calibd_->CreateToken("robot", "hand-2");
+  ASSERT_TRUE(GetRobot(robot1_, "robots/hand-1").ok());
+  ASSERT_TRUE(CreateSession(robot1_, "hand-1", "s1").ok());
+  {
+    grpc::ClientContext context;
+    calibd_->Authorize(context);
+    v1::DeleteRobotRequest request;
+    request.set_name("robots/hand-1");
+    request.set_force(true);
+    google::protobuf::Empty empty;
+    grpc::Status status = stub_->DeleteRobot(&context, request, &empty);
+    ASSERT_TRUE(status.ok()) << status.error_message();
+  }
+  {
+    grpc::ClientContext context;
+    calibd_->Authorize(context);
+    v1::CreateRobotRequest robot;
+    robot.set_robot_id("hand-1");
+    robot.mutable_robot()->set_builtin_model("shadow_hand");
+    v1::Robot out;
+    ASSERT_TRUE(stub_->CreateRobot(&context, robot, &out).ok());
+  }
+  grpc::Status stale = GetRobot(robot1_, "robots/hand-1");
+  EXPECT_EQ(stale.error_code(), grpc::StatusCode::UNAUTHENTICATED) << stale.error_message();
+  EXPECT_EQ(CreateSession(robot1_, "hand-1", "s2").error_code(),
+            grpc::StatusCode::UNAUTHENTICATED);
+  // Other robots' tokens, and tokens made for the new robot, still work.
+  EXPECT_TRUE(GetRobot(robot2, "robots/hand-2").ok());
+  const std::string fresh = calibd_->CreateToken("robot", "hand-1");
+  EXPECT_TRUE(GetRobot(fresh, "robots/hand-1").ok());
+}
+
 TEST_F(AuthMatrixTest, AdminTokenFileIsPrivate) {
   struct stat st;
   ASSERT_EQ(stat((calibd_->db_path() + ".admin-token").c_str(), &st), 0);

@@ -2,6 +2,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "absl/strings/str_cat.h"
 #include "tests/calibd_process.h"
 #include "tests/test_data.h"
 
@@ -183,6 +184,104 @@ TEST_F(UploadTest, BadBatchesAreRefusedNamingBatchIndexAndField) {
   bad = Batches(0, 1)[0];
   bad.mutable_sensors()->set_raw(7, INFINITY);
   ExpectRejected(bad, grpc::StatusCode::INVALID_ARGUMENT, "sensors.raw[7]");
+}
+
+// The robot config's upload bounds, here the documented defaults (the
+// built-in config declares none): 12-bit raw counts, a 10 m workspace, clocks
+// within -60..86400 s.
+TEST_F(UploadTest, ValuesOutsideTheConfigsBoundsAreRefusedNamingTheBound) {
+  v1::SampleBatch bad = Batches(0, 1)[0];
+  bad.mutable_sensors()->set_raw(7, 3e38f);
+  ExpectRejected(bad, grpc::StatusCode::INVALID_ARGUMENT,
+                 "sensors.raw[7] (sample 0, joint \"" + config_.sensors(7).joint() +
+                     "\") is 3e+38; outside the sensor's raw range 0..4095");
+
+  bad = Batches(0, 1)[0];
+  bad.mutable_mocap()->set_visible(1, true);
+  bad.mutable_mocap()->set_positions_m(4, 1e30f);
+  ExpectRejected(bad, grpc::StatusCode::INVALID_ARGUMENT,
+                 "mocap.positions_m[3..5] (frame 0, marker \"" + config_.markers(1).id() +
+                     "\")");
+
+  bad = Batches(0, 1)[0];
+  const int last = bad.sensors().timestamps_s_size() - 1;
+  bad.mutable_sensors()->set_timestamps_s(last, 1e6);
+  ExpectRejected(bad, grpc::StatusCode::INVALID_ARGUMENT,
+                 absl::StrCat("sensors.timestamps_s[", last,
+                              "] is 1000000.000000 s; outside the clock bounds -60..86400 s"));
+}
+
+// A robot that declares its own bounds is held to them instead.
+TEST_F(UploadTest, ARobotsDeclaredBoundsReplaceTheDefaults) {
+  v1::RobotConfig config = config_;
+  config.mutable_sensors(7)->mutable_raw_range()->set_max(65535);
+  config.mutable_mocap_workspace()->set_radius_m(1);
+  {
+    grpc::ClientContext context;
+    calibd_->Authorize(context);
+    v1::CreateRobotRequest robot;
+    robot.set_robot_id("hand-2");
+    robot.mutable_robot()->set_builtin_model("shadow_hand");
+    *robot.mutable_robot()->mutable_config() = config;
+    v1::Robot created;
+    grpc::Status status = stub_->CreateRobot(&context, robot, &created);
+    ASSERT_TRUE(status.ok()) << status.error_message();
+    grpc::ClientContext c2;
+    calibd_->Authorize(c2);
+    v1::CreateSessionRequest session;
+    session.set_parent("robots/hand-2");
+    session.set_session_id("s1");
+    session.mutable_session()->set_kind(v1::Session::TRACKING);
+    v1::Session out;
+    ASSERT_TRUE(stub_->CreateSession(&c2, session, &out).ok());
+  }
+  // Markers sit up to 0.1 m * 24 per axis from the origin: outside 1 m.
+  v1::SampleBatch batch = Batches(0, 1)[0];
+  UploadOutcome outcome =
+      UploadBatches(*stub_, calibd_->admin_token(), "robots/hand-2/sessions/s1", {batch});
+  EXPECT_EQ(outcome.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(outcome.status.error_message(), HasSubstr("outside the workspace radius 1 m"));
+
+  for (float& p : *batch.mutable_mocap()->mutable_positions_m()) p *= 0.01f;
+  batch.mutable_sensors()->set_raw(7, 60000);
+  outcome = UploadBatches(*stub_, calibd_->admin_token(), "robots/hand-2/sessions/s1", {batch});
+  EXPECT_TRUE(outcome.status.ok()) << outcome.status.error_message();
+  batch.set_seq(1);
+  batch.mutable_sensors()->set_raw(8, 60000);  // joint 8 keeps 0..4095
+  for (double& t : *batch.mutable_mocap()->mutable_timestamps_s()) t += 1;
+  for (double& t : *batch.mutable_sensors()->mutable_timestamps_s()) t += 1;
+  outcome = UploadBatches(*stub_, calibd_->admin_token(), "robots/hand-2/sessions/s1", {batch});
+  EXPECT_THAT(outcome.status.error_message(),
+              HasSubstr("sensors.raw[8] (sample 0, joint \"" + config.sensors(8).joint() +
+                        "\") is 60000; outside the sensor's raw range 0..4095"));
+}
+
+TEST_F(UploadTest, RobotCreateRefusesMalformedBounds) {
+  v1::RobotConfig config = config_;
+  config.mutable_sensors(3)->mutable_raw_range()->set_min(10);
+  config.mutable_mocap_workspace()->set_radius_m(-2);
+  config.mutable_timestamp_bounds()->set_min_s(5);
+  // Not a bound, but the same round trip: a marker on an extension's tip has
+  // no body of its own.
+  ASSERT_FALSE(config.markers(5).extension().empty());
+  config.mutable_markers(5)->set_body("ffdistal");
+  grpc::ClientContext context;
+  calibd_->Authorize(context);
+  v1::CreateRobotRequest robot;
+  robot.set_robot_id("hand-3");
+  robot.mutable_robot()->set_builtin_model("shadow_hand");
+  *robot.mutable_robot()->mutable_config() = config;
+  v1::Robot created;
+  grpc::Status status = stub_->CreateRobot(&context, robot, &created);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(status.error_message(), HasSubstr("config.sensors[3] (joint \"" +
+                                                config.sensors(3).joint() +
+                                                "\").raw_range: min 10, max 0"));
+  EXPECT_THAT(status.error_message(), HasSubstr("config.mocap_workspace: radius_m is -2"));
+  EXPECT_THAT(status.error_message(), HasSubstr("config.timestamp_bounds: min_s 5, max_s 0"));
+  EXPECT_THAT(status.error_message(),
+              HasSubstr("config.markers[5] (id \"" + config.markers(5).id() +
+                        "\"): sets both body and extension"));
 }
 
 TEST_F(UploadTest, TimestampsGoingBackwardsAcrossBatchesAreRefused) {
