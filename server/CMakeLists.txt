@@ -31,6 +31,7 @@ calib_test(sample_batches_test DEPS calib_server)
 calib_test(robot_validation_test DEPS calib_server)
 calib_test(calibration_jobs_test DEPS calib_server)
 calib_test(stream_supervisor_test DEPS calib_server)
+calib_test(server_test DEPS calib_server)
 
 # Fuzz harnesses (upload batches, robot configs) and their corpus replay.
 add_subdirectory(fuzz)

@@ -42,6 +42,9 @@ absl::Status ServiceOptions::Validate() const {
   if (absl::Status s = streams.Validate(); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("streams.", s.message()));
   }
+  if (absl::Status s = mjcf_limits.Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("mjcf_limits.", s.message()));
+  }
   return absl::OkStatus();
 }
 
@@ -108,7 +111,7 @@ absl::Status CalibServiceImpl::ResolveAndValidateModel(v1::Robot& robot) const {
     }
     case v1::Robot::kMjcf:
       if (robot.mjcf().empty()) return absl::InvalidArgumentError("robot.mjcf is empty");
-      model = Model::FromXmlString(robot.mjcf(), "robot.mjcf");
+      model = Model::FromXmlString(robot.mjcf(), "robot.mjcf", options_.mjcf_limits);
       break;
     case v1::Robot::MODEL_NOT_SET:
       return absl::InvalidArgumentError(
@@ -288,8 +291,8 @@ absl::StatusOr<v1::Session> CalibServiceImpl::DoCreateSession(
       }
       if (!known) {
         return absl::InvalidArgumentError(absl::StrFormat(
-            "session.loop_fingertips[%d]: \"%s\" is not a fingertip of %s (has: %s)", i,
-            in.loop_fingertips(i), robot->name(), absl::StrJoin(names, ", ")));
+            "session.loop_fingertips[%d]: %s is not a fingertip of %s (has: %s)", i,
+            QuoteForError(in.loop_fingertips(i)), robot->name(), absl::StrJoin(names, ", ")));
       }
     }
   }

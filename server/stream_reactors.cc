@@ -181,8 +181,9 @@ class UploadReactor final
     }
     if (!request_.session().empty() && request_.session() != FullName(*name_)) {
       return absl::InvalidArgumentError(
-          absl::StrFormat("batch seq=%d: session \"%s\" differs from the stream's session \"%s\"",
-                          request_.batch().seq(), request_.session(), FullName(*name_)));
+          absl::StrFormat("batch seq=%d: session %s differs from the stream's session \"%s\"",
+                          request_.batch().seq(), QuoteForError(request_.session()),
+                          FullName(*name_)));
     }
     return checker_->Check(request_.batch());
   }
