@@ -7,6 +7,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "calib/model.h"
+#include "server/calibration_jobs.h"
 #include "server/resource_names.h"
 #include "server/robot_validation.h"
 #include "server/status_convert.h"
@@ -216,7 +217,11 @@ grpc::Status CalibServiceImpl::DeleteRobot(grpc::ServerContext* context,
   if (absl::Status s = Authorize(*who, Action::kManageRobots, ""); !s.ok()) return ToGrpcStatus(s);
   absl::StatusOr<std::string> robot_id = ParseRobotName(request->name(), "name");
   if (!robot_id.ok()) return ToGrpcStatus(robot_id.status());
-  return ToGrpcStatus(db_->DeleteRobot(*robot_id, request->force()).get());
+  absl::Status deleted = db_->DeleteRobot(*robot_id, request->force()).get();
+  // Its running jobs lost their rows with it: stop them now rather than let
+  // them run to the end for nothing.
+  if (deleted.ok() && jobs_ != nullptr) jobs_->CancelRobot(*robot_id);
+  return ToGrpcStatus(deleted);
 }
 
 // --- Sessions ---------------------------------------------------------------

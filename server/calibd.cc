@@ -129,6 +129,10 @@ int main(int argc, char** argv) {
   app.add_option("--shutdown-grace-s", options.shutdown_grace_s,
                  "seconds in-flight calls get on SIGTERM")
       ->capture_default_str();
+  app.add_option("--max-job-attempts", options.max_job_attempts,
+                 "a calibration interrupted this many times (calibd died under it) fails "
+                 "instead of running again")
+      ->capture_default_str();
 
   // calibd token create|list|revoke: local administration on the database file.
   CLI::App* token = app.add_subcommand("token", "manage API tokens (works beside a running server)");

@@ -3,6 +3,8 @@
 // at the edge. The jobs themselves run in calibration_jobs.cc.
 #include <google/protobuf/util/time_util.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <functional>
 #include <string>
@@ -59,6 +61,27 @@ absl::StatusOr<pipeline::JointCalibration> JointFromProto(
   pipeline::JointCalibration c = pipeline::JointCalibration::Fitted(std::move(curve->fit));
   c.SetCorrection(curve->correction_offset_rad, curve->correction_gain);
   return c;
+}
+
+// The longest an RPC waits for a calibration worker to take its engine task
+// when the client set no (earlier) deadline: every worker may be busy with a
+// job for minutes, and the waiting call holds its RPC thread.
+constexpr absl::Duration kMaxEngineTaskWait = absl::Minutes(2);
+
+// Runs `fn` (engine work: model compiles, loop tests) on the job pool's
+// workers, within the core budget, instead of on this RPC thread
+// (CalibrationJobs::RunTask); inline when no pool is attached.
+absl::Status RunOnPool(CalibrationJobs* jobs, const grpc::ServerContext& context,
+                       const std::string& what, std::function<void()> fn) {
+  if (jobs == nullptr) {
+    fn();
+    return absl::OkStatus();
+  }
+  absl::Time deadline = absl::Now() + kMaxEngineTaskWait;
+  if (context.deadline() != std::chrono::system_clock::time_point::max()) {
+    deadline = std::min(deadline, absl::FromChrono(context.deadline()));
+  }
+  return jobs->RunTask(what, std::move(fn), deadline, [&context] { return context.IsCancelled(); });
 }
 
 }  // namespace
@@ -288,52 +311,62 @@ absl::StatusOr<v1::LoopTestResult> CalibServiceImpl::DoValidate(
     return absl::InvalidArgumentError(absl::StrFormat("session: %s is not a session of robots/%s",
                                                       request.session(), cal->robot_id));
   }
-  absl::StatusOr<v1::Robot> robot = LoadRobot(cal->robot_id);
-  if (!robot.ok()) return robot.status();
-  absl::StatusOr<ComposedModel> composed = ComposeRobot(*robot, options_.models_dir, nullptr);
-  if (!composed.ok()) return composed.status();
-  absl::StatusOr<std::vector<pipeline::JointCalibration>> manual =
-      pipeline::ManualCalibrations(composed->spec);
-  if (!manual.ok()) return manual.status();
-  absl::StatusOr<std::vector<pipeline::JointCalibration>> calibration = manual;
-  double offset_s = 0;
-  if (cal->calibration_id != "manual") {
-    absl::StatusOr<v1::CalibrationResult> result = LoadResult(cal->robot_id, cal->calibration_id);
-    if (!result.ok()) return result.status();
-    offset_s = result->clock_offset_s();
-    for (const v1::JointResult& j : result->joints()) {
-      const int k = composed->spec.SensorIndex(j.joint());
-      if (k < 0) continue;
-      absl::StatusOr<pipeline::JointCalibration> c = JointFromProto(j, (*calibration)[k]);
-      if (!c.ok()) return c.status();
-      (*calibration)[k] = *std::move(c);
+  // The model compile and the two loop tests are engine work: they run on a
+  // calibration worker, within the core budget, not on this RPC thread.
+  auto validate = [&]() -> absl::StatusOr<v1::LoopTestResult> {
+    absl::StatusOr<v1::Robot> robot = LoadRobot(cal->robot_id);
+    if (!robot.ok()) return robot.status();
+    absl::StatusOr<ComposedModel> composed = ComposeRobot(*robot, options_.models_dir, nullptr);
+    if (!composed.ok()) return composed.status();
+    absl::StatusOr<std::vector<pipeline::JointCalibration>> manual =
+        pipeline::ManualCalibrations(composed->spec);
+    if (!manual.ok()) return manual.status();
+    absl::StatusOr<std::vector<pipeline::JointCalibration>> calibration = manual;
+    double offset_s = 0;
+    if (cal->calibration_id != "manual") {
+      absl::StatusOr<v1::CalibrationResult> result = LoadResult(cal->robot_id, cal->calibration_id);
+      if (!result.ok()) return result.status();
+      offset_s = result->clock_offset_s();
+      for (const v1::JointResult& j : result->joints()) {
+        const int k = composed->spec.SensorIndex(j.joint());
+        if (k < 0) continue;
+        absl::StatusOr<pipeline::JointCalibration> c = JointFromProto(j, (*calibration)[k]);
+        if (!c.ok()) return c.status();
+        (*calibration)[k] = *std::move(c);
+      }
     }
+    if (request.has_clock_offset_s()) offset_s = request.clock_offset_s();
+    absl::StatusOr<pipeline::SessionData> data =
+        LoadSessionData(*db_, session->robot_id, session->session_id);
+    if (!data.ok()) return data.status();
+    if (data->kind != pipeline::SessionKind::kLoopClosure) {
+      return absl::FailedPreconditionError(
+          absl::StrFormat("session: %s is not a LOOP_CLOSURE session", request.session()));
+    }
+    absl::StatusOr<pipeline::HandKinematics> kin = pipeline::HandKinematics::Create(*composed);
+    if (!kin.ok()) return kin.status();
+    pipeline::LoopTestOptions options;
+    options.clock_offset_s = offset_s;
+    // The requested calibration, and the manual tables beside it.
+    absl::StatusOr<pipeline::LoopTestStats> stats =
+        pipeline::RunLoopTest(*kin, *data, *calibration, options);
+    if (!stats.ok()) return stats.status();
+    absl::StatusOr<pipeline::LoopTestStats> manual_stats =
+        pipeline::RunLoopTest(*kin, *data, *manual, options);
+    if (!manual_stats.ok()) return manual_stats.status();
+    v1::LoopTestResult out;
+    out.set_session(request.session());
+    out.set_thumb(stats->thumb);
+    out.set_finger(stats->finger);
+    LoopStatsToProto(*stats, out.mutable_calibrated());
+    LoopStatsToProto(*manual_stats, out.mutable_manual());
+    return out;
+  };
+  absl::StatusOr<v1::LoopTestResult> out = absl::InternalError("validation did not run");
+  if (absl::Status s = RunOnPool(jobs_, *context, "ValidateCalibration", [&] { out = validate(); });
+      !s.ok()) {
+    return s;
   }
-  if (request.has_clock_offset_s()) offset_s = request.clock_offset_s();
-  absl::StatusOr<pipeline::SessionData> data =
-      LoadSessionData(*db_, session->robot_id, session->session_id);
-  if (!data.ok()) return data.status();
-  if (data->kind != pipeline::SessionKind::kLoopClosure) {
-    return absl::FailedPreconditionError(
-        absl::StrFormat("session: %s is not a LOOP_CLOSURE session", request.session()));
-  }
-  absl::StatusOr<pipeline::HandKinematics> kin = pipeline::HandKinematics::Create(*composed);
-  if (!kin.ok()) return kin.status();
-  pipeline::LoopTestOptions options;
-  options.clock_offset_s = offset_s;
-  // The requested calibration, and the manual tables beside it.
-  absl::StatusOr<pipeline::LoopTestStats> stats =
-      pipeline::RunLoopTest(*kin, *data, *calibration, options);
-  if (!stats.ok()) return stats.status();
-  absl::StatusOr<pipeline::LoopTestStats> manual_stats =
-      pipeline::RunLoopTest(*kin, *data, *manual, options);
-  if (!manual_stats.ok()) return manual_stats.status();
-  v1::LoopTestResult out;
-  out.set_session(request.session());
-  out.set_thumb(stats->thumb);
-  out.set_finger(stats->finger);
-  LoopStatsToProto(*stats, out.mutable_calibrated());
-  LoopStatsToProto(*manual_stats, out.mutable_manual());
   return out;
 }
 
@@ -366,14 +399,20 @@ absl::StatusOr<v1::ExportCalibrationResponse> CalibServiceImpl::DoExport(
     context_info.create_time =
         TimeUtil::ToString(TimeUtil::MicrosecondsToTimestamp(row->finish_time_us));
   }
-  absl::StatusOr<ComposedModel> composed = ComposeRobot(*robot, options_.models_dir, nullptr);
-  if (composed.ok()) {
+  // Compiling the model is engine work: on a calibration worker, within the
+  // core budget. A model that no longer compiles only loses the limits.
+  auto read_limits = [&] {
+    absl::StatusOr<ComposedModel> composed = ComposeRobot(*robot, options_.models_dir, nullptr);
+    if (!composed.ok()) return;
     for (int k = 0; k < composed->num_sensors(); ++k) {
       const JointRange range = composed->model.GetJointRange(composed->sensor_joint_ids[k]);
       if (!range.limited) continue;
       context_info.joint_limits_deg[composed->spec.sensors[k].joint] = {range.lower * 180 / M_PI,
                                                                         range.upper * 180 / M_PI};
     }
+  };
+  if (absl::Status s = RunOnPool(jobs_, *context, "ExportCalibration", read_limits); !s.ok()) {
+    return s;
   }
   v1::ExportCalibrationResponse out;
   switch (request.format()) {

@@ -47,8 +47,16 @@ absl::Status JobsOptions::Validate() const {
     return absl::InvalidArgumentError(absl::StrFormat("workers = %d: must be >= 1", workers));
   }
   if (models_dir.empty()) return absl::InvalidArgumentError("models_dir is empty");
+  if (max_attempts < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("max_attempts = %d: must be >= 1", max_attempts));
+  }
   if (progress_interval < absl::ZeroDuration() || poll_interval <= absl::ZeroDuration()) {
     return absl::InvalidArgumentError("progress_interval must be >= 0 and poll_interval > 0");
+  }
+  if (max_waiting_tasks < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("max_waiting_tasks = %d: must be >= 1", max_waiting_tasks));
   }
   return absl::OkStatus();
 }
@@ -60,9 +68,16 @@ CalibrationJobs::~CalibrationJobs() { Shutdown(); }
 
 absl::Status CalibrationJobs::Start() {
   if (absl::Status s = options_.Validate(); !s.ok()) return s;
-  absl::StatusOr<int> requeued = db_->RequeueInterruptedCalibrations().get();
-  if (!requeued.ok()) return requeued.status();
-  if (*requeued > 0) CALIB_LOG("re-queued %d calibration(s) interrupted by a restart", *requeued);
+  absl::StatusOr<storage::RecoveredCalibrations> recovered =
+      db_->RequeueInterruptedCalibrations(options_.max_attempts).get();
+  if (!recovered.ok()) return recovered.status();
+  if (recovered->requeued > 0) {
+    CALIB_LOG("re-queued %d calibration(s) interrupted by a restart", recovered->requeued);
+  }
+  if (recovered->failed > 0) {
+    CALIB_LOG("failed %d calibration(s) interrupted %d times (--max-job-attempts)",
+              recovered->failed, options_.max_attempts);
+  }
   for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { WorkerLoop(); });
   return absl::OkStatus();
 }
@@ -77,6 +92,7 @@ void CalibrationJobs::Shutdown() {
     for (auto& [key, job] : running_) job->cancel.store(true);
     wake_.SignalAll();
     changed_.SignalAll();
+    task_done_.SignalAll();
   }
   for (std::thread& t : workers_) t.join();
   workers_.clear();
@@ -92,6 +108,15 @@ void CalibrationJobs::Cancel(const std::string& robot_id, const std::string& id)
   absl::MutexLock lock(&mu_);
   auto it = running_.find(Key(robot_id, id));
   if (it != running_.end()) it->second->cancel.store(true);
+  ++version_;
+  changed_.SignalAll();
+}
+
+void CalibrationJobs::CancelRobot(const std::string& robot_id) {
+  absl::MutexLock lock(&mu_);
+  for (auto& [key, job] : running_) {
+    if (job->robot_id == robot_id) job->cancel.store(true);
+  }
   ++version_;
   changed_.SignalAll();
 }
@@ -121,6 +146,63 @@ int CalibrationJobs::running_jobs() const {
   return static_cast<int>(running_.size());
 }
 
+absl::Status CalibrationJobs::RunTask(const std::string& what, std::function<void()> task,
+                                      absl::Time deadline, std::function<bool()> abandoned) {
+  auto entry = std::make_shared<Task>();
+  entry->fn = std::move(task);
+  absl::MutexLock lock(&mu_);
+  if (stopping_ || workers_.empty()) {
+    return absl::UnavailableError(absl::StrCat(what, ": the server is shutting down"));
+  }
+  if (static_cast<int>(tasks_.size()) >= options_.max_waiting_tasks) {
+    return absl::ResourceExhaustedError(
+        absl::StrFormat("%s: %d engine tasks already wait for a worker; retry later", what,
+                        options_.max_waiting_tasks));
+  }
+  tasks_.push_back(entry);
+  ++wake_count_;
+  wake_.Signal();
+  // Poll `abandoned` (a client gone) at this period while waiting.
+  constexpr absl::Duration kAbandonPoll = absl::Milliseconds(200);
+  while (!entry->done) {
+    if (!entry->started) {
+      absl::Status gone;
+      if (stopping_) {
+        gone = absl::UnavailableError(absl::StrCat(what, ": the server is shutting down"));
+      } else if (absl::Now() >= deadline) {
+        gone = absl::DeadlineExceededError(absl::StrCat(
+            what, ": deadline passed while waiting for a calibration worker (all busy)"));
+      } else if (abandoned && abandoned()) {
+        gone = absl::CancelledError(absl::StrCat(what, ": cancelled by the client"));
+      }
+      if (!gone.ok()) {
+        tasks_.erase(std::find(tasks_.begin(), tasks_.end(), entry));
+        return gone;
+      }
+    }
+    task_done_.WaitWithDeadline(&mu_, std::min(deadline, absl::Now() + kAbandonPoll));
+  }
+  return absl::OkStatus();
+}
+
+bool CalibrationJobs::RunWaitingTasks() {
+  while (true) {
+    std::shared_ptr<Task> task;
+    {
+      absl::MutexLock lock(&mu_);
+      if (stopping_) return false;
+      if (tasks_.empty()) return true;
+      task = tasks_.front();
+      tasks_.pop_front();
+      task->started = true;
+    }
+    task->fn();
+    absl::MutexLock lock(&mu_);
+    task->done = true;
+    task_done_.SignalAll();
+  }
+}
+
 std::optional<storage::CalibrationRow> CalibrationJobs::PickNext() {
   absl::StatusOr<std::vector<storage::CalibrationRow>> queued =
       db_->ListCalibrationsInState(storage::CalibrationState::kQueued);
@@ -144,10 +226,8 @@ std::optional<storage::CalibrationRow> CalibrationJobs::PickNext() {
 
 void CalibrationJobs::WorkerLoop() {
   while (true) {
-    {
-      absl::MutexLock lock(&mu_);
-      if (stopping_) return;
-    }
+    // Short engine tasks first: a caller waits on each.
+    if (!RunWaitingTasks()) return;
     std::optional<storage::CalibrationRow> next = PickNext();
     if (next.has_value()) {
       RunOne(*next);
@@ -161,7 +241,7 @@ void CalibrationJobs::WorkerLoop() {
     absl::MutexLock lock(&mu_);
     const uint64_t seen = wake_count_;
     const absl::Time deadline = absl::Now() + options_.poll_interval;
-    while (!stopping_ && wake_count_ == seen) {
+    while (!stopping_ && wake_count_ == seen && tasks_.empty()) {
       if (wake_.WaitWithDeadline(&mu_, deadline)) break;
     }
   }
@@ -192,7 +272,12 @@ void CalibrationJobs::RunOne(const storage::CalibrationRow& queued) {
       last_stage = stage;
       last_write = now;
       Bump();
-      if (cancel.ok() && *cancel) job->cancel.store(true);
+      // NOT_FOUND: the robot (and the job with it) was deleted, here or by
+      // another process sharing the file: nothing is left to run for.
+      if ((cancel.ok() && *cancel) ||
+          (!cancel.ok() && cancel.status().code() == absl::StatusCode::kNotFound)) {
+        job->cancel.store(true);
+      }
     }
     return !job->cancel.load();
   };

@@ -8,17 +8,28 @@
 //  - Jobs live in SQLite (storage/database.h): a worker claims a QUEUED row
 //    (-> RUNNING), reports progress to it (throttled), and finishes it. After
 //    a crash, Start() re-queues every RUNNING row, so an interrupted job runs
-//    again from the start and a queued one is never lost.
+//    again from the start and a queued one is never lost; a job interrupted
+//    max_attempts times ends FAILED ("interrupted N times; last stage S")
+//    instead, so a job that crashes the process cannot crash-loop it.
 //  - Fairness: the next job is the oldest queued one of the robot with the
 //    fewest running jobs, ties going to the robot served least recently, so
 //    one lab's burst does not starve another robot.
 //  - Cancel: a QUEUED job is cancelled by storage at once; a RUNNING one is
 //    flagged, and its engine run stops at its next progress report (the
 //    engine reports at least every ~2000 frames: well under a second).
+//    Deleting the robot stops its running jobs the same way (CancelRobot, or
+//    the progress write finding the row gone).
 //  - Shutdown() interrupts running jobs without finishing them: their rows
 //    stay RUNNING and the next Start() re-queues them.
 //  - A failing job never takes the server down: every engine error becomes
 //    FAILED with the engine's code and message.
+//  - Short engine tasks (RunTask: Validate's loop tests, Export's model
+//    compile) run on the same workers, so no RPC thread does engine work and
+//    the budget holds for them too. A worker takes a waiting task before the
+//    next calibration (a task is ~1 s, a job minutes), but never interrupts a
+//    running job: with every worker busy, a task waits for the first job to
+//    end, or until its caller's deadline. At most max_waiting_tasks wait;
+//    beyond that RunTask is RESOURCE_EXHAUSTED at once.
 //
 // Example:
 //   CalibrationJobs jobs(db, {.workers = budget.cores(), .models_dir = "models"});
@@ -30,6 +41,8 @@
 
 #include <atomic>
 #include <cstdint>
+#include <deque>
+#include <functional>
 #include <memory>
 #include <string>
 #include <thread>
@@ -60,12 +73,19 @@ struct JobsOptions {
   // Worker threads (>= 1): the core budget.
   int workers = 1;
   std::string models_dir = "models";
+  // Start() fails, instead of re-queuing, a RUNNING job already started this
+  // many times (>= 1): each start ended with the process dying under it, so
+  // running it again would likely take the server down again.
+  int max_attempts = 3;
   // Least time between two progress writes of one job (the stage changing
   // always writes).
   absl::Duration progress_interval = absl::Milliseconds(250);
   // Workers also look for queued jobs this often without being woken (a job
   // queued by another process sharing the file, or re-queued at start).
   absl::Duration poll_interval = absl::Seconds(2);
+  // Engine tasks (RunTask) allowed to wait for a worker (>= 1); each waiting
+  // one holds its caller's RPC thread, so this also bounds those.
+  int max_waiting_tasks = 16;
 
   absl::Status Validate() const;
 };
@@ -86,6 +106,9 @@ class CalibrationJobs {
   void Wake();
   // Flags a running job for cancellation (storage has recorded the request).
   void Cancel(const std::string& robot_id, const std::string& id);
+  // The robot was deleted (its rows are gone): flags every running job of it,
+  // which stops at its next progress report instead of running to the end.
+  void CancelRobot(const std::string& robot_id);
 
   // Change notification for Watch: a counter that grows whenever any job's
   // stored state or progress changes. WaitForChange returns the counter once
@@ -95,7 +118,24 @@ class CalibrationJobs {
 
   int running_jobs() const;
 
+  // Runs `task` on a worker (see the contract above) and returns once it has
+  // run. Without running it: RESOURCE_EXHAUSTED when max_waiting_tasks are
+  // already waiting; DEADLINE_EXCEEDED when `deadline` passes, or CANCELLED
+  // when `abandoned` (polled, may be empty) returns true, before a worker
+  // took it; UNAVAILABLE when the pool is shutting down. Once a worker has
+  // taken it the call waits for it to end, so `task` may refer to the
+  // caller's locals. `what` names the task in those errors.
+  absl::Status RunTask(const std::string& what, std::function<void()> task, absl::Time deadline,
+                       std::function<bool()> abandoned = nullptr);
+
  private:
+  struct Task {
+    std::function<void()> fn;
+    bool started = false;  // guarded by mu_
+    bool done = false;     // guarded by mu_
+  };
+  // Runs waiting tasks until none is left; false if stopping.
+  bool RunWaitingTasks();
   struct Running {
     std::string robot_id;
     std::atomic<bool> cancel{false};
@@ -119,6 +159,8 @@ class CalibrationJobs {
   absl::flat_hash_map<std::string, std::shared_ptr<Running>> running_ ABSL_GUARDED_BY(mu_);
   absl::flat_hash_map<std::string, int> running_per_robot_ ABSL_GUARDED_BY(mu_);
   absl::flat_hash_map<std::string, uint64_t> last_served_ ABSL_GUARDED_BY(mu_);
+  std::deque<std::shared_ptr<Task>> tasks_ ABSL_GUARDED_BY(mu_);
+  mutable absl::CondVar task_done_;  // RunTask callers wait here
   std::vector<std::thread> workers_;
 };
 

@@ -97,6 +97,10 @@ absl::Status ServerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrFormat("shutdown_grace_s is %f; must be >= 0", shutdown_grace_s));
   }
+  if (max_job_attempts < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("max_job_attempts is %d; must be >= 1", max_job_attempts));
+  }
   return service.Validate();
 }
 
@@ -118,7 +122,9 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   // Calibration workers: the whole core budget, one single-threaded job each.
   server->jobs_ = std::make_unique<CalibrationJobs>(
       server->db_.get(),
-      JobsOptions{.workers = budget->cores(), .models_dir = options.service.models_dir});
+      JobsOptions{.workers = budget->cores(),
+                  .models_dir = options.service.models_dir,
+                  .max_attempts = options.max_job_attempts});
   if (absl::Status s = server->jobs_->Start(); !s.ok()) return s;
   server->service_->AttachJobs(server->jobs_.get());
 

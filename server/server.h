@@ -47,6 +47,10 @@ struct ServerOptions {
   bool allow_insecure_remote = false;
   // Seconds in-flight calls get to finish on shutdown.
   double shutdown_grace_s = 10;
+  // A job whose every one of this many starts was interrupted (calibd died
+  // under it) ends FAILED at the next start instead of running again, so a
+  // job that crashes calibd cannot crash-loop it (>= 1).
+  int max_job_attempts = 3;
   ServiceOptions service;
 
   absl::Status Validate() const;

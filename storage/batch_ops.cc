@@ -3,6 +3,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "calib/check.h"
 #include "storage/ops.h"
 
 namespace calib::storage::internal {
@@ -195,7 +196,7 @@ absl::StatusOr<AppendResult> AppendBatch(Connection& conn, const BatchRow& batch
     update.BindNull(8);
   }
   CALIB_STORAGE_RETURN_IF_ERROR(update.Run());
-  CALIB_STORAGE_CHECK(conn.changes() == 1);
+  CALIB_CHECK(conn.changes() == 1);
   return AppendResult{.duplicate = false,
                       .seq = batch.seq,
                       .mocap_frames = counters.mocap_frames,

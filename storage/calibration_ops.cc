@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "calib/check.h"
 #include "storage/ops.h"
 
 namespace calib::storage::internal {
@@ -118,7 +119,7 @@ absl::Status StoreCalibration(Connection& conn, const CalibrationRow& row) {
       .Bind(11, int64_t{row.cancel_requested ? 1 : 0})
       .BindBlob(12, row.summary);
   CALIB_STORAGE_RETURN_IF_ERROR(update.Run());
-  CALIB_STORAGE_CHECK(conn.changes() == 1);
+  CALIB_CHECK(conn.changes() == 1);
   return absl::OkStatus();
 }
 
@@ -300,24 +301,45 @@ absl::StatusOr<CalibrationRow> CancelCalibration(Connection& conn, const std::st
   return row;
 }
 
-absl::StatusOr<int> RequeueInterruptedCalibrations(Connection& conn) {
-  // A cancel requested before the crash is honoured rather than re-run.
-  CALIB_STORAGE_ASSIGN_OR_RETURN(
-      Statement cancel, conn.Prepare("UPDATE calibrations SET state = ?1, finish_time_us = ?2 "
-                                     "WHERE state = ?3 AND cancel_requested = 1"));
-  cancel.Bind(1, StateValue(CalibrationState::kCancelled))
-      .Bind(2, NowMicros())
-      .Bind(3, StateValue(CalibrationState::kRunning));
-  CALIB_STORAGE_RETURN_IF_ERROR(cancel.Run());
-  // start_time goes back to 0 like any QUEUED row's; the next start sets it.
-  CALIB_STORAGE_ASSIGN_OR_RETURN(
-      Statement requeue,
-      conn.Prepare("UPDATE calibrations SET state = ?1, stage = 'queued', progress = 0, "
-                   "start_time_us = 0 WHERE state = ?2"));
-  requeue.Bind(1, StateValue(CalibrationState::kQueued))
-      .Bind(2, StateValue(CalibrationState::kRunning));
-  CALIB_STORAGE_RETURN_IF_ERROR(requeue.Run());
-  return static_cast<int>(conn.changes());
+absl::StatusOr<RecoveredCalibrations> RequeueInterruptedCalibrations(Connection& conn,
+                                                                     int max_attempts) {
+  if (max_attempts < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_attempts = ", max_attempts, ": must be >= 1"));
+  }
+  static const std::string sql =
+      absl::StrCat("SELECT ", kCalibrationColumns, " FROM calibrations WHERE state = ?1");
+  CALIB_STORAGE_ASSIGN_OR_RETURN(Statement select, conn.Prepare(sql));
+  select.Bind(1, StateValue(CalibrationState::kRunning));
+  CALIB_STORAGE_ASSIGN_OR_RETURN(std::vector<CalibrationRow> rows, Collect(select));
+  RecoveredCalibrations recovered;
+  for (CalibrationRow& row : rows) {
+    if (row.cancel_requested) {
+      // A cancel requested before the crash is honoured rather than re-run.
+      row.state = CalibrationState::kCancelled;
+      row.finish_time_us = NowMicros();
+      ++recovered.cancelled;
+    } else if (row.attempts >= max_attempts) {
+      // Every start of this job ended with the process dying under it: run
+      // again it would most likely take the server down once more. The stage
+      // it died in is the best clue for whoever reads the error.
+      row.state = CalibrationState::kFailed;
+      row.finish_time_us = NowMicros();
+      row.error_code = static_cast<int>(absl::StatusCode::kAborted);
+      row.error_message = absl::StrCat("interrupted ", row.attempts, " times; last stage ",
+                                       row.stage.empty() ? "unknown" : row.stage);
+      ++recovered.failed;
+    } else {
+      // start_time goes back to 0 like any QUEUED row's; the next start sets it.
+      row.state = CalibrationState::kQueued;
+      row.stage = "queued";
+      row.progress = 0;
+      row.start_time_us = 0;
+      ++recovered.requeued;
+    }
+    CALIB_STORAGE_RETURN_IF_ERROR(StoreCalibration(conn, row));
+  }
+  return recovered;
 }
 
 // --- Reads (reader pool) ------------------------------------------------------------

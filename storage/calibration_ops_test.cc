@@ -22,6 +22,8 @@
 namespace calib::storage {
 namespace {
 
+constexpr int kMaxAttempts = 3;
+
 using ::calib::storage::testing::Batch;
 using ::calib::storage::testing::DatabaseTestBase;
 using ::calib::storage::testing::RawDb;
@@ -545,9 +547,12 @@ TEST_F(CalibrationTest, RequeueAfterRestart) {
   // Nothing changes by itself at open: recovery is the caller's call.
   EXPECT_EQ(Get("running").state, CalibrationState::kRunning);
   EXPECT_EQ(Get("running").stage, "refinement");
-  absl::StatusOr<int> requeued = db_->RequeueInterruptedCalibrations().get();
-  ASSERT_TRUE(requeued.ok()) << requeued.status();
-  EXPECT_EQ(*requeued, 1);
+  absl::StatusOr<RecoveredCalibrations> recovered =
+      db_->RequeueInterruptedCalibrations(kMaxAttempts).get();
+  ASSERT_TRUE(recovered.ok()) << recovered.status();
+  EXPECT_EQ(recovered->requeued, 1);
+  EXPECT_EQ(recovered->cancelled, 1);
+  EXPECT_EQ(recovered->failed, 0);
 
   CalibrationRow running = Get("running");
   EXPECT_EQ(running.state, CalibrationState::kQueued);
@@ -571,8 +576,52 @@ TEST_F(CalibrationTest, RequeueAfterRestart) {
   absl::StatusOr<CalibrationRow> restarted = db_->StartCalibration("hand-1", "running").get();
   ASSERT_TRUE(restarted.ok());
   EXPECT_EQ(restarted->attempts, 2);
-  EXPECT_EQ(*db_->RequeueInterruptedCalibrations().get(), 1);
-  EXPECT_EQ(*db_->RequeueInterruptedCalibrations().get(), 0);
+  EXPECT_EQ(db_->RequeueInterruptedCalibrations(kMaxAttempts).get()->requeued, 1);
+  EXPECT_EQ(db_->RequeueInterruptedCalibrations(kMaxAttempts).get()->requeued, 0);
+}
+
+// A job whose every start was interrupted (the process died under it each
+// time) is re-run max_attempts times in all, then FAILED naming the count and
+// the stage it was in; a job with fewer interruptions, and a job over the cap
+// whose cancel was requested, are unaffected by the cap.
+TEST_F(CalibrationTest, RequeueFailsAJobInterruptedMaxAttemptsTimes) {
+  CreateRunning("poison");
+  CreateRunning("other");
+  for (int attempt = 1; attempt <= kMaxAttempts; ++attempt) {
+    ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "poison", "loop_closure", 0.5).get().ok());
+    Reopen();
+    absl::StatusOr<RecoveredCalibrations> recovered =
+        db_->RequeueInterruptedCalibrations(kMaxAttempts).get();
+    ASSERT_TRUE(recovered.ok()) << recovered.status();
+    if (attempt < kMaxAttempts) {
+      EXPECT_EQ(recovered->failed, 0) << "attempt " << attempt;
+      EXPECT_EQ(Get("poison").state, CalibrationState::kQueued);
+      ASSERT_TRUE(db_->StartCalibration("hand-1", "poison").get().ok());
+      if (attempt == 1) ASSERT_TRUE(db_->StartCalibration("hand-1", "other").get().ok());
+    } else {
+      EXPECT_EQ(recovered->failed, 1);
+      EXPECT_EQ(recovered->requeued, 0);  // "other" waits QUEUED after two interruptions
+    }
+  }
+  const CalibrationRow poison = Get("poison");
+  EXPECT_EQ(poison.state, CalibrationState::kFailed);
+  EXPECT_EQ(poison.attempts, kMaxAttempts);
+  EXPECT_EQ(poison.error_code, static_cast<int>(absl::StatusCode::kAborted));
+  EXPECT_EQ(poison.error_message, "interrupted 3 times; last stage loop_closure");
+  EXPECT_GT(poison.finish_time_us, 0);
+  EXPECT_EQ(Get("other").state, CalibrationState::kQueued);
+  EXPECT_EQ(Get("other").attempts, 2);
+
+  // Over the cap but with a cancel requested: CANCELLED, as asked.
+  CreateRunning("cancelled");
+  ASSERT_TRUE(db_->CancelCalibration("hand-1", "cancelled").get().ok());
+  absl::StatusOr<RecoveredCalibrations> recovered = db_->RequeueInterruptedCalibrations(1).get();
+  ASSERT_TRUE(recovered.ok());
+  EXPECT_EQ(recovered->cancelled, 1);
+  EXPECT_EQ(Get("cancelled").state, CalibrationState::kCancelled);
+
+  EXPECT_EQ(db_->RequeueInterruptedCalibrations(0).get().status().code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 // kill -9 while a job runs: its acknowledged state survives and recovery
@@ -613,7 +662,7 @@ TEST(CalibrationCrashTest, KillNineThenRequeue) {
   ASSERT_TRUE(before.ok()) << before.status();
   EXPECT_EQ(before->state, CalibrationState::kRunning);
   EXPECT_EQ(before->stage, "alignment");
-  EXPECT_EQ(*(*db)->RequeueInterruptedCalibrations().get(), 1);
+  EXPECT_EQ((*db)->RequeueInterruptedCalibrations(kMaxAttempts).get()->requeued, 1);
   absl::StatusOr<CalibrationRow> after = (*db)->GetCalibration("hand-1", "c1");
   ASSERT_TRUE(after.ok());
   EXPECT_EQ(after->state, CalibrationState::kQueued);

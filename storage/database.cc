@@ -364,9 +364,11 @@ std::future<absl::StatusOr<CalibrationRow>> Database::CancelCalibration(const st
   });
 }
 
-std::future<absl::StatusOr<int>> Database::RequeueInterruptedCalibrations() {
-  return impl_->writer().Submit(
-      0, [](Connection& conn) { return internal::RequeueInterruptedCalibrations(conn); });
+std::future<absl::StatusOr<RecoveredCalibrations>> Database::RequeueInterruptedCalibrations(
+    int max_attempts) {
+  return impl_->writer().Submit(0, [max_attempts](Connection& conn) {
+    return internal::RequeueInterruptedCalibrations(conn, max_attempts);
+  });
 }
 
 absl::StatusOr<std::string> Database::GetCalibrationResult(const std::string& robot_id,

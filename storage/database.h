@@ -132,6 +132,7 @@ enum class CalibrationState : int {
 //   QUEUED --Start--> RUNNING --Finish--> SUCCEEDED | FAILED | CANCELLED
 //   QUEUED --Cancel--> CANCELLED
 //   RUNNING --RequeueInterrupted (start-up, after a crash)--> QUEUED
+//                                  (or FAILED when interrupted too often)
 struct CalibrationRow {
   std::string robot_id;
   std::string id;
@@ -148,6 +149,13 @@ struct CalibrationRow {
   // Small digest of the result (a serialized calib.v1.CalibrationSummary),
   // set with SUCCEEDED, opaque; lets lists show it without the whole result.
   std::string summary;
+};
+
+// What RequeueInterruptedCalibrations did with the RUNNING rows it found.
+struct RecoveredCalibrations {
+  int requeued = 0;
+  int cancelled = 0;
+  int failed = 0;  // interrupted max_attempts times
 };
 
 class Database {
@@ -297,11 +305,17 @@ class Database {
   std::future<absl::StatusOr<CalibrationRow>> CancelCalibration(const std::string& robot_id,
                                                                 const std::string& id);
   // Start-up recovery after a crash, before any worker runs (it takes every
-  // RUNNING row as orphaned): each RUNNING row with cancel_requested becomes
-  // CANCELLED (finish_time now); every other RUNNING row goes back to QUEUED
-  // (stage "queued", progress 0, start_time 0; attempts kept, so the next
-  // start counts the retry). Returns how many were re-queued.
-  std::future<absl::StatusOr<int>> RequeueInterruptedCalibrations();
+  // RUNNING row as orphaned), one row at a time:
+  //  - with cancel_requested: CANCELLED (finish_time now);
+  //  - started max_attempts (>= 1) times or more, i.e. every start of it was
+  //    interrupted: FAILED with ABORTED and "interrupted N times; last stage
+  //    S" (S the stage it was in), so a job that crashes the process cannot
+  //    crash-loop it;
+  //  - otherwise back to QUEUED (stage "queued", progress 0, start_time 0;
+  //    attempts kept, so the next start counts the retry).
+  // INVALID_ARGUMENT for max_attempts < 1. Returns how many went each way.
+  std::future<absl::StatusOr<RecoveredCalibrations>> RequeueInterruptedCalibrations(
+      int max_attempts);
   // The stored result bytes of a SUCCEEDED calibration. NOT_FOUND naming the
   // calibration when it is absent or has no result (any other state).
   absl::StatusOr<std::string> GetCalibrationResult(const std::string& robot_id,

@@ -1,6 +1,7 @@
 #include "storage/migrations.h"
 
 #include "absl/strings/str_cat.h"
+#include "calib/check.h"
 
 namespace calib::storage::internal {
 namespace {
@@ -153,7 +154,7 @@ absl::StatusOr<int> SchemaVersion(Connection& conn) {
   if (!stmt.ok()) return stmt.status();
   absl::StatusOr<bool> row = stmt->Step();
   if (!row.ok()) return row.status();
-  CALIB_STORAGE_CHECK(*row);
+  CALIB_CHECK(*row);
   return static_cast<int>(stmt->ColumnInt64(0));
 }
 
@@ -171,7 +172,7 @@ absl::Status CheckNotNewer(Connection& conn, std::span<const Migration> migratio
 
 absl::Status ApplyMigrations(Connection& conn, std::span<const Migration> migrations) {
   for (size_t i = 0; i < migrations.size(); ++i) {
-    CALIB_STORAGE_CHECK(migrations[i].version == static_cast<int>(i) + 1);
+    CALIB_CHECK(migrations[i].version == static_cast<int>(i) + 1);
   }
   CALIB_STORAGE_RETURN_IF_ERROR(CheckNotNewer(conn, migrations));
   CALIB_STORAGE_ASSIGN_OR_RETURN(int version, SchemaVersion(conn));

@@ -1,5 +1,7 @@
 #include "storage/reader_pool.h"
 
+#include "calib/check.h"
+
 namespace calib::storage::internal {
 
 absl::StatusOr<std::unique_ptr<ReaderPool>> ReaderPool::Open(const std::string& path, int count,
@@ -40,7 +42,7 @@ absl::Status ReaderPool::InSnapshot(const std::function<absl::Status(Connection&
   // data, and ROLLBACK of a read transaction always succeeds.
   absl::Status end = conn->in_transaction() ? conn->Run("COMMIT") : absl::OkStatus();
   if (conn->in_transaction()) (void)conn->Run("ROLLBACK");
-  CALIB_STORAGE_CHECK(!conn->in_transaction());
+  CALIB_CHECK(!conn->in_transaction());
   if (status.ok()) status = end;
   return status;
 }

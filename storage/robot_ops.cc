@@ -2,6 +2,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
+#include "calib/check.h"
 #include "storage/ops.h"
 
 namespace calib::storage::internal {
@@ -94,7 +95,7 @@ absl::Status DeleteRobot(Connection& conn, const std::string& id, bool force) {
                                       "(SELECT COUNT(*) FROM calibrations WHERE robot_id = ?1)"));
     count.BindText(1, id);
     CALIB_STORAGE_ASSIGN_OR_RETURN(bool has_row, count.Step());
-    CALIB_STORAGE_CHECK(has_row);
+    CALIB_CHECK(has_row);
     const int64_t sessions = count.ColumnInt64(0);
     const int64_t calibrations = count.ColumnInt64(1);
     if (sessions > 0 || calibrations > 0) {

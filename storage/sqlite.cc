@@ -3,6 +3,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "calib/check.h"
 
 namespace calib::storage::internal {
 
@@ -51,7 +52,7 @@ absl::StatusOr<std::unique_ptr<Connection>> Connection::Open(const std::string& 
 
 Connection::~Connection() {
   for (auto& [sql, cached] : cache_) {
-    CALIB_STORAGE_CHECK(!cached.leased);
+    CALIB_CHECK(!cached.leased);
     sqlite3_finalize(cached.stmt);
   }
   sqlite3_close_v2(db_);
@@ -86,7 +87,7 @@ absl::StatusOr<Statement> Connection::Prepare(absl::string_view sql) {
       return status;
     }
   }
-  CALIB_STORAGE_CHECK(!cached.leased);
+  CALIB_CHECK(!cached.leased);
   cached.leased = true;
   return Statement(this, &cached);
 }

@@ -3,21 +3,16 @@
 #ifndef CALIB_STORAGE_STATUS_MACROS_H_
 #define CALIB_STORAGE_STATUS_MACROS_H_
 
-#include <cstdio>
-#include <cstdlib>
 #include <utility>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "calib/check.h"
 
-// Aborts with file:line and the condition when a storage invariant is broken.
-#define CALIB_STORAGE_CHECK(cond)                                                   \
-  do {                                                                              \
-    if (!(cond)) {                                                                  \
-      std::fprintf(stderr, "%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond); \
-      std::abort();                                                                 \
-    }                                                                               \
-  } while (0)
+// Broken storage invariants use CALIB_CHECK (calib/check.h), the project's
+// one check macro. This alias only keeps storage/writer.cc building until it
+// is switched over; do not use it in new code.
+#define CALIB_STORAGE_CHECK(cond) CALIB_CHECK(cond)
 
 // Returns the status of `expr` (an absl::Status) from the caller if not OK.
 #define CALIB_STORAGE_RETURN_IF_ERROR(expr)                         \

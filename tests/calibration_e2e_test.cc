@@ -214,6 +214,43 @@ TEST_F(CalibrationE2eTest, CancelStopsARunningJob) {
   EXPECT_LT(done.progress(), 0.5);
 }
 
+// Deleting a robot (with force) while its job runs stops the job promptly
+// instead of letting it run to the end for nothing: on a 1-core budget,
+// another robot's queued job starts within seconds of the delete, while the
+// deleted job, in "alignment" (~8 s) at the delete, had most of its run left.
+TEST_F(CalibrationE2eTest, DeletingTheRobotStopsItsRunningJob) {
+  const std::string dir = TempDir("cal-delete");
+  CalibdProcess calibd = CalibdProcess::StartOrDie(dir, {"--cores", "1"});
+  SimulateAndUpload(calibd, "doomed", 11, 30, dir + "/sim-doomed");
+  SimulateAndUpload(calibd, "other", 12, 10, dir + "/sim-other");
+  auto stub = calibd.Stub();
+  const v1::Calibration doomed = Create(*stub, calibd, "doomed", "c", {"tracking"});
+  ASSERT_EQ(Watch(*stub, calibd, doomed.name(), nullptr, v1::Calibration::STATE_UNSPECIFIED,
+                  "alignment")
+                .stage(),
+            "alignment");
+  const v1::Calibration other = Create(*stub, calibd, "other", "c", {"tracking"});
+
+  grpc::ClientContext context;
+  calibd.Authorize(context);
+  v1::DeleteRobotRequest request;
+  request.set_name("robots/doomed");
+  request.set_force(true);
+  google::protobuf::Empty empty;
+  ASSERT_TRUE(stub->DeleteRobot(&context, request, &empty).ok());
+  const int64_t deleted_us = google::protobuf::util::TimeUtil::TimestampToMicroseconds(
+      google::protobuf::util::TimeUtil::GetCurrentTime());
+
+  const v1::Calibration started = Watch(*stub, calibd, other.name());
+  ASSERT_TRUE(started.has_start_time());
+  const double wait_s =
+      (google::protobuf::util::TimeUtil::TimestampToMicroseconds(started.start_time()) -
+       deleted_us) /
+      1e6;
+  std::printf("the next job started %.2f s after the delete\n", wait_s);
+  EXPECT_LT(wait_s, 3.0);
+}
+
 // kill -9 while a job runs: after a restart the job runs again to
 // completion (attempts 2), and a job that was still queued is not lost.
 TEST_F(CalibrationE2eTest, RestartRerunsInterruptedJobs) {
@@ -236,6 +273,41 @@ TEST_F(CalibrationE2eTest, RestartRerunsInterruptedJobs) {
   EXPECT_EQ(a.attempts(), 2);
   EXPECT_EQ(b.state(), v1::Calibration::SUCCEEDED) << b.error_message();
   EXPECT_EQ(b.attempts(), 1);
+}
+
+// A job that calibd dies under every time (here: kill -9 in "alignment", as
+// a crash in the engine would) runs --max-job-attempts times, then ends
+// FAILED naming the count and the stage, and calibd keeps serving: a poison
+// job cannot crash-loop the server. A queued job behind it still runs.
+TEST_F(CalibrationE2eTest, AJobInterruptedMaxAttemptsTimesFails) {
+  const std::string dir = TempDir("cal-attempts");
+  constexpr int kMaxAttempts = 2;
+  const std::vector<std::string> flags = {"--cores", "1", "--max-job-attempts",
+                                          std::to_string(kMaxAttempts)};
+  const std::string name = "robots/hand/calibrations/poison";
+  for (int attempt = 1; attempt <= kMaxAttempts; ++attempt) {
+    CalibdProcess calibd = CalibdProcess::StartOrDie(dir, flags);
+    auto stub = calibd.Stub();
+    if (attempt == 1) {
+      SimulateAndUpload(calibd, "hand", 10, 20, dir + "/sim");
+      Create(*stub, calibd, "hand", "poison", {"tracking"});
+      Create(*stub, calibd, "hand", "behind", {"tracking"});
+    }
+    const v1::Calibration running =
+        Watch(*stub, calibd, name, nullptr, v1::Calibration::STATE_UNSPECIFIED, "alignment");
+    ASSERT_EQ(running.stage(), "alignment") << "attempt " << attempt;
+    ASSERT_EQ(running.attempts(), attempt);
+    calibd.Kill();
+  }
+  CalibdProcess calibd = CalibdProcess::StartOrDie(dir, flags);
+  auto stub = calibd.Stub();
+  const v1::Calibration poison = Watch(*stub, calibd, name);
+  EXPECT_EQ(poison.state(), v1::Calibration::FAILED);
+  EXPECT_EQ(poison.attempts(), kMaxAttempts);
+  EXPECT_EQ(poison.error_message(), "interrupted 2 times; last stage alignment");
+  const v1::Calibration behind = Watch(*stub, calibd, "robots/hand/calibrations/behind");
+  EXPECT_EQ(behind.state(), v1::Calibration::SUCCEEDED) << behind.error_message();
+  EXPECT_EQ(behind.attempts(), 1);
 }
 
 // CPU time of a process (user + system), seconds.
