@@ -1,8 +1,11 @@
-// CALIB_CHECK: the engine's channel for broken invariants (a programming
-// error, never bad user input, which gets an absl::Status). Debian's abseil
-// has no absl/log, so this is the small always-on equivalent of CHECK: on
-// failure it prints file, line, condition and the streamed message to stderr
-// and aborts, in every build type.
+// CALIB_CHECK: the project's one check macro (engine, storage, server), for
+// broken invariants only: a programming error, never anything data can cause
+// (a session, a robot config, a model, a non-finite number out of a solve),
+// which gets an absl::Status the caller can report. Debian's abseil has no
+// absl/log, so this is the small always-on equivalent of CHECK: on failure it
+// prints file, line, condition and the streamed message to stderr and aborts,
+// in every build type (unlike assert, it never compiles out; do not use
+// assert).
 //
 // Example:
 //   CALIB_CHECK(n >= 2) << "Curve needs two points, got " << n;

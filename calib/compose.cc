@@ -3,7 +3,6 @@
 #include <unistd.h>
 
 #include <atomic>
-#include <cassert>
 #include <cctype>
 #include <cstdio>
 #include <filesystem>
@@ -19,6 +18,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "calib/check.h"
 #include "tinyxml2.h"
 
 namespace calib {
@@ -484,7 +484,7 @@ absl::StatusOr<ComposedModel> Compose(absl::string_view mjcf, const RobotSpec& s
   const Model& m = out.model;
   auto site = [&](const std::string& name) {
     std::optional<int> id = m.SiteId(name);
-    assert(id.has_value());  // we added it
+    CALIB_CHECK(id.has_value());  // we added it
     return id.value_or(-1);
   };
   for (const MarkerSpec& marker : spec.markers) {
@@ -543,7 +543,7 @@ absl::StatusOr<ComposedModel> ComposeModelFromFile(const std::string& path, cons
 }
 
 void ComposedModel::SetPose(const Eigen::VectorXd& angles_rad, mjData* data) const {
-  assert(angles_rad.size() == num_sensors());
+  CALIB_CHECK(angles_rad.size() == num_sensors());
   for (int i = 0; i < num_sensors(); ++i) data->qpos[sensor_qpos_addresses[i]] = angles_rad[i];
   mj_kinematics(&model.mj(), data);
 }
@@ -558,7 +558,7 @@ void ComposedModel::MarkerPositions(const Eigen::VectorXd& angles_rad,
 void ComposedModel::MarkerPositionsFromKinematics(
     const std::vector<Eigen::Vector3d>& site_positions_in_body, const mjData& data,
     Eigen::Matrix3Xd* out) const {
-  assert(site_positions_in_body.size() == marker_body_ids.size());
+  CALIB_CHECK(site_positions_in_body.size() == marker_body_ids.size());
   out->resize(3, static_cast<Eigen::Index>(marker_body_ids.size()));
   for (size_t i = 0; i < marker_body_ids.size(); ++i) {
     const int b = marker_body_ids[i];

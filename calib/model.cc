@@ -1,6 +1,5 @@
 #include "calib/model.h"
 
-#include <cassert>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
@@ -18,6 +17,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "calib/check.h"
 #include "tinyxml2.h"
 
 namespace calib {
@@ -249,25 +249,25 @@ std::optional<int> Model::BodyId(std::string_view name) const { return Lookup(bo
 std::optional<int> Model::SiteId(std::string_view name) const { return Lookup(site_ids_, name); }
 
 std::string_view Model::JointName(int joint_id) const {
-  assert(joint_id >= 0 && joint_id < model_->njnt);
+  CALIB_CHECK(joint_id >= 0 && joint_id < model_->njnt);
   return NameOf(*model_, mjOBJ_JOINT, joint_id);
 }
 std::string_view Model::BodyName(int body_id) const {
-  assert(body_id >= 0 && body_id < model_->nbody);
+  CALIB_CHECK(body_id >= 0 && body_id < model_->nbody);
   return NameOf(*model_, mjOBJ_BODY, body_id);
 }
 std::string_view Model::SiteName(int site_id) const {
-  assert(site_id >= 0 && site_id < model_->nsite);
+  CALIB_CHECK(site_id >= 0 && site_id < model_->nsite);
   return NameOf(*model_, mjOBJ_SITE, site_id);
 }
 
 JointType Model::GetJointType(int joint_id) const {
-  assert(joint_id >= 0 && joint_id < model_->njnt);
+  CALIB_CHECK(joint_id >= 0 && joint_id < model_->njnt);
   return static_cast<JointType>(model_->jnt_type[joint_id]);
 }
 
 JointRange Model::GetJointRange(int joint_id) const {
-  assert(joint_id >= 0 && joint_id < model_->njnt);
+  CALIB_CHECK(joint_id >= 0 && joint_id < model_->njnt);
   if (!model_->jnt_limited[joint_id]) return JointRange{};
   return JointRange{.limited = true,
                     .lower = model_->jnt_range[2 * joint_id],
@@ -275,12 +275,12 @@ JointRange Model::GetJointRange(int joint_id) const {
 }
 
 int Model::JointBodyId(int joint_id) const {
-  assert(joint_id >= 0 && joint_id < model_->njnt);
+  CALIB_CHECK(joint_id >= 0 && joint_id < model_->njnt);
   return model_->jnt_bodyid[joint_id];
 }
 
 int Model::JointQposAddress(int joint_id) const {
-  assert(joint_id >= 0 && joint_id < model_->njnt);
+  CALIB_CHECK(joint_id >= 0 && joint_id < model_->njnt);
   return model_->jnt_qposadr[joint_id];
 }
 

@@ -209,18 +209,33 @@ absl::Status CalibrationOptions::Validate() const {
   if (absl::Status s = prefixed("clock.", clock.Validate()); !s.ok()) return s;
   if (absl::Status s = prefixed("sensor_fit.", sensor_fit.Validate()); !s.ok()) return s;
   if (absl::Status s = prefixed("loop_closure.", loop_closure.Validate()); !s.ok()) return s;
+  if (absl::Status s = prefixed("gross_outliers.", gross_outliers.Validate()); !s.ok()) return s;
   return absl::OkStatus();
 }
 
 absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
-                                            const std::vector<SessionData>& sessions,
+                                            const std::vector<SessionData>& input_sessions,
                                             const CalibrationOptions& options,
                                             const ProgressFn& progress) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
-  for (const SessionData& s : sessions) {
+  for (const SessionData& s : input_sessions) {
     if (absl::Status st = s.Validate(); !st.ok()) return st;
   }
   const RobotSpec& spec = composed.spec;
+  // Gross outliers go first (gross_outliers.h): the first, non-robust steps
+  // would break on them. The sessions are copied only when one has any.
+  std::vector<SessionData> cleaned;
+  std::vector<std::string> outlier_warnings;
+  GrossOutlierOptions outlier_options = options.gross_outliers;
+  outlier_options.median_window = options.median_window;  // the prefilter that follows
+  for (size_t i = 0; i < input_sessions.size(); ++i) {
+    const GrossOutliers found = FindGrossOutliers(input_sessions[i], spec, outlier_options);
+    if (found.empty()) continue;
+    if (cleaned.empty()) cleaned = input_sessions;
+    found.Apply(&cleaned[i]);
+    outlier_warnings.insert(outlier_warnings.end(), found.warnings.begin(), found.warnings.end());
+  }
+  const std::vector<SessionData>& sessions = cleaned.empty() ? input_sessions : cleaned;
   absl::StatusOr<HandKinematics> kin = HandKinematics::Create(composed);
   if (!kin.ok()) return kin.status();
   absl::StatusOr<std::vector<JointCalibration>> manual = ManualCalibrations(spec);
@@ -229,6 +244,7 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
   const int markers = static_cast<int>(spec.markers.size());
 
   CalibrationResult result;
+  result.warnings = std::move(outlier_warnings);
   StageClock clock(&result.stage_times);
   clock.Next("time_alignment");
 

@@ -2,6 +2,8 @@
 // loop test) on in-memory sessions. The server runs it as a job.
 //
 // Stages (progress names in quotes):
+//  0. gross outliers (gross_outliers.h) dropped from every session, each
+//     drop named in the warnings;
 //  1. time alignment: sensor raw values resampled at mocap timestamps, at a
 //     known clock offset or (first) at 0;
 //  2. initial guess: angles from the manual calibration, transform by
@@ -47,6 +49,7 @@
 #include "calib/compose.h"
 #include "calib/fit/sensor_fit.h"
 #include "calib/pipeline/direct_refine.h"
+#include "calib/pipeline/gross_outliers.h"
 #include "calib/pipeline/joint_calibration.h"
 #include "calib/pipeline/loop/loop_closure_fit.h"
 #include "calib/pipeline/loop/loop_test.h"
@@ -95,6 +98,10 @@ struct CalibrationOptions {
   double max_zero_sigma_deg = 0.25;
   // Frames per loop session in the validation (0 = all).
   int loop_test_max_frames = 5000;
+  // Values no hand could produce (a marker metres off, raw far outside the
+  // joint's range), dropped before everything else and named in the
+  // warnings ("gross_outlier: ...").
+  GrossOutlierOptions gross_outliers;
   // OK, or INVALID_ARGUMENT naming the field (with its sub-struct), its
   // value and the rule.
   absl::Status Validate() const;

@@ -277,6 +277,58 @@ TEST(Calibrate, LoopClosureOnAKeptManualTableIsFlagged) {
   for (const std::string& w : thj4.warnings) EXPECT_NE(w.rfind("loop_corrected_manual", 0), 0u);
 }
 
+// Gross outliers of the kinds seen in the field, injected into the
+// reference tracking session: one marker at 1e30 m for a second (it made
+// Procrustes call the markers collinear and failed the job) and one joint's
+// raw at 3e38 for a second (it bent the curve non-monotonic, reported ok).
+// The engine drops both, says so, and calibrates as well as on clean data.
+TEST(Calibrate, GrossOutliersAreDroppedAndNamed) {
+  const SimulatedRun& run = Reference();
+  ASSERT_TRUE(run.result.ok()) << run.result.status();
+  // The control: the clean sessions (with the simulator's one-sample ADC
+  // spikes, the median prefilter's job) have none.
+  for (const std::string& w : run.result->warnings) EXPECT_NE(w.rfind("gross_outlier", 0), 0u) << w;
+  std::vector<SessionData> sessions = run.sessions;
+  SessionData& s = sessions[0];
+  const int marker = 3;
+  for (int64_t f = 4800; f < 4800 + 480; ++f) {
+    s.positions_m[(f * s.num_markers() + marker) * 3 + 1] = 1e30f;
+    s.visible[f * s.num_markers() + marker] = 1;
+  }
+  int ffj3 = -1;
+  for (int c = 0; c < s.num_joints(); ++c) ffj3 = s.joints[c] == "FFJ3" ? c : ffj3;
+  ASSERT_GE(ffj3, 0);
+  for (int64_t i = 20000; i < 21000; ++i) s.raw[i * s.num_joints() + ffj3] = 3e38;
+
+  absl::StatusOr<CalibrationResult> r = Calibrate(testing::BuiltinHand(), sessions, Fast(), nullptr);
+  ASSERT_TRUE(r.ok()) << r.status();
+  const std::string marker_id = s.marker_ids[marker];
+  bool named_marker = false, named_joint = false;
+  for (const std::string& w : r->warnings) {
+    std::printf("warning: %s\n", w.c_str());
+    named_marker |= w.rfind("gross_outlier:", 0) == 0 &&
+                    w.find("marker \"" + marker_id + "\": 480 of") != std::string::npos;
+    named_joint |= w.rfind("gross_outlier:", 0) == 0 &&
+                   w.find("joint \"FFJ3\": 1000 of") != std::string::npos;
+  }
+  EXPECT_TRUE(named_marker);
+  EXPECT_TRUE(named_joint);
+  const RobotSpec& spec = testing::BuiltinHand().spec;
+  double worst_extra = 0;
+  for (size_t k = 0; k < r->joints.size(); ++k) {
+    const JointResult& j = r->joints[k];
+    EXPECT_EQ(j.status, "ok") << j.joint << ": " << j.message;
+    const double clean = ErrorVsTruthDeg(run.sim.truth.sensors[k], run.result->calibration[k]);
+    const double dirty = ErrorVsTruthDeg(run.sim.truth.sensors[k], r->calibration[k]);
+    worst_extra = std::max(worst_extra, dirty - clean);
+    if (j.joint == "FFJ3") std::printf("FFJ3: %.3f deg clean, %.3f deg with outliers\n", clean, dirty);
+  }
+  std::printf("worst extra error vs clean: %.3f deg\n", worst_extra);
+  EXPECT_LT(worst_extra, 0.1);
+  const JointResult& j = r->joints[spec.SensorIndex("FFJ3")];
+  EXPECT_LT(j.raw_max, 1e5) << "the 3e38 run reached the fit";
+}
+
 TEST(Calibrate, ProgressCanCancel) {
   const SimulatedRun& run = Reference();
   std::vector<std::string> stages;

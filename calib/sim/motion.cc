@@ -1,12 +1,12 @@
 #include "calib/sim/motion.h"
 
 #include <algorithm>
-#include <cassert>
 #include <cmath>
 #include <string>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "calib/check.h"
 #include "calib/sim/rng.h"
 
 namespace calib::sim {
@@ -30,7 +30,7 @@ absl::Status FieldError(const char* field, double value, const char* rule) {
 
 JointTrajectory JointTrajectory::FromWaypoints(std::vector<std::string> joint_names,
                                                std::vector<Waypoints> joints, double duration_s) {
-  assert(joint_names.size() == joints.size());
+  CALIB_CHECK(joint_names.size() == joints.size());
   JointTrajectory t;
   t.kind_ = Kind::kWaypoints;
   t.joint_names_ = std::move(joint_names);
@@ -42,8 +42,8 @@ JointTrajectory JointTrajectory::FromWaypoints(std::vector<std::string> joint_na
 JointTrajectory JointTrajectory::FromSamples(std::vector<std::string> joint_names,
                                              Eigen::MatrixXd samples_rad, double rate_hz,
                                              std::vector<std::pair<int, int>> coupled) {
-  assert(samples_rad.rows() == static_cast<Eigen::Index>(joint_names.size()));
-  assert(samples_rad.cols() >= 2 && rate_hz > 0);
+  CALIB_CHECK(samples_rad.rows() == static_cast<Eigen::Index>(joint_names.size()));
+  CALIB_CHECK(samples_rad.cols() >= 2 && rate_hz > 0);
   JointTrajectory t;
   t.kind_ = Kind::kSamples;
   t.joint_names_ = std::move(joint_names);

@@ -408,7 +408,15 @@ absl::StatusOr<LoopClosureResult> FitLoopClosure(const HandKinematics& kin,
     Eigen::MatrixXd a = e.hessian;
     a.diagonal() += lambda * e.hessian.diagonal();
     const Eigen::VectorXd step = a.ldlt().solve(-e.gradient);
-    CALIB_CHECK(step.allFinite()) << "LM step not finite with a non-singular normal matrix";
+    // The start was checked non-singular, but the data (a huge or non-finite
+    // residual reaching the normal equations) can still make the solve blow
+    // up: that is the job's failure, not a broken invariant.
+    if (!step.allFinite()) {
+      return absl::FailedPreconditionError(absl::StrFormat(
+          "loop-closure fit: the Levenberg-Marquardt step is not finite at iteration %d "
+          "(cost %.6g; non-finite or extreme residuals in the loop sessions)",
+          it + 1, e.cost));
+    }
     const double largest = step.cwiseAbs().maxCoeff();
     Evaluation trial = problem.Evaluate(theta + step);
     if (trial.cost <= e.cost) {
