@@ -87,8 +87,8 @@ void CalibrationJobs::Shutdown() {
     absl::MutexLock lock(&mu_);
     if (stopping_ && workers_.empty()) return;
     stopping_ = true;
-    // Interrupt running jobs: they stay RUNNING in storage and are re-queued
-    // by the next Start().
+    // Interrupt running jobs: their workers put them back to QUEUED (their
+    // attempt given back), to run again after the next Start().
     for (auto& [key, job] : running_) job->cancel.store(true);
     wake_.SignalAll();
     changed_.SignalAll();
@@ -297,9 +297,14 @@ void CalibrationJobs::RunOne(const storage::CalibrationRow& queued) {
                    .get();
     CALIB_LOG("calibration %s/%s succeeded", row->robot_id, row->id);
   } else if (result.status().code() == absl::StatusCode::kCancelled && stopping) {
-    // Interrupted by shutdown: left RUNNING, re-queued by the next start.
-    CALIB_LOG("calibration %s/%s interrupted by shutdown; it will run again", row->robot_id,
-              row->id);
+    // Interrupted by a graceful shutdown: back to QUEUED with its attempt
+    // given back, so planned restarts never add up to --max-job-attempts.
+    // Should that write fail, the row stays RUNNING and the next start's
+    // recovery re-queues it, counting the attempt.
+    absl::StatusOr<storage::CalibrationRow> released =
+        db_->ReleaseCalibration(row->robot_id, row->id).get();
+    CALIB_LOG("calibration %s/%s interrupted by shutdown; it will run again%s", row->robot_id,
+              row->id, released.ok() ? "" : absl::StrCat(" (", released.status().ToString(), ")"));
     return;
   } else if (result.status().code() == absl::StatusCode::kCancelled) {
     finished = db_->FinishCalibration(row->robot_id, row->id, storage::CalibrationState::kCancelled,
@@ -307,9 +312,14 @@ void CalibrationJobs::RunOne(const storage::CalibrationRow& queued) {
                    .get();
     CALIB_LOG("calibration %s/%s cancelled", row->robot_id, row->id);
   } else {
-    finished = db_->FinishCalibration(row->robot_id, row->id, storage::CalibrationState::kFailed,
-                                      static_cast<int>(result.status().code()),
-                                      std::string(result.status().message()), "")
+    // The stage it failed in, with the engine's cause: "in stage alignment:
+    // Procrustes needs 3 weighted point pairs, got 2".
+    finished = db_->FinishCalibration(
+                       row->robot_id, row->id, storage::CalibrationState::kFailed,
+                       static_cast<int>(result.status().code()),
+                       absl::StrCat("in stage ", last_stage.empty() ? row->stage : last_stage,
+                                    ": ", result.status().message()),
+                       "")
                    .get();
     CALIB_LOG("calibration %s/%s failed: %s", row->robot_id, row->id, result.status().ToString());
   }

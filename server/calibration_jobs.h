@@ -20,7 +20,8 @@
 //    Deleting the robot stops its running jobs the same way (CancelRobot, or
 //    the progress write finding the row gone).
 //  - Shutdown() interrupts running jobs without finishing them: their rows
-//    stay RUNNING and the next Start() re-queues them.
+//    go back to QUEUED with the attempt given back (a planned restart does
+//    not count towards max_attempts), to run again at the next Start().
 //  - A failing job never takes the server down: every engine error becomes
 //    FAILED with the engine's code and message.
 //  - Short engine tasks (RunTask: Validate's loop tests, Export's model
@@ -99,7 +100,7 @@ class CalibrationJobs {
 
   // Re-queues interrupted jobs and starts the workers.
   absl::Status Start();
-  // Stops the workers, interrupting running jobs (left RUNNING in storage).
+  // Stops the workers, interrupting running jobs (re-queued in storage).
   void Shutdown();
 
   // A job was queued: wake a worker.

@@ -189,8 +189,8 @@ void Server::Shutdown() {
   grpc_server_->Shutdown(std::chrono::system_clock::now() +
                          std::chrono::milliseconds(static_cast<int64_t>(shutdown_grace_s_ * 1000)));
   grpc_server_->Wait();
-  // Running calibrations are interrupted and stay RUNNING: the next start
-  // re-queues them.
+  // Running calibrations are interrupted and go back to QUEUED (the attempt
+  // not counted): they run again after the next start.
   jobs_->Shutdown();
   // Every acknowledged batch was committed before its ack; drain the rest.
   db_->Flush();

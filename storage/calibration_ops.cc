@@ -1,6 +1,7 @@
 // Calibration jobs and their results. Each transition is a read-modify-write
 // of one row on the writer thread, so the state check and the change are
 // atomic without any conditional UPDATE.
+#include <algorithm>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -121,6 +122,21 @@ absl::Status StoreCalibration(Connection& conn, const CalibrationRow& row) {
   CALIB_STORAGE_RETURN_IF_ERROR(update.Run());
   CALIB_CHECK(conn.changes() == 1);
   return absl::OkStatus();
+}
+
+// A RUNNING job no worker holds any more: CANCELLED if its cancel was
+// requested (honoured rather than re-run), else QUEUED to run again from the
+// start (start_time back to 0 like any QUEUED row's; the next start sets it).
+void RequeueOrCancel(CalibrationRow* row) {
+  if (row->cancel_requested) {
+    row->state = CalibrationState::kCancelled;
+    row->finish_time_us = NowMicros();
+    return;
+  }
+  row->state = CalibrationState::kQueued;
+  row->stage = "queued";
+  row->progress = 0;
+  row->start_time_us = 0;
 }
 
 absl::StatusOr<std::vector<CalibrationRow>> Collect(Statement& stmt) {
@@ -301,6 +317,17 @@ absl::StatusOr<CalibrationRow> CancelCalibration(Connection& conn, const std::st
   return row;
 }
 
+absl::StatusOr<CalibrationRow> ReleaseCalibration(Connection& conn, const std::string& robot_id,
+                                                  const std::string& id) {
+  CALIB_STORAGE_ASSIGN_OR_RETURN(CalibrationRow row, LoadCalibration(conn, robot_id, id));
+  CALIB_STORAGE_RETURN_IF_ERROR(CheckState(row, CalibrationState::kRunning, "be released"));
+  // The run it was on ended by plan, not by a crash: it does not count.
+  row.attempts = std::max(0, row.attempts - 1);
+  RequeueOrCancel(&row);
+  CALIB_STORAGE_RETURN_IF_ERROR(StoreCalibration(conn, row));
+  return row;
+}
+
 absl::StatusOr<RecoveredCalibrations> RequeueInterruptedCalibrations(Connection& conn,
                                                                      int max_attempts) {
   if (max_attempts < 1) {
@@ -314,12 +341,7 @@ absl::StatusOr<RecoveredCalibrations> RequeueInterruptedCalibrations(Connection&
   CALIB_STORAGE_ASSIGN_OR_RETURN(std::vector<CalibrationRow> rows, Collect(select));
   RecoveredCalibrations recovered;
   for (CalibrationRow& row : rows) {
-    if (row.cancel_requested) {
-      // A cancel requested before the crash is honoured rather than re-run.
-      row.state = CalibrationState::kCancelled;
-      row.finish_time_us = NowMicros();
-      ++recovered.cancelled;
-    } else if (row.attempts >= max_attempts) {
+    if (!row.cancel_requested && row.attempts >= max_attempts) {
       // Every start of this job ended with the process dying under it: run
       // again it would most likely take the server down once more. The stage
       // it died in is the best clue for whoever reads the error.
@@ -330,12 +352,8 @@ absl::StatusOr<RecoveredCalibrations> RequeueInterruptedCalibrations(Connection&
                                        row.stage.empty() ? "unknown" : row.stage);
       ++recovered.failed;
     } else {
-      // start_time goes back to 0 like any QUEUED row's; the next start sets it.
-      row.state = CalibrationState::kQueued;
-      row.stage = "queued";
-      row.progress = 0;
-      row.start_time_us = 0;
-      ++recovered.requeued;
+      ++(row.cancel_requested ? recovered.cancelled : recovered.requeued);
+      RequeueOrCancel(&row);
     }
     CALIB_STORAGE_RETURN_IF_ERROR(StoreCalibration(conn, row));
   }

@@ -624,6 +624,32 @@ TEST_F(CalibrationTest, RequeueFailsAJobInterruptedMaxAttemptsTimes) {
             absl::StatusCode::kInvalidArgument);
 }
 
+// A graceful shutdown hands the running job back: QUEUED as recovery would
+// make it, but with its attempt given back, so planned restarts never reach
+// the cap; a requested cancel is honoured; only a RUNNING job is released.
+TEST_F(CalibrationTest, ReleaseGivesTheAttemptBack) {
+  CreateRunning("c1");
+  ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "c1", "alignment", 0.3).get().ok());
+  for (int restart = 0; restart < kMaxAttempts + 1; ++restart) {
+    absl::StatusOr<CalibrationRow> released = db_->ReleaseCalibration("hand-1", "c1").get();
+    ASSERT_TRUE(released.ok()) << released.status();
+    EXPECT_EQ(released->state, CalibrationState::kQueued);
+    EXPECT_EQ(released->stage, "queued");
+    EXPECT_EQ(released->attempts, 0);
+    EXPECT_EQ(released->start_time_us, 0);
+    ASSERT_TRUE(db_->StartCalibration("hand-1", "c1").get().ok());
+  }
+  Reopen();
+  EXPECT_EQ(db_->RequeueInterruptedCalibrations(kMaxAttempts).get()->requeued, 1);
+  EXPECT_EQ(Get("c1").attempts, 1);
+
+  CreateRunning("c2");
+  ASSERT_TRUE(db_->CancelCalibration("hand-1", "c2").get().ok());
+  EXPECT_EQ(db_->ReleaseCalibration("hand-1", "c2").get()->state, CalibrationState::kCancelled);
+  EXPECT_EQ(db_->ReleaseCalibration("hand-1", "c2").get().status().code(),
+            absl::StatusCode::kFailedPrecondition);
+}
+
 // kill -9 while a job runs: its acknowledged state survives and recovery
 // re-queues it.
 TEST(CalibrationCrashTest, KillNineThenRequeue) {

@@ -364,6 +364,13 @@ std::future<absl::StatusOr<CalibrationRow>> Database::CancelCalibration(const st
   });
 }
 
+std::future<absl::StatusOr<CalibrationRow>> Database::ReleaseCalibration(const std::string& robot_id,
+                                                                         const std::string& id) {
+  return impl_->writer().Submit(0, [robot_id, id](Connection& conn) {
+    return internal::ReleaseCalibration(conn, robot_id, id);
+  });
+}
+
 std::future<absl::StatusOr<RecoveredCalibrations>> Database::RequeueInterruptedCalibrations(
     int max_attempts) {
   return impl_->writer().Submit(0, [max_attempts](Connection& conn) {

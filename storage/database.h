@@ -316,6 +316,13 @@ class Database {
   // INVALID_ARGUMENT for max_attempts < 1. Returns how many went each way.
   std::future<absl::StatusOr<RecoveredCalibrations>> RequeueInterruptedCalibrations(
       int max_attempts);
+  // A graceful shutdown interrupted the RUNNING job: back to QUEUED as
+  // recovery would (CANCELLED if its cancel was requested), but with the
+  // attempt it was on given back, so planned restarts never count towards
+  // the max_attempts above; only runs the process died in do. Returns the
+  // row after the change; FAILED_PRECONDITION if it is not RUNNING.
+  std::future<absl::StatusOr<CalibrationRow>> ReleaseCalibration(const std::string& robot_id,
+                                                                 const std::string& id);
   // The stored result bytes of a SUCCEEDED calibration. NOT_FOUND naming the
   // calibration when it is absent or has no result (any other state).
   absl::StatusOr<std::string> GetCalibrationResult(const std::string& robot_id,

@@ -101,6 +101,8 @@ absl::Status FinishCalibration(Connection& conn, const std::string& robot_id, co
                                const FinishFields& fields);
 absl::StatusOr<CalibrationRow> CancelCalibration(Connection& conn, const std::string& robot_id,
                                                  const std::string& id);
+absl::StatusOr<CalibrationRow> ReleaseCalibration(Connection& conn, const std::string& robot_id,
+                                                  const std::string& id);
 absl::StatusOr<RecoveredCalibrations> RequeueInterruptedCalibrations(Connection& conn,
                                                                      int max_attempts);
 absl::StatusOr<std::string> GetCalibrationResult(Connection& conn, const std::string& robot_id,

@@ -5,6 +5,7 @@
 #include <google/protobuf/util/time_util.h>
 #include <gtest/gtest.h>
 #include <sys/times.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -278,21 +279,31 @@ TEST_F(CalibrationE2eTest, RestartRerunsInterruptedJobs) {
 // A job that calibd dies under every time (here: kill -9 in "alignment", as
 // a crash in the engine would) runs --max-job-attempts times, then ends
 // FAILED naming the count and the stage, and calibd keeps serving: a poison
-// job cannot crash-loop the server. A queued job behind it still runs.
+// job cannot crash-loop the server. A queued job behind it still runs. A
+// SIGTERM restart before the crashes does not count.
 TEST_F(CalibrationE2eTest, AJobInterruptedMaxAttemptsTimesFails) {
   const std::string dir = TempDir("cal-attempts");
   constexpr int kMaxAttempts = 2;
   const std::vector<std::string> flags = {"--cores", "1", "--max-job-attempts",
                                           std::to_string(kMaxAttempts)};
   const std::string name = "robots/hand/calibrations/poison";
+  {
+    // A graceful shutdown (SIGTERM) mid-job first: a planned restart gives
+    // the attempt back, so it never counts towards the cap.
+    CalibdProcess calibd = CalibdProcess::StartOrDie(dir, flags);
+    auto stub = calibd.Stub();
+    SimulateAndUpload(calibd, "hand", 10, 20, dir + "/sim");
+    Create(*stub, calibd, "hand", "poison", {"tracking"});
+    Create(*stub, calibd, "hand", "behind", {"tracking"});
+    ASSERT_EQ(Watch(*stub, calibd, name, nullptr, v1::Calibration::STATE_UNSPECIFIED, "alignment")
+                  .attempts(),
+              1);
+    const int exit_status = calibd.Terminate();
+    ASSERT_TRUE(WIFEXITED(exit_status) && WEXITSTATUS(exit_status) == 0) << exit_status;
+  }
   for (int attempt = 1; attempt <= kMaxAttempts; ++attempt) {
     CalibdProcess calibd = CalibdProcess::StartOrDie(dir, flags);
     auto stub = calibd.Stub();
-    if (attempt == 1) {
-      SimulateAndUpload(calibd, "hand", 10, 20, dir + "/sim");
-      Create(*stub, calibd, "hand", "poison", {"tracking"});
-      Create(*stub, calibd, "hand", "behind", {"tracking"});
-    }
     const v1::Calibration running =
         Watch(*stub, calibd, name, nullptr, v1::Calibration::STATE_UNSPECIFIED, "alignment");
     ASSERT_EQ(running.stage(), "alignment") << "attempt " << attempt;
@@ -402,6 +413,9 @@ TEST_F(CalibrationE2eTest, RefusesBadRequestsAndFailsClearly) {
   EXPECT_EQ(done.state(), v1::Calibration::FAILED);
   EXPECT_EQ(done.error_code(), static_cast<int>(grpc::StatusCode::FAILED_PRECONDITION));
   EXPECT_THAT(done.error_message(), ::testing::HasSubstr("too few frames"));
+  // It names the stage it failed in, first.
+  EXPECT_EQ(done.error_message().rfind("in stage " + done.stage() + ": ", 0), 0u)
+      << done.error_message();
   grpc::ClientContext result_context;
   calibd.Authorize(result_context);
   v1::GetCalibrationResultRequest get;
