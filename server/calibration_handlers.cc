@@ -7,11 +7,15 @@
 #include <chrono>
 #include <cmath>
 #include <functional>
+#include <map>
+#include <optional>
 #include <string>
 #include <utility>
 
+#include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/synchronization/mutex.h"
 #include "calib/fit/curve_proto.h"
 #include "calib/pipeline/hand_kinematics.h"
 #include "calib/pipeline/joint_calibration.h"
@@ -82,6 +86,39 @@ absl::Status RunOnPool(CalibrationJobs* jobs, const grpc::ServerContext& context
     deadline = std::min(deadline, absl::FromChrono(context.deadline()));
   }
   return jobs->RunTask(what, std::move(fn), deadline, [&context] { return context.IsCancelled(); });
+}
+
+// Joint limits of compiled robot models, for Export, by the SHA-256 of the
+// stored robot (model and config): a robot never changes once created, and a
+// robot re-created under the same id with another model gets another key.
+// Entries are small (a few numbers per joint); the cache is cleared when it
+// reaches kMaxCachedRobots rather than tracking use.
+using JointLimits = std::map<std::string, JointLimitsDeg>;
+constexpr size_t kMaxCachedRobots = 1024;
+
+struct JointLimitsCache {
+  absl::Mutex mu;
+  absl::flat_hash_map<std::string, JointLimits> by_robot ABSL_GUARDED_BY(mu);
+};
+
+JointLimitsCache& LimitsCache() {
+  static JointLimitsCache* cache = new JointLimitsCache;
+  return *cache;
+}
+
+std::optional<JointLimits> CachedJointLimits(const std::string& key) {
+  JointLimitsCache& cache = LimitsCache();
+  absl::MutexLock lock(&cache.mu);
+  auto it = cache.by_robot.find(key);
+  if (it == cache.by_robot.end()) return std::nullopt;
+  return it->second;
+}
+
+void CacheJointLimits(const std::string& key, const JointLimits& limits) {
+  JointLimitsCache& cache = LimitsCache();
+  absl::MutexLock lock(&cache.mu);
+  if (cache.by_robot.size() >= kMaxCachedRobots) cache.by_robot.clear();
+  cache.by_robot[key] = limits;
 }
 
 }  // namespace
@@ -400,20 +437,28 @@ absl::StatusOr<v1::ExportCalibrationResponse> CalibServiceImpl::DoExport(
         TimeUtil::ToString(TimeUtil::MicrosecondsToTimestamp(row->finish_time_us));
   }
   // Compiling the model is engine work: on a calibration worker, within the
-  // core budget. A model that no longer compiles only loses the limits.
-  auto read_limits = [&] {
-    absl::StatusOr<ComposedModel> composed = ComposeRobot(*robot, options_.models_dir, nullptr);
-    if (!composed.ok()) return;
-    for (int k = 0; k < composed->num_sensors(); ++k) {
-      const JointRange range = composed->model.GetJointRange(composed->sensor_joint_ids[k]);
-      if (!range.limited) continue;
-      context_info.joint_limits_deg[composed->spec.sensors[k].joint] = {range.lower * 180 / M_PI,
-                                                                        range.upper * 180 / M_PI};
+  // core budget, once per robot (the limits are then cached). A model that
+  // no longer compiles only loses the limits.
+  const std::string robot_key = HashSecret(robot->SerializeAsString());
+  std::optional<JointLimits> limits = CachedJointLimits(robot_key);
+  if (!limits.has_value()) {
+    limits.emplace();
+    auto read_limits = [&] {
+      absl::StatusOr<ComposedModel> composed = ComposeRobot(*robot, options_.models_dir, nullptr);
+      if (!composed.ok()) return;
+      for (int k = 0; k < composed->num_sensors(); ++k) {
+        const JointRange range = composed->model.GetJointRange(composed->sensor_joint_ids[k]);
+        if (!range.limited) continue;
+        (*limits)[composed->spec.sensors[k].joint] = {range.lower * 180 / M_PI,
+                                                      range.upper * 180 / M_PI};
+      }
+    };
+    if (absl::Status s = RunOnPool(jobs_, *context, "ExportCalibration", read_limits); !s.ok()) {
+      return s;
     }
-  };
-  if (absl::Status s = RunOnPool(jobs_, *context, "ExportCalibration", read_limits); !s.ok()) {
-    return s;
+    CacheJointLimits(robot_key, *limits);
   }
+  context_info.joint_limits_deg = *std::move(limits);
   v1::ExportCalibrationResponse out;
   switch (request.format()) {
     case v1::ExportCalibrationRequest::JSON: {

@@ -183,6 +183,13 @@ TEST_F(CalibrationE2eTest, SucceedsAndMatchesTruth) {
   EXPECT_LE(yaml.max_interpolation_error_deg(), 0.05);
   EXPECT_GE(yaml.max_table_points(), 2);
   EXPECT_NE(yaml.content().find("FFJ3"), std::string::npos);
+  // A second export reads the joint limits from the cache instead of
+  // compiling the model again: the same file.
+  grpc::ClientContext again_context;
+  calibd.Authorize(again_context);
+  v1::ExportCalibrationResponse again;
+  ASSERT_TRUE(stub->ExportCalibration(&again_context, export_request, &again).ok());
+  EXPECT_EQ(again.content(), yaml.content());
 }
 
 // Cancel stops a running job within a few seconds, and the job ends
