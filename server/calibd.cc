@@ -141,6 +141,10 @@ int main(int argc, char** argv) {
   app.add_option("--stream-idle-timeout-s", idle_timeout_s,
                  "end a stream with no progress for this long (UNAVAILABLE, with where to resume)")
       ->capture_default_str();
+  app.add_option("--max-job-attempts", options.max_job_attempts,
+                 "a calibration interrupted this many times (calibd died under it) fails "
+                 "instead of running again")
+      ->capture_default_str();
 
   // calibd token create|list|revoke: local administration on the database file.
   CLI::App* token = app.add_subcommand("token", "manage API tokens (works beside a running server)");

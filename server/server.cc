@@ -108,6 +108,10 @@ absl::Status ServerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrFormat("shutdown_grace_s is %f; must be >= 0", shutdown_grace_s));
   }
+  if (max_job_attempts < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("max_job_attempts is %d; must be >= 1", max_job_attempts));
+  }
   return service.Validate();
 }
 
@@ -129,7 +133,9 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   // Calibration workers: the whole core budget, one single-threaded job each.
   server->jobs_ = std::make_unique<CalibrationJobs>(
       server->db_.get(),
-      JobsOptions{.workers = budget->cores(), .models_dir = options.service.models_dir});
+      JobsOptions{.workers = budget->cores(),
+                  .models_dir = options.service.models_dir,
+                  .max_attempts = options.max_job_attempts});
   if (absl::Status s = server->jobs_->Start(); !s.ok()) return s;
   server->service_->AttachJobs(server->jobs_.get());
   // Health says NOT_SERVING while every stream slot is taken.
@@ -211,8 +217,8 @@ void Server::Shutdown() {
   grpc_server_->Shutdown(std::chrono::system_clock::now() +
                          std::chrono::milliseconds(static_cast<int64_t>(shutdown_grace_s_ * 1000)));
   grpc_server_->Wait();
-  // Running calibrations are interrupted and stay RUNNING: the next start
-  // re-queues them.
+  // Running calibrations are interrupted and go back to QUEUED (the attempt
+  // not counted): they run again after the next start.
   jobs_->Shutdown();
   // Every acknowledged batch was committed before its ack; drain the rest.
   db_->Flush();

@@ -3,6 +3,7 @@
 #include <chrono>
 
 #include "absl/strings/str_cat.h"
+#include "calib/check.h"
 
 namespace calib::storage::internal {
 namespace {
@@ -17,7 +18,7 @@ constexpr auto kFirstBusyPause = std::chrono::milliseconds(2);
 
 Writer::Writer(std::unique_ptr<Connection> conn, Limits limits)
     : limits_(limits), conn_(std::move(conn)) {
-  CALIB_STORAGE_CHECK(conn_ != nullptr && limits_.max_ops >= 1 && limits_.max_bytes >= 1);
+  CALIB_CHECK(conn_ != nullptr && limits_.max_ops >= 1 && limits_.max_bytes >= 1);
   thread_ = std::thread([this] { Run(); });
 }
 
@@ -30,7 +31,7 @@ void Writer::Shutdown() {
   }
   if (thread_.joinable()) thread_.join();
   absl::MutexLock lock(&mu_);
-  CALIB_STORAGE_CHECK(queue_.empty());
+  CALIB_CHECK(queue_.empty());
 }
 
 void Writer::Enqueue(std::unique_ptr<WriteOp> op) {
@@ -46,7 +47,7 @@ void Writer::Enqueue(std::unique_ptr<WriteOp> op) {
 }
 
 void Writer::Flush() {
-  CALIB_STORAGE_CHECK(std::this_thread::get_id() != thread_.get_id());
+  CALIB_CHECK(std::this_thread::get_id() != thread_.get_id());
   absl::MutexLock lock(&mu_);
   const int64_t target = enqueued_;
   auto done = [this, target]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return finished_ >= target; };
