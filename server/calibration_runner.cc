@@ -236,7 +236,8 @@ absl::Status CheckCalibrationRequest(storage::Database& db, const std::string& r
   for (int i = 0; i < o.joints_size(); ++i) {
     if (!joints.contains(o.joints(i))) {
       return absl::InvalidArgumentError(absl::StrFormat(
-          "calibration.options.joints[%d]: no sensor joint \"%s\" in the robot", i, o.joints(i)));
+          "calibration.options.joints[%d]: no sensor joint %s in the robot", i,
+          QuoteForError(o.joints(i))));
     }
   }
   return CheckSensorKindOverrides(o, robot.config());
@@ -249,7 +250,8 @@ absl::Status CheckSensorKindOverrides(const v1::CalibrationOptions& options,
     for (const v1::JointSensor& s : config.sensors()) known |= s.joint() == joint;
     if (!known) {
       return absl::InvalidArgumentError(absl::StrFormat(
-          "calibration.options.sensor_kind_overrides: no sensor joint \"%s\" in the robot", joint));
+          "calibration.options.sensor_kind_overrides: no sensor joint %s in the robot",
+          QuoteForError(joint)));
     }
     if (kind != v1::POTENTIOMETER && kind != v1::HALL) {
       return absl::InvalidArgumentError(absl::StrFormat(

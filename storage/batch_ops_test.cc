@@ -239,7 +239,7 @@ TEST_F(BatchTest, RejectedBatchesAmongQueuedOnesAffectNothing) {
 // not, so a stream never has a batch stored behind a refused one.
 TEST_F(BatchTest, AChainStoresNothingAfterItsFirstRefusal) {
   BatchRow clash = Batch(1);
-  clash.content_hash = 5;
+  clash.content_hash = TestHash(5);
   std::vector<BatchRow> rows = {Batch(0), Batch(1), clash, Batch(2), Batch(3)};
   auto chain = std::make_shared<AppendChain>();
   std::vector<std::promise<absl::StatusOr<AppendResult>>> promises(rows.size());
@@ -276,6 +276,16 @@ TEST_F(BatchTest, AChainStoresNothingAfterItsFirstRefusal) {
                    [&](absl::StatusOr<AppendResult> r) { after.set_value(std::move(r)); });
   EXPECT_EQ(after.get_future().get().status().code(), kFailedPrecondition);
   EXPECT_THAT(Seqs(0), ElementsAre(0, 1));
+
+  // A refusal reached before earlier batches were written (a malformed row
+  // is refused at once) refuses only the batches queued after it.
+  auto chain3 = std::make_shared<AppendChain>();
+  std::promise<absl::StatusOr<AppendResult>> first;
+  db_->AppendBatch(Batch(2), chain3,
+                   [&](absl::StatusOr<AppendResult> r) { first.set_value(std::move(r)); });
+  db_->AppendBatch(malformed, chain3, [](absl::StatusOr<AppendResult>) {});
+  EXPECT_TRUE(first.get_future().get().ok()) << "queued before the refusal: stored";
+  EXPECT_THAT(Seqs(0), ElementsAre(0, 1, 2));
 }
 
 TEST_F(BatchTest, ReadBatchesInOrderFromStartSeq) {

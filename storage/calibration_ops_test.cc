@@ -767,9 +767,29 @@ TEST(CalibrationMigrationTest, VersionOneFileMigratesAndKeepsData) {
     robot_time_us = robot->create_time_us;
     ASSERT_TRUE(internal::InsertSession(**conn, Session("hand-1", "s1")).ok());
     ASSERT_TRUE(internal::InsertSession(**conn, Session("hand-1", "s2")).ok());
+    // Batches as the version-1 writer laid them out (today's AppendBatch
+    // writes a column version 1 does not have).
     for (int seq = 0; seq < 3; ++seq) {
-      ASSERT_TRUE(internal::AppendBatch(**conn, Batch(seq)).ok());
+      const BatchRow b = Batch(seq);
+      absl::StatusOr<internal::Statement> insert = (*conn)->Prepare(
+          "INSERT INTO batches VALUES ('hand-1', 's1', ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)");
+      ASSERT_TRUE(insert.ok()) << insert.status();
+      insert->Bind(1, b.seq)
+          .Bind(2, int64_t{1000} + seq)
+          .Bind(3, b.mocap_frames)
+          .Bind(4, b.sensor_samples)
+          .Bind(5, b.mocap_first_s)
+          .Bind(6, b.mocap_last_s)
+          .Bind(7, b.sensor_first_s)
+          .Bind(8, b.sensor_last_s)
+          .BindBlob(9, b.summary)
+          .BindBlob(10, b.payload);
+      ASSERT_TRUE(insert->Run().ok());
     }
+    ASSERT_TRUE((*conn)
+                    ->Exec("INSERT OR REPLACE INTO session_counters VALUES ('hand-1', 's1', 3, "
+                           "30, 60, 0, 2.9, 2.95);")
+                    .ok());
     ASSERT_TRUE(internal::SealSession(**conn, "hand-1", "s2").ok());
   }
 

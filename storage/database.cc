@@ -263,8 +263,9 @@ std::future<absl::StatusOr<AppendResult>> Database::AppendBatch(BatchRow batch) 
 
 void Database::AppendBatch(BatchRow batch, std::shared_ptr<AppendChain> chain, AppendDone done) {
   const int64_t seq = batch.seq;
+  const int64_t position = chain != nullptr ? chain->TakePosition() : 0;
   if (absl::Status s = internal::ValidateBatch(batch); !s.ok()) {
-    if (chain != nullptr) chain->Refuse(seq);
+    if (chain != nullptr) chain->Refuse(position, seq);
     done(s);
     return;
   }
@@ -273,20 +274,21 @@ void Database::AppendBatch(BatchRow batch, std::shared_ptr<AppendChain> chain, A
   // coalesced into the same transaction already sees the refusal.
   impl_->writer().SubmitThen(
       bytes,
-      [batch = std::move(batch), chain](Connection& conn) -> absl::StatusOr<AppendResult> {
-        if (chain != nullptr && chain->refused_seq() >= 0) {
+      [batch = std::move(batch), chain,
+       position](Connection& conn) -> absl::StatusOr<AppendResult> {
+        if (chain != nullptr && chain->RefusedBefore(position)) {
           return absl::FailedPreconditionError(
               absl::StrFormat("batch seq=%d not stored: batch seq=%d of the same stream was "
                               "refused before it",
                               batch.seq, chain->refused_seq()));
         }
         absl::StatusOr<AppendResult> result = internal::AppendBatch(conn, batch);
-        if (!result.ok() && chain != nullptr) chain->Refuse(batch.seq);
+        if (!result.ok() && chain != nullptr) chain->Refuse(position, batch.seq);
         return result;
       },
       std::function<void(absl::StatusOr<AppendResult>)>(
-          [chain, seq, done = std::move(done)](absl::StatusOr<AppendResult> result) {
-            if (!result.ok() && chain != nullptr) chain->Refuse(seq);
+          [chain, position, seq, done = std::move(done)](absl::StatusOr<AppendResult> result) {
+            if (!result.ok() && chain != nullptr) chain->Refuse(position, seq);
             done(std::move(result));
           }));
 }

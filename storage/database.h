@@ -114,13 +114,25 @@ class AppendChain {
  public:
   // -1 while every append so far was stored.
   int64_t refused_seq() const { return refused_seq_.load(); }
-  // Records the first refusal; later ones keep the first.
-  void Refuse(int64_t seq) {
-    int64_t none = -1;
-    refused_seq_.compare_exchange_strong(none, seq);
+
+  // The chain's internals, used by Database::AppendBatch: each append takes
+  // the next position when it is queued; an append is refused when one
+  // queued before it (a lower position) was refused.
+  int64_t TakePosition() { return next_position_.fetch_add(1); }
+  bool RefusedBefore(int64_t position) const { return refused_position_.load() < position; }
+  void Refuse(int64_t position, int64_t seq) {
+    int64_t current = refused_position_.load();
+    while (position < current && !refused_position_.compare_exchange_weak(current, position)) {
+    }
+    if (position <= refused_position_.load()) {
+      int64_t none = -1;
+      refused_seq_.compare_exchange_strong(none, seq);
+    }
   }
 
  private:
+  std::atomic<int64_t> next_position_{0};
+  std::atomic<int64_t> refused_position_{INT64_MAX};
   std::atomic<int64_t> refused_seq_{-1};
 };
 
