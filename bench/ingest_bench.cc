@@ -22,6 +22,7 @@
 // asserted: a failure is reported, never fatal.
 #include <sqlite3.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
@@ -31,6 +32,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <sstream>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -169,9 +171,11 @@ struct HealthProbe {
   std::string first_failure;
 };
 
-HealthProbe ProbeHealth(const testing::CalibdProcess& calibd, const std::atomic<bool>& stop) {
+// `channel` is already connected: its set-up is not the latency measured.
+HealthProbe ProbeHealth(const std::shared_ptr<grpc::Channel>& channel,
+                        const std::atomic<bool>& stop) {
   HealthProbe probe;
-  auto health = grpc::health::v1::Health::NewStub(OwnChannel(calibd, -1));
+  auto health = grpc::health::v1::Health::NewStub(channel);
   while (!stop.load()) {
     grpc::ClientContext context;
     context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
@@ -198,6 +202,21 @@ double Percentile(std::vector<double> v, double p) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
   return v[std::min(v.size() - 1, static_cast<size_t>(p * v.size()))];
+}
+
+// CPU seconds (user + system) a process has used, from /proc/PID/stat.
+double ProcessCpuSeconds(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string stat((std::istreambuf_iterator<char>(in)), {});
+  // Fields after the command name (which may hold spaces) start after ')'.
+  std::istringstream rest(stat.substr(stat.rfind(')') + 2));
+  std::string field;
+  double utime = 0, stime = 0;
+  for (int i = 3; i <= 15 && rest >> field; ++i) {
+    if (i == 14) utime = std::stod(field);
+    if (i == 15) stime = std::stod(field);
+  }
+  return (utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
 }
 
 int64_t ProcStatusKb(pid_t pid, const char* key) {
@@ -298,10 +317,16 @@ int Main(const Args& args) {
   const double idle_rss_mb = ProcStatusKb(calibd.pid(), "VmRSS:") / 1024.0;
   std::atomic<bool> stop{false};
   HealthProbe probe;
-  std::thread prober([&] { probe = ProbeHealth(calibd, stop); });
+  std::shared_ptr<grpc::Channel> probe_channel = OwnChannel(calibd, -1);
+  probe_channel->WaitForConnected(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  std::thread prober([&] { probe = ProbeHealth(probe_channel, stop); });
   const auto start = Clock::now();
+  const double server_cpu0 = ProcessCpuSeconds(calibd.pid());
+  const double self_cpu0 = ProcessCpuSeconds(getpid());
   UploadAll(calibd, session, robots);
   const double fleet_s = Seconds(start);
+  const double server_cpu_s = ProcessCpuSeconds(calibd.pid()) - server_cpu0;
+  const double clients_cpu_s = ProcessCpuSeconds(getpid()) - self_cpu0;
   stop = true;
   prober.join();
   PrintFleet(robots, args.session_s, fleet_s, bytes);
@@ -310,6 +335,16 @@ int Main(const Args& args) {
               probe.latencies_ms.size(), probe.failures, probe.failures ? ", first: " : "",
               probe.first_failure.c_str(), Percentile(probe.latencies_ms, 0.5),
               Percentile(probe.latencies_ms, 0.99), Percentile(probe.latencies_ms, 1));
+  std::printf("health checks slower than 50 ms: %ld of %zu\n",
+              static_cast<long>(std::count_if(probe.latencies_ms.begin(), probe.latencies_ms.end(),
+                                              [](double ms) { return ms > 50; })),
+              probe.latencies_ms.size());
+  // The clients share the machine: what they burn is CPU the server and the
+  // prober did not get (robots on their own machines would not take it).
+  std::printf("CPU during the fleet ingest: calibd %.1f s, the 100 clients + prober %.1f s, of "
+              "%.1f s available (%.1f s wall x %u cores)\n",
+              server_cpu_s, clients_cpu_s, fleet_s * std::thread::hardware_concurrency(), fleet_s,
+              std::thread::hardware_concurrency());
   std::printf("calibd memory: peak (VmHWM) %.1f MB; %.1f MB before the fleet started\n",
               ProcStatusKb(calibd.pid(), "VmHWM:") / 1024.0, idle_rss_mb);
   calibd.Terminate();
