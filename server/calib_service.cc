@@ -40,6 +40,11 @@ absl::Status ServiceOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrFormat("upload_window is %d; must be >= 1", upload_window));
   }
+  if (max_inflight_bytes < limits.max_batch_bytes) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("max_inflight_bytes is %d; must be >= max_batch_bytes (%d)",
+                        max_inflight_bytes, limits.max_batch_bytes));
+  }
   if (absl::Status s = streams.Validate(); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("streams.", s.message()));
   }

@@ -41,6 +41,11 @@ struct ServiceOptions {
   MjcfLimits mjcf_limits;
   // Batches queued to storage but not yet acknowledged, per upload stream.
   int upload_window = 8;
+  // Bytes of uploaded batches queued to storage and not yet committed, over
+  // all streams (--max-inflight-mb). Past it each upload waits for its own
+  // commits before reading more (backpressure), so memory stays under about
+  // this plus one batch per open upload.
+  int64_t max_inflight_bytes = int64_t{256} << 20;
   // Per-token and total stream limits, idle timeout.
   StreamLimits streams;
 
@@ -171,6 +176,7 @@ class CalibServiceImpl final : public CalibServiceBase {
   std::atomic<bool> shutting_down_{false};
   CalibrationJobs* jobs_ = nullptr;
   std::function<void(bool)> capacity_listener_;
+  std::atomic<int64_t> inflight_bytes_{0};  // see ServiceOptions::max_inflight_bytes
   StreamSupervisor streams_;  // after everything its reactors use
 
   // The streaming calls (stream_reactors.cc).

@@ -130,6 +130,10 @@ int main(int argc, char** argv) {
   app.add_option("--shutdown-grace-s", options.shutdown_grace_s,
                  "seconds in-flight calls get on SIGTERM")
       ->capture_default_str();
+  int64_t max_inflight_mb = options.service.max_inflight_bytes >> 20;
+  app.add_option("--max-inflight-mb", max_inflight_mb,
+                 "uploaded MB awaiting their commit over all streams; past it uploads wait")
+      ->capture_default_str();
   StreamLimits& streams = options.service.streams;
   double idle_timeout_s = absl::ToDoubleSeconds(streams.idle_timeout);
   app.add_option("--max-streams-per-token", streams.max_streams_per_principal,
@@ -173,5 +177,6 @@ int main(int argc, char** argv) {
   if (*revoke) return TokenRevoke(token_db, revoke_id);
   options.service.limits.max_batch_bytes = max_batch_bytes;
   streams.idle_timeout = absl::Seconds(idle_timeout_s);
+  options.service.max_inflight_bytes = max_inflight_mb << 20;
   return Serve(options);
 }

@@ -111,6 +111,8 @@ class UploadReactor final
       }
       row = ToBatchRow(*name_, request_.batch(), *checker_);
       ++pending_;
+      pending_bytes_.push_back(static_cast<int64_t>(row->payload.size()));
+      service_->inflight_bytes_.fetch_add(pending_bytes_.back());
       // No next read until this batch is queued, so batches reach storage in
       // stream order.
       queuing_ = true;
@@ -192,6 +194,9 @@ class UploadReactor final
   void OnCommitted(absl::StatusOr<storage::AppendResult> result) {
     absl::MutexLock lock(&mu_);
     --pending_;
+    // Commits complete in queue order, so this is the oldest pending batch.
+    service_->inflight_bytes_.fetch_sub(pending_bytes_.front());
+    pending_bytes_.pop_front();
     last_progress_ = absl::Now();
     if (!failure_.ok()) {
       // Past a refusal nothing is acked (and the chain stored nothing).
@@ -217,6 +222,12 @@ class UploadReactor final
   void MaybeReadLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     if (reading_ || queuing_ || finished_ || StoppingLocked()) return;
     if (pending_ >= service_->options_.upload_window) return;  // resumed by OnCommitted
+    // Past the server's in-flight budget a stream waits for its own commits
+    // (so every stream keeps at least one batch in flight and never stalls).
+    if (pending_ > 0 &&
+        service_->inflight_bytes_.load() > service_->options_.max_inflight_bytes) {
+      return;  // resumed by OnCommitted
+    }
     reading_ = true;
     StartRead(&request_);
   }
@@ -269,6 +280,7 @@ class UploadReactor final
   std::deque<v1::UploadSamplesResponse> acks_ ABSL_GUARDED_BY(mu_);
   v1::UploadSamplesResponse current_ack_ ABSL_GUARDED_BY(mu_);
   int pending_ ABSL_GUARDED_BY(mu_) = 0;  // queued to storage, not yet committed
+  std::deque<int64_t> pending_bytes_ ABSL_GUARDED_BY(mu_);  // their payload sizes, in order
   bool reading_ ABSL_GUARDED_BY(mu_) = false;
   bool queuing_ ABSL_GUARDED_BY(mu_) = false;  // a read batch not yet handed to storage
   bool writing_ ABSL_GUARDED_BY(mu_) = false;

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "grpc_health/v1/health.grpc.pb.h"
@@ -184,6 +185,27 @@ TEST_F(StreamLimitsTest, AnIdleUploadEndsSayingWhereToResume) {
   EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAVAILABLE);
   EXPECT_THAT(status.error_message(), HasSubstr("--stream-idle-timeout-s"));
   EXPECT_THAT(status.error_message(), HasSubstr("resume at seq 1"));
+}
+
+// With an in-flight budget far below what the uploads queue, they wait for
+// their commits instead of queuing more: slower, but every batch is stored,
+// in order, with nothing stalled.
+TEST_F(StreamLimitsTest, UploadsPastTheInflightBudgetWaitAndLoseNothing) {
+  Start({"--max-batch-bytes", std::to_string(1 << 20), "--max-inflight-mb", "1"});
+  std::vector<v1::SampleBatch> batches;
+  for (int i = 0; i < 12; ++i) {
+    batches.push_back(MakeBatch(BuiltinConfig(), {.seq = i}));  // ~0.3 MB each
+  }
+  const std::string first = CreateSession(0), second = CreateSession(1);
+  UploadOutcome a, b;
+  std::thread other([&] { b = UploadBatches(*stub_, robot_token_, second, batches); });
+  a = UploadBatches(*stub_, robot_token_, first, batches);
+  other.join();
+  for (const UploadOutcome* outcome : {&a, &b}) {
+    EXPECT_TRUE(outcome->status.ok()) << outcome->status.error_message();
+    ASSERT_EQ(outcome->acks.size(), batches.size());
+    for (size_t i = 0; i < batches.size(); ++i) EXPECT_EQ(outcome->acks[i].seq(), i);
+  }
 }
 
 TEST_F(StreamLimitsTest, HealthIsNotServingWhileEveryStreamSlotIsTaken) {
