@@ -309,6 +309,8 @@ int Main(const Args& args) {
   }
 
   testing::CalibdProcess calibd = testing::CalibdProcess::StartOrDie(dir + "/fleet");
+  std::printf("fleet calibd on port %d (pid %d)\n", calibd.port(), calibd.pid());
+  std::fflush(stdout);
   std::vector<Robot> robots(args.robots);
   for (int r = 0; r < args.robots; ++r) {
     robots[r].id = "fleet-" + std::to_string(r);
