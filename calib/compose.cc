@@ -16,6 +16,7 @@
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "calib/check.h"
@@ -482,22 +483,34 @@ absl::StatusOr<ComposedModel> Compose(absl::string_view mjcf, const RobotSpec& s
 
   ComposedModel out{std::move(*model), spec, std::move(dropped), {}, {}, {}, {}, {}, {}, {}, {}};
   const Model& m = out.model;
-  auto site = [&](const std::string& name) {
-    std::optional<int> id = m.SiteId(name);
-    CALIB_CHECK(id.has_value());  // we added it
-    return id.value_or(-1);
+  // Every element added above must be in the compiled model; a name the MJCF
+  // writer could not keep (e.g. one holding a NUL) loses its element.
+  auto lookup = [&](std::optional<int> id, const std::string& name) -> absl::StatusOr<int> {
+    if (id.has_value()) return *id;
+    return absl::InvalidArgumentError(absl::StrCat(
+        "robot config: element \"", absl::CEscape(name),
+        "\" added for it is missing from the compiled model; use plain printable names"));
   };
+  auto site = [&](const std::string& name) { return lookup(m.SiteId(name), name); };
   for (const MarkerSpec& marker : spec.markers) {
-    out.marker_site_ids.push_back(site(MarkerSiteName(marker.id)));
-    out.marker_body_ids.push_back(m.mj().site_bodyid[out.marker_site_ids.back()]);
+    absl::StatusOr<int> id = site(MarkerSiteName(marker.id));
+    if (!id.ok()) return id.status();
+    out.marker_site_ids.push_back(*id);
+    out.marker_body_ids.push_back(m.mj().site_bodyid[*id]);
   }
   for (const ExtensionSpec& x : spec.extensions) {
-    out.extension_body_ids.push_back(m.BodyId(ExtensionBodyName(x.name)).value_or(-1));
-    out.extension_tip_site_ids.push_back(site(ExtensionTipSiteName(x.name)));
+    absl::StatusOr<int> body = lookup(m.BodyId(ExtensionBodyName(x.name)), ExtensionBodyName(x.name));
+    if (!body.ok()) return body.status();
+    absl::StatusOr<int> tip = site(ExtensionTipSiteName(x.name));
+    if (!tip.ok()) return tip.status();
+    out.extension_body_ids.push_back(*body);
+    out.extension_tip_site_ids.push_back(*tip);
   }
   for (const FingertipSpec& f : spec.fingertips) {
-    out.fingertip_site_ids.push_back(site(FingertipSiteName(f.name)));
-    out.fingertip_body_ids.push_back(m.mj().site_bodyid[out.fingertip_site_ids.back()]);
+    absl::StatusOr<int> id = site(FingertipSiteName(f.name));
+    if (!id.ok()) return id.status();
+    out.fingertip_site_ids.push_back(*id);
+    out.fingertip_body_ids.push_back(m.mj().site_bodyid[*id]);
   }
   for (const SensorSpec& sensor : spec.sensors) {
     std::optional<int> joint = m.JointId(sensor.joint);

@@ -242,6 +242,18 @@ TEST(ComposeTest, FromFileKeepsSuppliedMeshesAndInlinesIncludes) {
   std::filesystem::remove_all(dir);
 }
 
+// A name the MJCF cannot carry (tinyxml2 ends the attribute at a NUL) loses
+// its element: an error naming it, not a crash (found by the fuzzers).
+TEST(ComposeTest, ANameTheModelCannotKeepIsAnError) {
+  RobotSpec spec = SmallSpec();
+  spec.markers[0].id = std::string("m\0x", 3);
+  absl::StatusOr<ComposedModel> c = ComposeModel(kMeshModel, spec, {});
+  ASSERT_FALSE(c.ok());
+  EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(c.status().message(), HasSubstr("marker:m\\000x"));
+  EXPECT_TRUE(ComposeModel(kMeshModel, SmallSpec(), {}).ok()) << "the control composes";
+}
+
 TEST(ComposeTest, MalformedXmlNamesTheLine) {
   absl::StatusOr<ComposedModel> c =
       ComposeModel("<mujoco>\n  <worldbody>\n    <body name=\"a\">\n  </worldbody>\n</mujoco>\n",

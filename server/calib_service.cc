@@ -81,12 +81,13 @@ absl::StatusOr<std::string> CalibServiceImpl::AuthorizeRobot(const grpc::ServerC
 absl::StatusOr<SessionName> CalibServiceImpl::AuthorizeSession(const grpc::ServerContextBase* context,
                                                                const std::string& name,
                                                                const char* field,
-                                                               Action action) const {
+                                                               Action action, Principal* who_out) const {
   absl::StatusOr<Principal> who = Authenticate(context);
   if (!who.ok()) return who.status();
   absl::StatusOr<SessionName> session = ParseSessionName(name, field);
   if (!session.ok()) return session.status();
   if (absl::Status s = Authorize(*who, action, session->robot_id); !s.ok()) return s;
+  if (who_out != nullptr) *who_out = *who;
   return session;
 }
 

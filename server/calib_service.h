@@ -153,15 +153,17 @@ class CalibServiceImpl final : public CalibServiceBase {
   absl::StatusOr<Principal> Authenticate(const grpc::ServerContextBase* context) const;
   // Authenticates the caller, parses the robot or session name in request
   // field `field` and authorises `action` on it: the preamble of most calls.
+  // `who`, when given, receives the authenticated caller.
   absl::StatusOr<std::string> AuthorizeRobot(const grpc::ServerContextBase* context,
                                              const std::string& name, const char* field,
                                              Action action) const;
   absl::StatusOr<SessionName> AuthorizeSession(const grpc::ServerContextBase* context,
                                                const std::string& name, const char* field,
-                                               Action action) const;
+                                               Action action, Principal* who = nullptr) const;
   absl::StatusOr<CalibrationName> AuthorizeCalibration(const grpc::ServerContextBase* context,
                                                        const std::string& name, const char* field,
-                                                       Action action) const;
+                                                       Action action,
+                                                       Principal* who = nullptr) const;
   // The stored robot, with its output-only fields filled in.
   absl::StatusOr<v1::Robot> LoadRobot(const std::string& robot_id) const;
   absl::StatusOr<v1::Session> ToSession(const storage::SessionRow& row,

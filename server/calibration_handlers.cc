@@ -120,12 +120,13 @@ void CacheJointLimits(const std::string& key, const JointLimits& limits) {
 
 absl::StatusOr<CalibrationName> CalibServiceImpl::AuthorizeCalibration(
     const grpc::ServerContextBase* context, const std::string& name, const char* field,
-    Action action) const {
+    Action action, Principal* who_out) const {
   absl::StatusOr<Principal> who = Authenticate(context);
   if (!who.ok()) return who.status();
   absl::StatusOr<CalibrationName> calibration = ParseCalibrationName(name, field);
   if (!calibration.ok()) return calibration.status();
   if (absl::Status s = Authorize(*who, action, calibration->robot_id); !s.ok()) return s;
+  if (who_out != nullptr) *who_out = *who;
   return calibration;
 }
 

@@ -56,14 +56,11 @@ class Problems {
 // model would lose the element (found by server/fuzz/robot_config_fuzzer.cc).
 bool HasNul(const std::string& name) { return name.find('\0') != std::string::npos; }
 
-// A user-supplied name, quoted, escaped and capped for a one-line message.
-std::string Quote(const std::string& name) { return QuoteForError(name); }
-
 // `config.<field>[i] (<key> "<value>")`, or without the parenthesis when the
 // key is empty.
 std::string Label(const char* field, int index, const char* key, const std::string& value) {
   std::string label = absl::StrCat("config.", field, "[", index, "]");
-  if (!value.empty()) absl::StrAppend(&label, " (", key, " ", Quote(value), ")");
+  if (!value.empty()) absl::StrAppend(&label, " (", key, " ", QuoteForError(value), ")");
   return label;
 }
 
@@ -109,7 +106,7 @@ void CheckBody(const std::string& body, const std::string& label, const Model& m
   if (body.empty()) {
     problems.Add(absl::StrCat(label, ": body is empty"));
   } else if (!model.BodyId(body).has_value()) {
-    problems.Add(absl::StrCat(label, ": no body ", Quote(body), " in the model"));
+    problems.Add(absl::StrCat(label, ": no body ", QuoteForError(body), " in the model"));
   }
 }
 
@@ -255,7 +252,7 @@ void CheckMarkers(const RobotConfig& config, const Model& model, Problems& probl
     }
     if (!marker.mocap_label().empty()) {
       if (auto [it, inserted] = first_by_label.emplace(marker.mocap_label(), i); !inserted) {
-        problems.Add(absl::StrCat(label, ": mocap_label ", Quote(marker.mocap_label()),
+        problems.Add(absl::StrCat(label, ": mocap_label ", QuoteForError(marker.mocap_label()),
                                   " already used by config.markers[", it->second, "]"));
       }
     }
@@ -270,10 +267,10 @@ void CheckMarkers(const RobotConfig& config, const Model& model, Problems& probl
       if (marker.position_m_size() != 0) {
         problems.Add(absl::StrCat(label, ": position_m has ", marker.position_m_size(),
                                   " values but the marker is on extension ",
-                                  Quote(marker.extension()), "; leave it empty"));
+                                  QuoteForError(marker.extension()), "; leave it empty"));
       }
       if (!extension_index.contains(marker.extension())) {
-        problems.Add(absl::StrCat(label, ": no extension named ", Quote(marker.extension()),
+        problems.Add(absl::StrCat(label, ": no extension named ", QuoteForError(marker.extension()),
                                   " in config.extensions"));
       }
       if (!std::isfinite(sigma) || sigma < 0) {

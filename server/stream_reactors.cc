@@ -340,11 +340,7 @@ class SupervisedWriter : public grpc::ServerWriteReactor<Message>, public Superv
       : service_(service), context_(context) {}
 
   // Admits the stream for the caller's token.
-  absl::Status Admit() {
-    absl::StatusOr<Principal> who = service_->Authenticate(context_);
-    if (!who.ok()) return who.status();
-    return service_->streams_.Admit(who->token_id, this);
-  }
+  absl::Status Admit(const Principal& who) { return service_->streams_.Admit(who.token_id, this); }
 
   // Ends the call with `opened`'s error, or starts it.
   void Begin(const absl::Status& opened) {
@@ -396,8 +392,10 @@ class ReadSamplesReactor final : public SupervisedWriter<v1::SampleBatch> {
 
  private:
   absl::Status Open(const v1::ReadSamplesRequest& request) {
+    Principal who;
     absl::StatusOr<SessionName> name =
-        service_->AuthorizeSession(context_, request.session(), "session", Action::kReadRobot);
+        service_->AuthorizeSession(context_, request.session(), "session", Action::kReadRobot,
+                                   &who);
     if (!name.ok()) return name.status();
     if (request.start_seq() < 0) {
       return absl::InvalidArgumentError(
@@ -412,7 +410,7 @@ class ReadSamplesReactor final : public SupervisedWriter<v1::SampleBatch> {
       absl::MutexLock lock(&mu_);
       next_seq_ = request.start_seq();
     }
-    return Admit();
+    return Admit(who);
   }
 
   // Writes the next batch, reading the next chunk when the current one is
@@ -473,11 +471,13 @@ class WatchReactor final : public SupervisedWriter<v1::Calibration> {
   static constexpr absl::Duration kPollEvery = absl::Seconds(2);
 
   absl::Status Open(const v1::WatchCalibrationRequest& request) {
+    Principal who;
     absl::StatusOr<CalibrationName> name =
-        service_->AuthorizeCalibration(context_, request.name(), "name", Action::kReadRobot);
+        service_->AuthorizeCalibration(context_, request.name(), "name", Action::kReadRobot,
+                                       &who);
     if (!name.ok()) return name.status();
     name_ = *name;
-    return Admit();
+    return Admit(who);
   }
 
   uint64_t JobsVersion() const {

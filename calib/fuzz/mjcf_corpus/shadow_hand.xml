@@ -1,7 +1,7 @@
 <!--
   Shadow Dexterous Hand / ADROIT class right hand, 24 joints, for calibration.
 
-  Written from the geometry in FIELD-NOTES §1 (which follows Shadow's own description); links are
+  Written from the geometry in docs/formats.md §1 (which follows Shadow's own description); links are
   capsules, spheres and boxes, no meshes. It is a kinematic model first: contacts are disabled and
   the masses are rough (density-derived), good enough to simulate but not for dynamics work.
 
