@@ -224,8 +224,9 @@ TEST_F(CalibrationE2eTest, CancelStopsARunningJob) {
 
 // Deleting a robot (with force) while its job runs stops the job promptly
 // instead of letting it run to the end for nothing: on a 1-core budget,
-// another robot's queued job starts within seconds of the delete, while the
-// deleted job, in "alignment" (~8 s) at the delete, had most of its run left.
+// another robot's queued job starts sooner after the delete than that job's
+// own (shorter) run takes, while the deleted job, in "alignment" at the
+// delete, had most of its run left.
 TEST_F(CalibrationE2eTest, DeletingTheRobotStopsItsRunningJob) {
   const std::string dir = TempDir("cal-delete");
   CalibdProcess calibd = CalibdProcess::StartOrDie(dir, {"--cores", "1"});
@@ -255,8 +256,19 @@ TEST_F(CalibrationE2eTest, DeletingTheRobotStopsItsRunningJob) {
       (google::protobuf::util::TimeUtil::TimestampToMicroseconds(started.start_time()) -
        deleted_us) /
       1e6;
-  std::printf("the next job started %.2f s after the delete\n", wait_s);
-  EXPECT_LT(wait_s, 3.0);
+  // The control is measured in the same run: the other job's whole run, on a
+  // session a third as long. Had the deleted job gone on, the wait would be
+  // the rest of its run from "alignment", longer than that.
+  const v1::Calibration done =
+      Watch(*stub, calibd, other.name(), nullptr, v1::Calibration::SUCCEEDED);
+  ASSERT_EQ(done.state(), v1::Calibration::SUCCEEDED);
+  const double other_run_s =
+      (google::protobuf::util::TimeUtil::TimestampToMicroseconds(done.finish_time()) -
+       google::protobuf::util::TimeUtil::TimestampToMicroseconds(done.start_time())) /
+      1e6;
+  std::printf("the next job started %.2f s after the delete; its own run took %.2f s\n", wait_s,
+              other_run_s);
+  EXPECT_LT(wait_s, other_run_s);
 }
 
 // kill -9 while a job runs: after a restart the job runs again to
