@@ -9,6 +9,7 @@
 #include "absl/strings/str_format.h"
 #include "calib/align/interpolate_internal.h"
 #include "calib/align/resample.h"
+#include "calib/quantile.h"
 
 namespace calib::align {
 namespace {
@@ -16,12 +17,6 @@ namespace {
 absl::Status Bad(const char* field, double value, const char* rule) {
   return absl::InvalidArgumentError(
       absl::StrFormat("ClockOffsetOptions.%s = %g: %s", field, value, rule));
-}
-
-double Percentile(std::vector<double> v, double p) {
-  const size_t k = static_cast<size_t>(p * static_cast<double>(v.size() - 1));
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-  return v[k];
 }
 
 // The sensor stream (prefiltered) read at fixed frame times + d; fixed
@@ -169,7 +164,7 @@ absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
       angles.push_back(mid[f * J + j]);
     }
     if (static_cast<int64_t>(joint.frames.size()) < options.min_frames) continue;
-    const double spread = Percentile(angles, 0.95) - Percentile(angles, 0.05);
+    const double spread = RankQuantile(angles, 0.95) - RankQuantile(angles, 0.05);
     if (spread > best_spread) best_spread = spread, best_spread_joint = j;
     if (spread < options.min_motion_rad) continue;
     double mean_m = 0;

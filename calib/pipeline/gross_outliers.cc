@@ -5,16 +5,10 @@
 #include <cmath>
 
 #include "absl/strings/str_format.h"
+#include "calib/quantile.h"
 
 namespace calib::pipeline {
 namespace {
-
-// The q-quantile (by rank, no interpolation) of `values`, which it reorders.
-double Quantile(std::vector<double>& values, double q) {
-  const size_t k = static_cast<size_t>(q * static_cast<double>(values.size() - 1));
-  std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(k), values.end());
-  return values[k];
-}
 
 void FindMarkerOutliers(const SessionData& s, const GrossOutlierOptions& o, GrossOutliers* out) {
   const int m = s.num_markers();
@@ -33,7 +27,7 @@ void FindMarkerOutliers(const SessionData& s, const GrossOutlierOptions& o, Gros
     // The per-axis median: with any majority of real markers it sits among
     // them, however far the rest are.
     double centre[3];
-    for (int d = 0; d < 3; ++d) centre[d] = Quantile(axis[d], 0.5);
+    for (int d = 0; d < 3; ++d) centre[d] = RankQuantile(axis[d], 0.5);
     for (int i = 0; i < m; ++i) {
       if (!s.visible[f * m + i]) continue;
       double sq = 0;
@@ -65,8 +59,8 @@ void FindRawOutliers(const SessionData& s, const RobotSpec& spec, const GrossOut
   std::vector<double> column(static_cast<size_t>(n));
   for (int c = 0; c < joints; ++c) {
     for (int64_t i = 0; i < n; ++i) column[i] = s.raw[i * joints + c];
-    double lo = Quantile(column, o.raw_quantile);
-    double hi = Quantile(column, 1 - o.raw_quantile);
+    double lo = RankQuantile(column, o.raw_quantile);
+    double hi = RankQuantile(column, 1 - o.raw_quantile);
     if (const int k = spec.SensorIndex(s.joints[c]); k >= 0) {
       for (const CalibrationPoint& p : spec.sensors[k].manual_calibration) {
         lo = std::min(lo, p.raw);
