@@ -91,7 +91,6 @@ void CalibrationJobs::Shutdown() {
     // attempt given back), to run again after the next Start().
     for (auto& [key, job] : running_) job->cancel.store(true);
     wake_.SignalAll();
-    changed_.SignalAll();
     task_done_.SignalAll();
   }
   for (std::thread& t : workers_) t.join();
@@ -109,7 +108,6 @@ void CalibrationJobs::Cancel(const std::string& robot_id, const std::string& id)
   auto it = running_.find(Key(robot_id, id));
   if (it != running_.end()) it->second->cancel.store(true);
   ++version_;
-  changed_.SignalAll();
 }
 
 void CalibrationJobs::CancelRobot(const std::string& robot_id) {
@@ -118,26 +116,15 @@ void CalibrationJobs::CancelRobot(const std::string& robot_id) {
     if (job->robot_id == robot_id) job->cancel.store(true);
   }
   ++version_;
-  changed_.SignalAll();
 }
 
 void CalibrationJobs::Bump() {
   absl::MutexLock lock(&mu_);
   ++version_;
-  changed_.SignalAll();
 }
 
 uint64_t CalibrationJobs::version() const {
   absl::MutexLock lock(&mu_);
-  return version_;
-}
-
-uint64_t CalibrationJobs::WaitForChange(uint64_t seen, absl::Duration timeout) const {
-  absl::MutexLock lock(&mu_);
-  const absl::Time deadline = absl::Now() + timeout;
-  while (version_ <= seen && !stopping_) {
-    if (changed_.WaitWithDeadline(&mu_, deadline)) break;
-  }
   return version_;
 }
 
@@ -235,8 +222,7 @@ void CalibrationJobs::WorkerLoop() {
       running_.erase(Key(next->robot_id, next->id));
       if (--running_per_robot_[next->robot_id] == 0) running_per_robot_.erase(next->robot_id);
       ++version_;
-      changed_.SignalAll();
-      continue;
+        continue;
     }
     absl::MutexLock lock(&mu_);
     const uint64_t seen = wake_count_;

@@ -112,10 +112,8 @@ class CalibrationJobs {
   void CancelRobot(const std::string& robot_id);
 
   // Change notification for Watch: a counter that grows whenever any job's
-  // stored state or progress changes. WaitForChange returns the counter once
-  // it exceeds `seen` or `timeout` has passed.
+  // stored state or progress changes (the stream supervisor's ticks read it).
   uint64_t version() const;
-  uint64_t WaitForChange(uint64_t seen, absl::Duration timeout) const;
 
   int running_jobs() const;
 
@@ -151,7 +149,6 @@ class CalibrationJobs {
   JobsOptions options_;
   mutable absl::Mutex mu_;
   mutable absl::CondVar wake_;     // workers wait here
-  mutable absl::CondVar changed_;  // watchers wait here
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   uint64_t version_ ABSL_GUARDED_BY(mu_) = 0;
   uint64_t wake_count_ ABSL_GUARDED_BY(mu_) = 0;
