@@ -167,6 +167,7 @@ void UploadAll(const testing::CalibdProcess& calibd, const std::vector<v1::Sampl
 // Health/Check latencies every `period` on a channel of its own, until `stop`.
 struct HealthProbe {
   std::vector<double> latencies_ms;
+  std::vector<double> slow_at_s;  // when each check slower than 50 ms started
   int failures = 0;
   std::string first_failure;
 };
@@ -176,6 +177,7 @@ HealthProbe ProbeHealth(const std::shared_ptr<grpc::Channel>& channel,
                         const std::atomic<bool>& stop) {
   HealthProbe probe;
   auto health = grpc::health::v1::Health::NewStub(channel);
+  const auto probe_start = Clock::now();
   while (!stop.load()) {
     grpc::ClientContext context;
     context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
@@ -186,6 +188,7 @@ HealthProbe ProbeHealth(const std::shared_ptr<grpc::Channel>& channel,
     const double ms = Seconds(start) * 1e3;
     if (s.ok() && response.status() == grpc::health::v1::HealthCheckResponse::SERVING) {
       probe.latencies_ms.push_back(ms);
+      if (ms > 50) probe.slow_at_s.push_back(std::chrono::duration<double>(start - probe_start).count());
     } else {
       if (probe.failures++ == 0) {
         probe.first_failure = s.ok() ? "status " + std::to_string(response.status())
@@ -337,10 +340,10 @@ int Main(const Args& args) {
               probe.latencies_ms.size(), probe.failures, probe.failures ? ", first: " : "",
               probe.first_failure.c_str(), Percentile(probe.latencies_ms, 0.5),
               Percentile(probe.latencies_ms, 0.99), Percentile(probe.latencies_ms, 1));
-  std::printf("health checks slower than 50 ms: %ld of %zu\n",
-              static_cast<long>(std::count_if(probe.latencies_ms.begin(), probe.latencies_ms.end(),
-                                              [](double ms) { return ms > 50; })),
+  std::printf("health checks slower than 50 ms: %zu of %zu, started at", probe.slow_at_s.size(),
               probe.latencies_ms.size());
+  for (double t : probe.slow_at_s) std::printf(" %.2f", t);
+  std::printf(" s into the fleet ingest (of %.2f s)\n", fleet_s);
   // The clients share the machine: what they burn is CPU the server and the
   // prober did not get (robots on their own machines would not take it).
   std::printf("CPU during the fleet ingest: calibd %.1f s, the 100 clients + prober %.1f s, of "
