@@ -7,10 +7,14 @@
 // curve; the clock offset, site and transform errors; the paper's two claims
 // as ablations (the same session without extensions, i.e. the tip marker on
 // the distal link itself; and the thumb without loop closure); and the time
-// per stage beside the cost of MuJoCo's forward kinematics on this machine.
+// per stage beside the cost of MuJoCo's forward kinematics on this machine,
+// with the ratio of the whole calibration to one FK per mocap frame of the
+// sessions. --threads is the engine's thread budget (default 2, the
+// server's default core budget); its CPU seconds show how much of it it used.
 //
-//   taskset -c 0 build/bench/engine_bench [--seed 7] [--minutes 10] [--no-ablations]
+//   build/bench/engine_bench [--seed 7] [--minutes 10] [--threads 2] [--no-ablations]
 #include <mujoco/mujoco.h>
+#include <sys/resource.h>
 
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -29,12 +33,20 @@
 #include "calib/testing/builtin_hand.h"
 #include "calib/testing/simulated_session.h"
 #include "calib/testing/truth_error.h"
+#include "calib/thread_budget.h"
 
 namespace {
 
 using calib::pipeline::CalibrationResult;
 using calib::pipeline::JointCalibration;
 constexpr double kDeg = M_PI / 180;
+
+// CPU seconds of the whole process (every thread), user + system.
+double CpuSeconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
 
 double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
@@ -49,12 +61,15 @@ struct Outcome {
   calib::sim::Simulation sim;
   CalibrationResult result;
   std::vector<double> manual_deg, new_deg, new_mean_deg;
-  double simulate_s = 0, calibrate_s = 0;
+  double simulate_s = 0, calibrate_s = 0, calibrate_cpu_s = 0;
+  int64_t mocap_frames = 0;  // all sessions
 };
 
 Outcome RunOne(const calib::ComposedModel& hand, uint64_t seed, double minutes,
                const calib::pipeline::CalibrationOptions& options) {
   Outcome o;
+  calib::ThreadBudget::Lease base;
+  if (options.threads != nullptr) base = options.threads->Acquire();
   calib::sim::SimulatorOptions so;
   so.seed = seed;
   so.motion.duration_s = 60 * minutes;
@@ -68,10 +83,13 @@ Outcome RunOne(const calib::ComposedModel& hand, uint64_t seed, double minutes,
   o.sim = *std::move(sim);
   std::vector<calib::pipeline::SessionData> sessions =
       calib::testing::SessionsFromSimulation(o.sim);
+  for (const auto& s : sessions) o.mocap_frames += s.num_frames();
   t0 = std::chrono::steady_clock::now();
+  const double cpu0 = CpuSeconds();
   absl::StatusOr<CalibrationResult> r =
       calib::pipeline::Calibrate(hand, sessions, options, nullptr);
   o.calibrate_s = Seconds(t0);
+  o.calibrate_cpu_s = CpuSeconds() - cpu0;
   if (!r.ok()) {
     std::fprintf(stderr, "calibrate: %s\n", r.status().ToString().c_str());
     std::exit(1);
@@ -121,6 +139,7 @@ int main(int argc, char** argv) {
   uint64_t seed = 7;
   double minutes = 10;
   bool ablations = true;
+  int threads = 2;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--seed") && i + 1 < argc)
       seed = std::strtoull(argv[++i], nullptr, 10);
@@ -128,15 +147,21 @@ int main(int argc, char** argv) {
       minutes = std::atof(argv[++i]);
     else if (!std::strcmp(argv[i], "--no-ablations"))
       ablations = false;
+    else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc && std::atoi(argv[i + 1]) >= 1)
+      threads = std::atoi(argv[++i]);
     else {
-      std::fprintf(stderr, "usage: %s [--seed N] [--minutes M] [--no-ablations]\n", argv[0]);
+      std::fprintf(stderr, "usage: %s [--seed N] [--minutes M] [--threads N] [--no-ablations]\n",
+                   argv[0]);
       return 2;
     }
   }
   const calib::ComposedModel& hand = calib::testing::BuiltinHand();
+  calib::ThreadBudget budget(threads);
   calib::pipeline::CalibrationOptions options;
+  options.threads = &budget;
 
   // The FK floor: mj_kinematics on the composed hand.
+  double fk_s = 0;
   {
     auto data = hand.model.MakeData();
     Eigen::VectorXd q = Eigen::VectorXd::Zero(hand.num_sensors());
@@ -146,8 +171,9 @@ int main(int argc, char** argv) {
       q[i % q.size()] = 1e-6 * (i % 7);
       hand.SetPose(q, data->get());
     }
+    fk_s = Seconds(t0) / kCalls;
     std::printf("FK floor: mj_kinematics (via SetPose) on the composed hand (%d bodies): %.2f us\n",
-                hand.model.num_bodies(), 1e6 * Seconds(t0) / kCalls);
+                hand.model.num_bodies(), 1e6 * fk_s);
   }
 
   std::printf(
@@ -155,8 +181,12 @@ int main(int argc, char** argv) {
       static_cast<unsigned long long>(seed), minutes);
   Outcome main = RunOne(hand, seed, minutes, options);
   const CalibrationResult& r = main.result;
-  std::printf("simulate %.1f s, calibrate %.1f s (one thread)\n", main.simulate_s,
-              main.calibrate_s);
+  std::printf("simulate %.1f s, calibrate %.2f s wall, %.2f s CPU (%.2f of %d threads)\n",
+              main.simulate_s, main.calibrate_s, main.calibrate_cpu_s,
+              main.calibrate_cpu_s / main.calibrate_s, threads);
+  std::printf("calibrate / (one FK per mocap frame: %lld frames x %.2f us = %.2f s) = %.1fx\n",
+              static_cast<long long>(main.mocap_frames), 1e6 * fk_s, main.mocap_frames * fk_s,
+              main.calibrate_s / (main.mocap_frames * fk_s));
   for (const auto& t : r.stage_times) std::printf("  %-14s %6.2f s\n", t.stage.c_str(), t.seconds);
   std::printf(
       "alignment: %d frames, %d iterations (converged %d); final pass %lld frames, %.2f "

@@ -19,6 +19,11 @@ target_link_libraries(calib_engine PUBLIC
 
 calib_test(model_test DEPS calib_engine Threads::Threads)
 
+# The engine's share of the core budget, leased by jobs and parallel passes.
+add_library(calib_threads STATIC thread_budget.cc)
+target_link_libraries(calib_threads PUBLIC absl::synchronization Threads::Threads)
+calib_test(thread_budget_test DEPS calib_threads)
+
 # The one bridge between the wire's messages and the engine's RobotSpec.
 add_library(calib_spec_proto STATIC robot_spec_proto.cc)
 target_link_libraries(calib_spec_proto PUBLIC calib_engine calib_messages)

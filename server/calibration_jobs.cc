@@ -78,6 +78,7 @@ absl::Status CalibrationJobs::Start() {
     CALIB_LOG("failed %d calibration(s) interrupted %d times (--max-job-attempts)",
               recovered->failed, options_.max_attempts);
   }
+  if (threads_ == nullptr) threads_ = std::make_unique<ThreadBudget>(options_.workers);
   for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { WorkerLoop(); });
   return absl::OkStatus();
 }
@@ -183,7 +184,10 @@ bool CalibrationJobs::RunWaitingTasks() {
       tasks_.pop_front();
       task->started = true;
     }
-    task->fn();
+    {
+      ThreadBudget::Lease slot = threads_->Acquire();
+      task->fn();
+    }
     absl::MutexLock lock(&mu_);
     task->done = true;
     task_done_.SignalAll();
@@ -267,8 +271,11 @@ void CalibrationJobs::RunOne(const storage::CalibrationRow& queued) {
     }
     return !job->cancel.load();
   };
+  // This worker's slot; blocks while a lone job's parallel pass holds it.
+  ThreadBudget::Lease slot = threads_->Acquire();
   absl::StatusOr<v1::CalibrationResult> result =
-      RunCalibrationJob(*db_, options_.models_dir, *row, progress);
+      RunCalibrationJob(*db_, options_.models_dir, *row, progress, threads_.get());
+  slot.Release();
 
   bool stopping;
   {

@@ -1,10 +1,12 @@
 // CalibrationJobs: the worker pool that runs queued calibrations.
 //
 // Contract:
-//  - At most `workers` jobs run at once, one thread each, and the engine is
-//    single-threaded (Ceres with one thread, BLAS pinned to one thread by the
-//    core budget), so calibration never uses more cores than the budget the
-//    server was given (core_budget.h), whatever is queued.
+//  - At most `workers` jobs run at once. Each worker holds one of `workers`
+//    thread slots (calib/thread_budget.h) while it runs a job or task, and a
+//    job's parallel passes lease the slots idle workers leave free: a job
+//    alone uses every core, two share them, and calibration never runs more
+//    threads than the budget the server was given (core_budget.h; BLAS is
+//    pinned to one thread), whatever is queued.
 //  - Jobs live in SQLite (storage/database.h): a worker claims a QUEUED row
 //    (-> RUNNING), reports progress to it (throttled), and finishes it. After
 //    a crash, Start() re-queues every RUNNING row, so an interrupted job runs
@@ -53,6 +55,7 @@
 #include "absl/status/status.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "calib/thread_budget.h"
 #include "storage/database.h"
 
 namespace calib::server {
@@ -160,6 +163,9 @@ class CalibrationJobs {
   std::deque<std::shared_ptr<Task>> tasks_ ABSL_GUARDED_BY(mu_);
   mutable absl::CondVar task_done_;  // RunTask callers wait here
   std::vector<std::thread> workers_;
+  // `workers` slots: a worker holds one while it runs a job or task, and the
+  // engine's parallel passes lease the idle workers' (made in Start).
+  std::unique_ptr<ThreadBudget> threads_;
 };
 
 }  // namespace calib::server

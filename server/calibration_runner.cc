@@ -264,7 +264,8 @@ absl::Status CheckSensorKindOverrides(const v1::CalibrationOptions& options,
 absl::StatusOr<v1::CalibrationResult> RunCalibrationJob(storage::Database& db,
                                                         const std::string& models_dir,
                                                         const storage::CalibrationRow& row,
-                                                        const JobProgressFn& progress) {
+                                                        const JobProgressFn& progress,
+                                                        ThreadBudget* threads) {
   v1::Calibration calibration;
   if (!calibration.ParseFromString(row.body)) {
     return absl::InternalError("stored calibration record is corrupt");
@@ -302,6 +303,7 @@ absl::StatusOr<v1::CalibrationResult> RunCalibrationJob(storage::Database& db,
   if (o.max_iterations() > 0) options.tracking.max_alternation_rounds = o.max_iterations();
   if (o.tolerance() > 0) options.tracking.alternation_tolerance = o.tolerance();
   options.use_loop_closure = !o.skip_loop_closure();
+  options.threads = threads;
 
   // The engine reports its own stages; map them onto the job's fraction.
   const pipeline::ProgressFn engine_progress = [&](const std::string& stage, double fraction) {

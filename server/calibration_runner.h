@@ -55,11 +55,14 @@ absl::StatusOr<pipeline::SessionData> LoadSessionData(storage::Database& db,
 absl::Status CheckCalibrationRequest(storage::Database& db, const std::string& robot_id,
                                      const v1::Robot& robot, const v1::Calibration& calibration);
 
-// Runs the stored calibration `row` (its body is a v1::Calibration).
+// Runs the stored calibration `row` (its body is a v1::Calibration). The
+// engine's parallel passes lease extra threads from `threads` (null: the
+// calling thread only); the caller holds its own slot.
 absl::StatusOr<v1::CalibrationResult> RunCalibrationJob(storage::Database& db,
                                                         const std::string& models_dir,
                                                         const storage::CalibrationRow& row,
-                                                        const JobProgressFn& progress);
+                                                        const JobProgressFn& progress,
+                                                        ThreadBudget* threads = nullptr);
 
 // The summary a Calibration carries for its result.
 v1::CalibrationSummary SummarizeResult(const v1::CalibrationResult& result);

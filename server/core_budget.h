@@ -33,9 +33,10 @@ class CoreBudget {
   const std::string& explanation() const { return explanation_; }
 
   // Pins BLAS/OpenMP pools to ONE thread each by environment, before any
-  // library reads it: the budget is spent as cores() calibration workers
-  // (calibration_jobs.h), each running a single-threaded engine, so a BLAS
-  // pool per worker would multiply it. Call once, before threads start.
+  // library reads it: the budget is spent as cores() calibration worker
+  // slots (calibration_jobs.h, calib/thread_budget.h) which the engine's own
+  // parallel passes lease, so a BLAS pool per thread would multiply it. Call
+  // once, before threads start.
   void ApplyToEnvironment() const;
 
  private:

@@ -130,7 +130,8 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   server->db_ = std::move(*db);
   if (absl::Status s = BootstrapAdminToken(*server->db_, options.db_path); !s.ok()) return s;
   server->service_ = std::make_unique<CalibServiceImpl>(server->db_.get(), options.service);
-  // Calibration workers: the whole core budget, one single-threaded job each.
+  // Calibration workers: the whole core budget, one slot each; a job's
+  // parallel passes borrow the idle workers' slots (calib/thread_budget.h).
   server->jobs_ = std::make_unique<CalibrationJobs>(
       server->db_.get(),
       JobsOptions{.workers = budget->cores(),

@@ -11,6 +11,7 @@ add_library(calib_pipeline STATIC
   direct_refine.cc
   gross_outliers.cc)
 target_link_libraries(calib_pipeline PUBLIC
+  calib_threads
   calib_compose
   calib_fit
   calib_align

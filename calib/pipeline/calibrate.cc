@@ -301,7 +301,7 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
   // 3. Sites, transform and per-frame angles.
   clock.Next("alignment");
   absl::StatusOr<TrackingResult> tracked =
-      SolveTracking(*kin, inputs, priors, options.tracking, progress);
+      SolveTracking(*kin, inputs, priors, options.tracking, progress, options.threads);
   if (!tracked.ok()) return tracked.status();
   result.rotation = tracked->state.rotation;
   result.translation_m = tracked->state.translation_m;

@@ -29,7 +29,8 @@
 // seen, it never moved, its fit diverged), in which case that joint keeps its
 // manual calibration and the result says why.
 //
-// Single-threaded: the caller (the job runner) owns the core budget.
+// Threads: the caller's, plus what its options.threads budget can spare
+// for the parallel passes (never more than the budget's slots in all).
 //
 // Example:
 //   absl::StatusOr<CalibrationResult> r = Calibrate(composed, sessions, {}, nullptr);
@@ -55,6 +56,7 @@
 #include "calib/pipeline/loop/loop_test.h"
 #include "calib/pipeline/session_data.h"
 #include "calib/pipeline/tracking_solve.h"
+#include "calib/thread_budget.h"
 
 namespace calib::pipeline {
 
@@ -102,6 +104,10 @@ struct CalibrationOptions {
   // joint's range), dropped before everything else and named in the
   // warnings ("gross_outlier: ...").
   GrossOutlierOptions gross_outliers;
+  // Where parallel passes lease extra threads (thread_budget.h; not owned,
+  // must outlive the call). Null: the calling thread does all the work. The
+  // caller holds its own base slot.
+  ThreadBudget* threads = nullptr;
   // OK, or INVALID_ARGUMENT naming the field (with its sub-struct), its
   // value and the rule.
   absl::Status Validate() const;

@@ -1,9 +1,11 @@
 #include "calib/pipeline/tracking_solve.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -19,6 +21,9 @@ constexpr double kKabschScaleM = 0.01;
 constexpr int kKabschRounds = 4;
 // How often long loops check the progress callback for a cancel.
 constexpr int64_t kProgressEveryFrames = 2000;
+// Frames per chunk of the final pass: the unit of parallel work and of warm
+// starts (~40 ms of solving; the chunk's first frame starts cold).
+constexpr int64_t kFinalPassChunkFrames = 1024;
 
 // One frame's mocap positions and visibility in spec marker order.
 void FrameTargets(const TrackingInput& in, int64_t frame, Eigen::Matrix3Xd* mocap_m,
@@ -109,7 +114,7 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
                                              const std::vector<TrackingInput>& inputs,
                                              const SitePriors& priors,
                                              const TrackingOptions& options,
-                                             const ProgressFn& progress) {
+                                             const ProgressFn& progress, ThreadBudget* threads) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   const int markers = kin.num_markers();
   const int n = kin.num_joints();
@@ -254,24 +259,39 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
     result.joint_offsets_rad[k] = d[d.size() / 2];
   }
 
-  // Final pass: every frame the fit uses, warm-started from the previous one.
+  // Final pass: every frame the fit uses, warm-started from the previous one
+  // within fixed chunks of frames, which run in parallel (each chunk starts
+  // cold, as a session's first frame does, so the result does not depend on
+  // the number of threads).
   const auto start = std::chrono::steady_clock::now();
   PoseSolverOptions final_options = options.pose;
   final_options.limit_margin = options.limit_margin_rad;
-  absl::StatusOr<PoseSolver> final_solver = PoseSolver::Create(kin, final_options);
-  if (!final_solver.ok()) return final_solver.status();
-  result.markers.assign(markers, {});
-  std::vector<double> marker_ss(markers, 0.0);
-  int64_t total_frames = 0, done_frames = 0, total_iterations = 0, total_fk = 0;
+  const int max_workers = threads != nullptr ? threads->slots() : 1;
+  std::vector<std::optional<PoseSolver>> solvers(max_workers);
+  for (std::optional<PoseSolver>& solver : solvers) {
+    absl::StatusOr<PoseSolver> created = PoseSolver::Create(kin, final_options);
+    if (!created.ok()) return created.status();
+    solver.emplace(*std::move(created));
+  }
+  int64_t total_frames = 0;
   for (const TrackingInput& in : inputs) {
     total_frames += std::min<int64_t>(in.session->num_frames(), options.max_fit_frames_per_session);
   }
-  Eigen::Matrix3Xd mocap_m;
-  std::vector<uint8_t> visible;
-  Eigen::VectorXd sigma(n);
-  for (const TrackingInput& in : inputs) {
-    TrackedSession out;
-    const int64_t frames_in = in.session->num_frames();
+  // What one chunk adds to the statistics, summed over chunks in order.
+  struct ChunkStats {
+    std::vector<MarkerStats> markers;
+    std::vector<double> marker_ss;
+    int64_t iterations = 0, fk = 0, frames = 0;
+  };
+  struct Chunk {
+    size_t session;
+    int64_t begin, end;  // indices into that session's frames
+  };
+  std::vector<Chunk> chunks;
+  result.sessions.resize(inputs.size());
+  for (size_t si = 0; si < inputs.size(); ++si) {
+    TrackedSession& out = result.sessions[si];
+    const int64_t frames_in = inputs[si].session->num_frames();
     const int64_t step =
         (frames_in + options.max_fit_frames_per_session - 1) / options.max_fit_frames_per_session;
     for (int64_t f = 0; f < frames_in; f += std::max<int64_t>(step, 1)) out.frames.push_back(f);
@@ -279,14 +299,35 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
     out.angles_rad.resize(n, count);
     out.sigma_rad.resize(n, count);
     out.valid_flags.assign(static_cast<size_t>(count) * n, 0);
+    for (int64_t b = 0; b < count; b += kFinalPassChunkFrames) {
+      chunks.push_back({si, b, std::min(count, b + kFinalPassChunkFrames)});
+    }
+  }
+  std::vector<ChunkStats> chunk_stats(chunks.size());
+  std::atomic<int64_t> done_frames{0};
+  std::atomic<bool> cancelled{false};
+  ParallelFor(threads, static_cast<int64_t>(chunks.size()), [&](int worker, int64_t c) {
+    if (cancelled.load()) return;
+    // Progress (and so a cancel) is reported from the calling thread only.
+    if (worker == 0 && progress &&
+        !progress("poses", static_cast<double>(done_frames.load()) / total_frames)) {
+      cancelled = true;
+      return;
+    }
+    const Chunk& chunk = chunks[c];
+    const TrackingInput& in = inputs[chunk.session];
+    TrackedSession& out = result.sessions[chunk.session];
+    PoseSolver& solver = *solvers[worker];
+    ChunkStats& stats = chunk_stats[c];
+    stats.markers.assign(markers, {});
+    stats.marker_ss.assign(markers, 0.0);
+    Eigen::Matrix3Xd mocap_m;
+    std::vector<uint8_t> visible;
+    Eigen::VectorXd sigma(n);
     Eigen::VectorXd q;
     bool have_previous = false;
-    for (int64_t i = 0; i < count; ++i) {
+    for (int64_t i = chunk.begin; i < chunk.end; ++i) {
       const int64_t f = out.frames[i];
-      if (++done_frames % kProgressEveryFrames == 0 && progress &&
-          !progress("poses", static_cast<double>(done_frames) / total_frames)) {
-        return Cancelled("poses");
-      }
       FrameTargets(in, f, &mocap_m, &visible);
       int seen = 0;
       for (uint8_t v : visible) seen += v;
@@ -299,31 +340,45 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
         have_previous = false;
         continue;
       }
-      const PoseSolveSummary s = final_solver->Solve(ToModel(result.state, mocap_m), visible.data(),
-                                                     result.state.sites, &q);
-      total_iterations += s.iterations;
-      total_fk += s.fk_evaluations;
+      const PoseSolveSummary s =
+          solver.Solve(ToModel(result.state, mocap_m), visible.data(), result.state.sites, &q);
+      stats.iterations += s.iterations;
+      stats.fk += s.fk_evaluations;
       have_previous = s.converged;
-      final_solver->AngleSigmas(options.marker_noise_m, &sigma);
+      solver.AngleSigmas(options.marker_noise_m, &sigma);
       out.angles_rad.col(i) = q;
       out.sigma_rad.col(i) = sigma;
       for (int k = 0; k < n; ++k) {
         out.valid_flags[static_cast<size_t>(i) * n + k] =
-            s.converged && !final_solver->at_bound()[k] && sigma[k] <= options.max_angle_sigma_rad;
+            s.converged && !solver.at_bound()[k] && sigma[k] <= options.max_angle_sigma_rad;
       }
-      const Eigen::VectorXd& r = final_solver->residual_norms_m();
+      const Eigen::VectorXd& r = solver.residual_norms_m();
       for (int m = 0; m < markers; ++m) {
         if (!visible[m]) continue;
-        ++result.markers[m].visible_samples;
+        ++stats.markers[m].visible_samples;
         if (r[m] > options.outlier_threshold_m) {
-          ++result.markers[m].outlier_samples;
+          ++stats.markers[m].outlier_samples;
         } else {
-          marker_ss[m] += r[m] * r[m];
+          stats.marker_ss[m] += r[m] * r[m];
         }
       }
-      ++result.final_frames;
+      ++stats.frames;
     }
-    result.sessions.push_back(std::move(out));
+    done_frames += chunk.end - chunk.begin;
+  });
+  if (cancelled.load()) return Cancelled("poses");
+  result.markers.assign(markers, {});
+  std::vector<double> marker_ss(markers, 0.0);
+  int64_t total_iterations = 0, total_fk = 0;
+  for (const ChunkStats& stats : chunk_stats) {
+    for (int m = 0; m < markers; ++m) {
+      result.markers[m].visible_samples += stats.markers[m].visible_samples;
+      result.markers[m].outlier_samples += stats.markers[m].outlier_samples;
+      marker_ss[m] += stats.marker_ss[m];
+    }
+    total_iterations += stats.iterations;
+    total_fk += stats.fk;
+    result.final_frames += stats.frames;
   }
   double all_ss = 0;
   int64_t all_n = 0;

@@ -33,6 +33,7 @@
 #include "calib/pipeline/hand_kinematics.h"
 #include "calib/pipeline/pose_solver.h"
 #include "calib/pipeline/session_data.h"
+#include "calib/thread_budget.h"
 
 namespace calib::pipeline {
 
@@ -129,12 +130,15 @@ struct TrackingResult {
 
 // Errors: INVALID_ARGUMENT for bad options or inputs; FAILED_PRECONDITION
 // when too few frames have min_visible_markers markers, or Procrustes fails;
-// CANCELLED when progress returns false.
+// CANCELLED when progress returns false. The final pass runs its frames
+// in parallel on the slots `threads` can spare (null: the caller alone);
+// progress is called on the calling thread only.
 absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
                                              const std::vector<TrackingInput>& inputs,
                                              const SitePriors& priors,
                                              const TrackingOptions& options,
-                                             const ProgressFn& progress);
+                                             const ProgressFn& progress,
+                                             ThreadBudget* threads = nullptr);
 
 }  // namespace calib::pipeline
 
