@@ -9,6 +9,7 @@
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "calib/internal/batch_summary.pb.h"
 #include "calib/model.h"
 #include "calib/robot_spec_proto.h"
 #include "server/resource_names.h"
@@ -63,14 +64,48 @@ absl::StatusOr<ComposedModel> ComposeRobot(const v1::Robot& robot, const std::st
   return absl::FailedPreconditionError(absl::StrCat(robot.name(), ": the robot has no model"));
 }
 
-absl::StatusOr<pipeline::SessionData> LoadSessionData(storage::Database& db,
-                                                      const std::string& robot_id,
-                                                      const std::string& session_id) {
+pipeline::SessionWindowOptions JobSessionWindows(const v1::CalibrationOptions& options) {
+  pipeline::SessionWindowOptions w;
+  if (options.has_clock_offset_s()) {
+    w.min_offset_s = w.max_offset_s = options.clock_offset_s();
+  } else {
+    const align::ClockOffsetOptions search;  // the engine's (CalibrationOptions::clock)
+    w.min_offset_s = search.search_min_s;
+    w.max_offset_s = search.search_max_s;
+  }
+  return w;
+}
+
+absl::StatusOr<pipeline::SessionData> LoadSessionData(
+    storage::Database& db, const std::string& robot_id, const std::string& session_id,
+    const pipeline::SessionWindowOptions& window_options) {
+  if (absl::Status s = window_options.Validate(); !s.ok()) return s;
   absl::StatusOr<storage::SessionRow> row = db.GetSession(robot_id, session_id);
   if (!row.ok()) return row.status();
   v1::Session meta;
   if (!meta.ParseFromString(row->body)) {
     return absl::InternalError(absl::StrCat("session ", session_id, ": stored record is corrupt"));
+  }
+  // The mocap span from the batch summaries (small), so that the windows are
+  // known before the first frame is stored.
+  pipeline::SessionWindows windows;
+  if (window_options.max_kept_s > 0) {
+    absl::StatusOr<std::vector<std::string>> summaries = db.BatchSummaries(robot_id, session_id);
+    if (!summaries.ok()) return summaries.status();
+    double first_s = 0, last_s = 0;
+    bool any = false;
+    for (size_t i = 0; i < summaries->size(); ++i) {
+      internal::BatchSummary summary;
+      if (!summary.ParseFromString((*summaries)[i])) {
+        return absl::InternalError(
+            absl::StrFormat("session %s: stored summary of batch %d does not parse", session_id, i));
+      }
+      if (summary.mocap_frames() == 0) continue;
+      if (!any) first_s = summary.mocap_first_s();
+      last_s = std::max(last_s, summary.mocap_last_s());
+      any = true;
+    }
+    if (any) windows = pipeline::SessionWindows::Plan(first_s, last_s, window_options);
   }
   pipeline::SessionData out;
   out.id = SessionResourceName(robot_id, session_id);
@@ -127,6 +162,7 @@ absl::StatusOr<pipeline::SessionData> LoadSessionData(storage::Database& db,
     const int width = out.num_markers();
     const int block = mocap.marker_ids_size();
     for (int f = 0; f < mocap.timestamps_s_size(); ++f) {
+      if (!windows.KeepFrame(mocap.timestamps_s(f))) continue;
       out.mocap_timestamps_s.push_back(mocap.timestamps_s(f));
       out.positions_m.resize(out.positions_m.size() + 3 * width, 0.0f);
       out.visible.resize(out.visible.size() + width, 0);
@@ -147,6 +183,7 @@ absl::StatusOr<pipeline::SessionData> LoadSessionData(storage::Database& db,
     const int jwidth = out.num_joints();
     const int jblock = sensors.joints_size();
     for (int i = 0; i < sensors.timestamps_s_size(); ++i) {
+      if (!windows.KeepSample(sensors.timestamps_s(i))) continue;
       out.sensor_timestamps_s.push_back(sensors.timestamps_s(i));
       out.raw.resize(out.raw.size() + jwidth, std::nan(""));
       const size_t base = out.raw.size() - jwidth;
@@ -285,7 +322,8 @@ absl::StatusOr<v1::CalibrationResult> RunCalibrationJob(storage::Database& db,
   for (int i = 0; i < calibration.sessions_size(); ++i) {
     absl::StatusOr<SessionName> name = ParseSessionName(calibration.sessions(i), "sessions");
     if (!name.ok()) return name.status();
-    absl::StatusOr<pipeline::SessionData> s = LoadSessionData(db, row.robot_id, name->session_id);
+    absl::StatusOr<pipeline::SessionData> s = LoadSessionData(
+        db, row.robot_id, name->session_id, JobSessionWindows(calibration.options()));
     if (!s.ok()) return s.status();
     if (s->kind == pipeline::SessionKind::kTracking)
       tracking_names.push_back(calibration.sessions(i));

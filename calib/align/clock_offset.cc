@@ -23,10 +23,15 @@ absl::Status Bad(const char* field, double value, const char* rule) {
 // before the search so every candidate offset is scored on the same frames.
 class SensorReader {
  public:
-  SensorReader(absl::Span<const double> sensor_t_s, std::vector<double> sensor_values, int joints,
-               std::vector<double> query_base_s)
+  // Reads `sensor_values` after the running median of median_window (a
+  // filtered copy only when the window is > 1: the pipeline passes a stream
+  // it filtered already, as large as the session).
+  SensorReader(absl::Span<const double> sensor_t_s, absl::Span<const double> sensor_values,
+               int median_window, int joints, std::vector<double> query_base_s)
       : sensor_t_s_(sensor_t_s),
-        sensor_(std::move(sensor_values)),
+        filtered_(median_window > 1 ? MedianPrefilter(sensor_values, joints, median_window)
+                                    : std::vector<double>()),
+        sensor_(median_window > 1 ? absl::Span<const double>(filtered_) : sensor_values),
         joints_(joints),
         base_s_(std::move(query_base_s)),
         read_(base_s_.size() * static_cast<size_t>(joints)),
@@ -44,7 +49,8 @@ class SensorReader {
 
  private:
   absl::Span<const double> sensor_t_s_;
-  std::vector<double> sensor_;
+  std::vector<double> filtered_;
+  absl::Span<const double> sensor_;
   int joints_;
   std::vector<double> base_s_;
   std::vector<double> read_;
@@ -132,8 +138,7 @@ absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
   const size_t V = g_end - g_lo;
   std::vector<double> base(mocap_timestamps_s.begin() + static_cast<std::ptrdiff_t>(g_lo),
                            mocap_timestamps_s.begin() + static_cast<std::ptrdiff_t>(g_end));
-  SensorReader reader(sensor_timestamps_s,
-                      MedianPrefilter(sensor_angles_rad, J, options.median_window), J,
+  SensorReader reader(sensor_timestamps_s, sensor_angles_rad, options.median_window, J,
                       std::move(base));
 
   // Joint selection: enough marker frames and a sensor angle that moves.

@@ -26,6 +26,7 @@ target_link_libraries(calib_test_sessions PUBLIC calib_pipeline calib_sim calib_
 calib_test(hand_kinematics_test DEPS calib_pipeline calib_test_hand)
 calib_test(tracking_solve_test DEPS calib_test_sessions)
 calib_test(gross_outliers_test DEPS calib_pipeline)
+calib_test(session_data_test DEPS calib_pipeline)
 
 # Loop closure (III-C) and the fingertip loop test (IV-A).
 add_subdirectory(loop)

@@ -1,5 +1,6 @@
 #include "calib/pipeline/session_data.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "absl/container/flat_hash_set.h"
@@ -84,6 +85,84 @@ absl::Status SessionData::Validate() const {
                         loop_fingertips.size()));
   }
   return absl::OkStatus();
+}
+
+absl::Status SessionWindowOptions::Validate() const {
+  auto bad = [](const char* field, double value, const char* rule) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("SessionWindowOptions.%s = %g: %s", field, value, rule));
+  };
+  if (!(max_kept_s >= 0) || !std::isfinite(max_kept_s))
+    return bad("max_kept_s", max_kept_s, "must be finite and >= 0");
+  if (!(chunk_s > 0) || !std::isfinite(chunk_s)) return bad("chunk_s", chunk_s, "must be > 0");
+  if (!std::isfinite(min_offset_s)) return bad("min_offset_s", min_offset_s, "must be finite");
+  if (!std::isfinite(max_offset_s) || max_offset_s < min_offset_s)
+    return bad("max_offset_s", max_offset_s, "must be finite and >= min_offset_s");
+  if (!(margin_s >= 0) || !std::isfinite(margin_s))
+    return bad("margin_s", margin_s, "must be finite and >= 0");
+  return absl::OkStatus();
+}
+
+SessionWindows SessionWindows::Plan(double first_s, double last_s,
+                                    const SessionWindowOptions& options) {
+  SessionWindows w;
+  const double span_s = last_s - first_s;
+  if (options.max_kept_s == 0 || !(span_s > options.max_kept_s)) return w;
+  // Chunks centred in equal slots of the span: the first and last slots'
+  // halves outside their chunks are what an even spread leaves at the ends.
+  const int n = static_cast<int>(std::ceil(options.max_kept_s / options.chunk_s - 1e-9));
+  const double slot_s = span_s / n;
+  const double length_s = options.max_kept_s / n;
+  for (int i = 0; i < n; ++i) {
+    const double begin_s = first_s + i * slot_s + 0.5 * (slot_s - length_s);
+    w.chunks_.emplace_back(begin_s, begin_s + length_s);
+  }
+  w.before_s_ = options.min_offset_s - options.margin_s;
+  w.after_s_ = options.max_offset_s + options.margin_s;
+  return w;
+}
+
+bool SessionWindows::KeepFrame(double t_s) const {
+  if (whole()) return true;
+  // The last chunk beginning at or before t.
+  auto it = std::upper_bound(chunks_.begin(), chunks_.end(), t_s,
+                             [](double t, const auto& c) { return t < c.first; });
+  return it != chunks_.begin() && t_s <= std::prev(it)->second;
+}
+
+bool SessionWindows::KeepSample(double t_s) const {
+  if (whole()) return true;
+  // Every chunk's sensor window is widened alike, so windows ordered by
+  // begin are ordered by end too: if the last one beginning at or before t
+  // ends before t, so do all earlier ones.
+  auto it = std::upper_bound(chunks_.begin(), chunks_.end(), t_s,
+                             [&](double t, const auto& c) { return t < c.first + before_s_; });
+  return it != chunks_.begin() && t_s <= std::prev(it)->second + after_s_;
+}
+
+SessionData KeepWindows(const SessionData& s, const SessionWindows& windows) {
+  if (windows.whole()) return s;
+  SessionData out;
+  out.id = s.id;
+  out.kind = s.kind;
+  out.loop_fingertips = s.loop_fingertips;
+  out.marker_ids = s.marker_ids;
+  out.joints = s.joints;
+  const size_t markers = s.marker_ids.size(), joints = s.joints.size();
+  for (size_t f = 0; f < s.mocap_timestamps_s.size(); ++f) {
+    if (!windows.KeepFrame(s.mocap_timestamps_s[f])) continue;
+    out.mocap_timestamps_s.push_back(s.mocap_timestamps_s[f]);
+    out.positions_m.insert(out.positions_m.end(), s.positions_m.begin() + 3 * f * markers,
+                           s.positions_m.begin() + 3 * (f + 1) * markers);
+    out.visible.insert(out.visible.end(), s.visible.begin() + f * markers,
+                       s.visible.begin() + (f + 1) * markers);
+  }
+  for (size_t i = 0; i < s.sensor_timestamps_s.size(); ++i) {
+    if (!windows.KeepSample(s.sensor_timestamps_s[i])) continue;
+    out.sensor_timestamps_s.push_back(s.sensor_timestamps_s[i]);
+    out.raw.insert(out.raw.end(), s.raw.begin() + i * joints, s.raw.begin() + (i + 1) * joints);
+  }
+  return out;
 }
 
 }  // namespace calib::pipeline

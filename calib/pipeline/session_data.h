@@ -22,6 +22,7 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -57,6 +58,80 @@ struct SessionData {
   // OK, or INVALID_ARGUMENT naming the session id, the field and the index.
   absl::Status Validate() const;
 };
+
+// Bounding what a long session costs. The engine's fits use a bounded number
+// of frames (a few thousand for the alignment, <= 15000 per session for the
+// final pass, 6000 pairs per sensor fit), yet a whole session in memory costs
+// about 1 MB per second of it (480 Hz x 25 markers, 1 kHz x 24 joints of
+// doubles, and the engine's filtered and converted copies of the sensor
+// stream), and the time alignment and clock-offset stages are linear in it.
+// So of a session longer than max_kept_s only max_kept_s of mocap time is
+// kept, as evenly spaced chunks spanning the whole session (so every part of
+// the motion is represented), each with every mocap frame in it and the
+// sensor samples the engine can read for those frames: at mocap time t the
+// engine reads the sensor stream at t + d for clock offsets d in
+// [min_offset_s, max_offset_s] (the clock-offset search window, or the given
+// offset), plus margin_s for the interpolation's bracketing samples and the
+// median prefilter's window. Contiguous chunks rather than an even stride of
+// frames: frames strided over 30 min at the final pass's 15000 are 120 ms
+// apart, closer than the 200 ms search window, so every sensor sample would
+// still be needed.
+//
+// Example (the server's loader, streaming):
+//   SessionWindows w = SessionWindows::Plan(first_frame_s, last_frame_s, {});
+//   if (w.KeepFrame(t)) ...;  if (w.KeepSample(sensor_t)) ...;
+struct SessionWindowOptions {
+  // Mocap time kept per session (s, >= 0; 0 keeps every session whole). A
+  // session no longer than this is kept whole. 240 s: measured on the
+  // built-in hand, a job's peak memory is ~130 MB + ~0.9 MB per kept second,
+  // so 240 s stays well under 400 MB; and 240 s at 480 Hz still gives the
+  // final pass its 15000 frames (every 8th).
+  double max_kept_s = 240;
+  // Length of one chunk (s, > 0): the kept time is split into
+  // ceil(max_kept_s / chunk_s) chunks. Long enough that the per-frame pose
+  // solves' warm start rarely crosses a gap and the sensor margins (0.2 s a
+  // chunk) cost little; short enough for 12 places over the session.
+  double chunk_s = 20;
+  // The clock offsets (sensor - mocap, s) the engine may read the sensor
+  // stream at, min <= max; the defaults are the clock-offset search window
+  // (align::ClockOffsetOptions).
+  double min_offset_s = -0.100;
+  double max_offset_s = 0.100;
+  // Extra sensor time kept at each end of a chunk's window (s, >= 0): 10 ms
+  // is 10 samples at 1 kHz, above the median window's half (<= 7) plus the
+  // bracketing sample.
+  double margin_s = 0.010;
+
+  // OK, or INVALID_ARGUMENT naming the field, its value and the rule.
+  absl::Status Validate() const;
+};
+
+class SessionWindows {
+ public:
+  // Every frame and sample kept.
+  SessionWindows() = default;
+  // The plan for a session whose mocap stream spans [first_s, last_s]
+  // (mocap clock); options must be valid.
+  static SessionWindows Plan(double first_s, double last_s, const SessionWindowOptions& options);
+
+  bool whole() const { return chunks_.empty(); }
+  // Mocap chunks [begin, end] on the mocap clock, increasing; empty if whole.
+  const std::vector<std::pair<double, double>>& chunks() const { return chunks_; }
+  // Whether the mocap frame at t_s (mocap clock) is kept.
+  bool KeepFrame(double t_s) const;
+  // Whether the sensor sample at t_s (sensor clock) is kept.
+  bool KeepSample(double t_s) const;
+
+ private:
+  std::vector<std::pair<double, double>> chunks_;
+  double before_s_ = 0;  // sensor window: [begin + before_s_, end + after_s_]
+  double after_s_ = 0;
+};
+
+// `s` restricted to the frames and samples `windows` keeps (a copy; all of
+// `s` when whole). The engine benchmark uses it to measure what the server's
+// loader does.
+SessionData KeepWindows(const SessionData& s, const SessionWindows& windows);
 
 }  // namespace calib::pipeline
 
