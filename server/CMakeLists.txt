@@ -30,6 +30,7 @@ calib_test(resource_names_test DEPS calib_server)
 calib_test(sample_batches_test DEPS calib_server)
 calib_test(robot_validation_test DEPS calib_server)
 calib_test(calibration_jobs_test DEPS calib_server)
+calib_test(calibration_runner_test DEPS calib_server)
 calib_test(stream_supervisor_test DEPS calib_server)
 calib_test(server_test DEPS calib_server)
 
