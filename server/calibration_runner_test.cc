@@ -6,27 +6,20 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <filesystem>
-#include <memory>
 
 #include "calib/internal/batch_summary.pb.h"
 #include "server/sample_batches.h"
+#include "storage/test_util.h"
 
 namespace calib::server {
 namespace {
 
 constexpr double kMocapHz = 50, kSensorHz = 200;
 
-class LoadSessionDataTest : public ::testing::Test {
+class LoadSessionDataTest : public storage::testing::DatabaseTestBase {
  protected:
   void SetUp() override {
-    const std::string dir = ::testing::TempDir() + "/load_session_data_test";
-    std::filesystem::remove_all(dir);
-    std::filesystem::create_directories(dir);
-    absl::StatusOr<std::unique_ptr<storage::Database>> db =
-        storage::Database::Open({.path = dir + "/calib.db"});
-    ASSERT_TRUE(db.ok()) << db.status();
-    db_ = *std::move(db);
+    DatabaseTestBase::SetUp();
     ASSERT_TRUE(db_->CreateRobot({.id = "h", .body = "x"}).get().ok());
   }
 
@@ -80,8 +73,6 @@ class LoadSessionDataTest : public ::testing::Test {
     }
     ASSERT_TRUE(db_->SealSession("h", id).get().ok());
   }
-
-  std::unique_ptr<storage::Database> db_;
 };
 
 TEST_F(LoadSessionDataTest, LongSessionKeepsOnlyThePlannedWindows) {
