@@ -10,10 +10,10 @@
 // per stage beside the cost of MuJoCo's forward kinematics on this machine.
 //
 //   taskset -c 0 build/bench/engine_bench [--seed 7] [--minutes 10] [--no-ablations]
-//       [--keep-s S]
+//       [--keep-s S] [--chunk-s C]
 // --keep-s S gives the engine only what a calibration job loads of each
 // session (pipeline::KeepWindows with max_kept_s = S, the job's default 240;
-// default here 0: the whole session).
+// default here 0: the whole session), in chunks of C s (default the job's).
 #include <mujoco/mujoco.h>
 
 #include <Eigen/Geometry>
@@ -58,7 +58,8 @@ struct Outcome {
 };
 
 Outcome RunOne(const calib::ComposedModel& hand, uint64_t seed, double minutes,
-               const calib::pipeline::CalibrationOptions& options, double keep_s) {
+               const calib::pipeline::CalibrationOptions& options, double keep_s,
+               double chunk_s) {
   Outcome o;
   calib::sim::SimulatorOptions so;
   so.seed = seed;
@@ -76,6 +77,7 @@ Outcome RunOne(const calib::ComposedModel& hand, uint64_t seed, double minutes,
   if (keep_s > 0) {
     calib::pipeline::SessionWindowOptions wo;
     wo.max_kept_s = keep_s;
+    if (chunk_s > 0) wo.chunk_s = chunk_s;
     for (calib::pipeline::SessionData& s : sessions) {
       const calib::pipeline::SessionWindows w = calib::pipeline::SessionWindows::Plan(
           s.mocap_timestamps_s.front(), s.mocap_timestamps_s.back(), wo);
@@ -135,7 +137,7 @@ int main(int argc, char** argv) {
   uint64_t seed = 7;
   double minutes = 10;
   bool ablations = true;
-  double keep_s = 0;
+  double keep_s = 0, chunk_s = 0;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--seed") && i + 1 < argc)
       seed = std::strtoull(argv[++i], nullptr, 10);
@@ -145,8 +147,10 @@ int main(int argc, char** argv) {
       ablations = false;
     else if (!std::strcmp(argv[i], "--keep-s") && i + 1 < argc)
       keep_s = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--chunk-s") && i + 1 < argc)
+      chunk_s = std::atof(argv[++i]);
     else {
-      std::fprintf(stderr, "usage: %s [--seed N] [--minutes M] [--no-ablations] [--keep-s S]\n", argv[0]);
+      std::fprintf(stderr, "usage: %s [--seed N] [--minutes M] [--no-ablations] [--keep-s S] [--chunk-s C]\n", argv[0]);
       return 2;
     }
   }
@@ -171,9 +175,9 @@ int main(int argc, char** argv) {
       "workload: seed %llu, %.0f-minute tracking session at 480 Hz + 4 loop sessions of 60 s; "
       "engine given %s\n",
       static_cast<unsigned long long>(seed), minutes,
-      keep_s > 0 ? absl::StrFormat("%g s of each (chunks, as a job loads)", keep_s).c_str()
+      keep_s > 0 ? absl::StrFormat("%g s of each (chunks, as a job loads)", keep_s, chunk_s).c_str()
                  : "whole sessions");
-  Outcome main = RunOne(hand, seed, minutes, options, keep_s);
+  Outcome main = RunOne(hand, seed, minutes, options, keep_s, chunk_s);
   const CalibrationResult& r = main.result;
   std::printf("simulate %.1f s, calibrate %.1f s (one thread)\n", main.simulate_s,
               main.calibrate_s);
@@ -191,9 +195,9 @@ int main(int argc, char** argv) {
   if (ablations) {
     calib::pipeline::CalibrationOptions nl = options;
     nl.use_loop_closure = false;
-    no_loop = RunOne(hand, seed, minutes, nl, keep_s);
+    no_loop = RunOne(hand, seed, minutes, nl, keep_s, chunk_s);
     static const calib::ComposedModel bare = WithoutExtensions();
-    no_ext = RunOne(bare, seed, minutes, options, keep_s);
+    no_ext = RunOne(bare, seed, minutes, options, keep_s, chunk_s);
   }
 
   std::printf("\n%-5s %-4s %9s %9s %9s %9s %9s %9s %8s %6s\n", "joint", "kind", "manual", "new",
