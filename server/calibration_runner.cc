@@ -87,7 +87,8 @@ absl::StatusOr<pipeline::SessionData> LoadSessionData(
     return absl::InternalError(absl::StrCat("session ", session_id, ": stored record is corrupt"));
   }
   // The mocap span from the batch summaries (small), so that the windows are
-  // known before the first frame is stored.
+  // known before the first frame is stored. Without summaries (none carries
+  // mocap frames) the session is loaded whole.
   pipeline::SessionWindows windows;
   if (window_options.max_kept_s > 0) {
     absl::StatusOr<std::vector<std::string>> summaries = db.BatchSummaries(robot_id, session_id);

@@ -83,9 +83,13 @@ struct SessionData {
 struct SessionWindowOptions {
   // Mocap time kept per session (s, >= 0; 0 keeps every session whole). A
   // session no longer than this is kept whole. 240 s: measured on the
-  // built-in hand, a job's peak memory is ~130 MB + ~0.9 MB per kept second,
-  // so 240 s stays well under 400 MB; and 240 s at 480 Hz still gives the
-  // final pass its 15000 frames (every 8th).
+  // built-in hand (bench/job_memory_bench.sh), a job's peak memory is
+  // ~150 MB + ~0.93 MB per kept second (372 MB for 240 s), under 400 MB; and
+  // 240 s at 480 Hz still gives the final pass ~14400 frames (every 8th).
+  // The price: on the 10-minute reference the curves come out slightly worse
+  // than from the whole session (engine_bench --keep-s 240: worst finger
+  // joint 0.25 vs 0.23 deg, clock offset 0.8 vs 0.2 ms off); on the 30-minute
+  // one about as good (0.263 vs 0.259 deg, clock 0.86 vs 1.77 ms off).
   double max_kept_s = 240;
   // Length of one chunk (s, > 0): the kept time is split into
   // ceil(max_kept_s / chunk_s) chunks. Long enough that the per-frame pose
