@@ -86,10 +86,12 @@ struct SessionWindowOptions {
   // built-in hand (bench/job_memory_bench.sh), a job's peak memory is
   // ~150 MB + ~0.93 MB per kept second (372 MB for 240 s), under 400 MB; and
   // 240 s at 480 Hz still gives the final pass ~14400 frames (every 8th).
-  // The price: on the 10-minute reference the curves come out slightly worse
-  // than from the whole session (engine_bench --keep-s 240: worst finger
-  // joint 0.25 vs 0.23 deg, clock offset 0.8 vs 0.2 ms off); on the 30-minute
-  // one about as good (0.263 vs 0.259 deg, clock 0.86 vs 1.77 ms off).
+  // The price (engine_bench --keep-s 240 against whole sessions): the worst
+  // finger joint 0.252 vs 0.233 deg (seed 7), 0.162 vs 0.167 (seed 11),
+  // 0.263 vs 0.259 on 30 minutes; but the clock-offset estimate on 240 s is
+  // unreliable: 0.84 vs 0.24 ms off (seed 7), 1.08 vs 0.37 ms (seed 11, over
+  // its 1 ms target), 0.86 vs 1.77 ms on 30 minutes, and 0.2-2.4 ms off for
+  // other chunk lengths. Open: choosing the chunks for information (motion).
   double max_kept_s = 240;
   // Length of one chunk (s, > 0): the kept time is split into
   // ceil(max_kept_s / chunk_s) chunks. Long enough that the per-frame pose
