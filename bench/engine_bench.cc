@@ -13,6 +13,10 @@
 // server's default core budget); its CPU seconds show how much of it it used.
 //
 //   build/bench/engine_bench [--seed 7] [--minutes 10] [--threads 2] [--no-ablations]
+//       [--keep-s S] [--chunk-s C]
+// --keep-s S gives the engine only what a calibration job loads of each
+// session (pipeline::KeepWindows with max_kept_s = S; default here 0: the
+// whole session), in chunks of C s (default the job's).
 #include <mujoco/mujoco.h>
 #include <sys/resource.h>
 
@@ -26,6 +30,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/strings/str_format.h"
 #include "calib/compose.h"
 #include "calib/pipeline/calibrate.h"
 #include "calib/robot_spec_proto.h"
@@ -66,7 +71,8 @@ struct Outcome {
 };
 
 Outcome RunOne(const calib::ComposedModel& hand, uint64_t seed, double minutes,
-               const calib::pipeline::CalibrationOptions& options) {
+               const calib::pipeline::CalibrationOptions& options, double keep_s,
+               double chunk_s) {
   Outcome o;
   calib::ThreadBudget::Lease base;
   if (options.threads != nullptr) base = options.threads->Acquire();
@@ -83,7 +89,17 @@ Outcome RunOne(const calib::ComposedModel& hand, uint64_t seed, double minutes,
   o.sim = *std::move(sim);
   std::vector<calib::pipeline::SessionData> sessions =
       calib::testing::SessionsFromSimulation(o.sim);
-  for (const auto& s : sessions) o.mocap_frames += s.num_frames();
+  for (const auto& s : sessions) o.mocap_frames += s.num_frames();  // as recorded
+  if (keep_s > 0) {
+    calib::pipeline::SessionWindowOptions wo;
+    wo.max_kept_s = keep_s;
+    if (chunk_s > 0) wo.chunk_s = chunk_s;
+    for (calib::pipeline::SessionData& s : sessions) {
+      const calib::pipeline::SessionWindows w = calib::pipeline::SessionWindows::Plan(
+          s.mocap_timestamps_s.front(), s.mocap_timestamps_s.back(), wo);
+      s = calib::pipeline::KeepWindows(s, w);
+    }
+  }
   t0 = std::chrono::steady_clock::now();
   const double cpu0 = CpuSeconds();
   absl::StatusOr<CalibrationResult> r =
@@ -140,6 +156,7 @@ int main(int argc, char** argv) {
   double minutes = 10;
   bool ablations = true;
   int threads = 2;
+  double keep_s = 0, chunk_s = 0;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--seed") && i + 1 < argc)
       seed = std::strtoull(argv[++i], nullptr, 10);
@@ -149,8 +166,14 @@ int main(int argc, char** argv) {
       ablations = false;
     else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc && std::atoi(argv[i + 1]) >= 1)
       threads = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--keep-s") && i + 1 < argc)
+      keep_s = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--chunk-s") && i + 1 < argc)
+      chunk_s = std::atof(argv[++i]);
     else {
-      std::fprintf(stderr, "usage: %s [--seed N] [--minutes M] [--threads N] [--no-ablations]\n",
+      std::fprintf(stderr,
+                   "usage: %s [--seed N] [--minutes M] [--threads N] [--no-ablations] [--keep-s S] "
+                   "[--chunk-s C]\n",
                    argv[0]);
       return 2;
     }
@@ -177,9 +200,12 @@ int main(int argc, char** argv) {
   }
 
   std::printf(
-      "workload: seed %llu, %.0f-minute tracking session at 480 Hz + 4 loop sessions of 60 s\n",
-      static_cast<unsigned long long>(seed), minutes);
-  Outcome main = RunOne(hand, seed, minutes, options);
+      "workload: seed %llu, %.0f-minute tracking session at 480 Hz + 4 loop sessions of 60 s; "
+      "engine given %s\n",
+      static_cast<unsigned long long>(seed), minutes,
+      keep_s > 0 ? absl::StrFormat("%g s of each (chunks, as a job loads)", keep_s).c_str()
+                 : "whole sessions");
+  Outcome main = RunOne(hand, seed, minutes, options, keep_s, chunk_s);
   const CalibrationResult& r = main.result;
   std::printf("simulate %.1f s, calibrate %.2f s wall, %.2f s CPU (%.2f of %d threads)\n",
               main.simulate_s, main.calibrate_s, main.calibrate_cpu_s,
@@ -201,9 +227,9 @@ int main(int argc, char** argv) {
   if (ablations) {
     calib::pipeline::CalibrationOptions nl = options;
     nl.use_loop_closure = false;
-    no_loop = RunOne(hand, seed, minutes, nl);
+    no_loop = RunOne(hand, seed, minutes, nl, keep_s, chunk_s);
     static const calib::ComposedModel bare = WithoutExtensions();
-    no_ext = RunOne(bare, seed, minutes, options);
+    no_ext = RunOne(bare, seed, minutes, options, keep_s, chunk_s);
   }
 
   std::printf("\n%-5s %-4s %9s %9s %9s %9s %9s %9s %8s %6s\n", "joint", "kind", "manual", "new",
