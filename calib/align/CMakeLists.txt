@@ -2,6 +2,7 @@
 # resampling the sensor stream at mocap timestamps, estimating the clock offset.
 add_library(calib_align STATIC resample.cc clock_offset.cc)
 target_link_libraries(calib_align PUBLIC
+  calib_threads
   Eigen3::Eigen
   absl::status
   absl::statusor

@@ -33,16 +33,23 @@ class SensorReader {
                                     : std::vector<double>()),
         sensor_(median_window > 1 ? absl::Span<const double>(filtered_) : sensor_values),
         joints_(joints),
-        base_s_(std::move(query_base_s)),
-        read_(base_s_.size() * static_cast<size_t>(joints)),
-        q_(base_s_.size()) {}
+        base_s_(std::move(query_base_s)) {}
 
-  // Sensor angles at base + d: [frame][joint]. Valid until the next call.
-  const std::vector<double>& Read(double d) {
-    for (size_t g = 0; g < base_s_.size(); ++g) q_[g] = base_s_[g] + d;
-    internal::InterpolateSorted(sensor_t_s_, sensor_.data(), joints_, q_.data(), q_.size(),
-                                read_.data(), nullptr);
-    return read_;
+  // Per-thread buffers of Read.
+  struct Scratch {
+    std::vector<double> query_s;
+    std::vector<double> read;
+  };
+
+  // Sensor angles at base + d: [frame][joint], in scratch->read. Threads
+  // read concurrently, each with its own scratch.
+  const std::vector<double>& Read(double d, Scratch* scratch) const {
+    scratch->query_s.resize(base_s_.size());
+    scratch->read.resize(base_s_.size() * static_cast<size_t>(joints_));
+    for (size_t g = 0; g < base_s_.size(); ++g) scratch->query_s[g] = base_s_[g] + d;
+    internal::InterpolateSorted(sensor_t_s_, sensor_.data(), joints_, scratch->query_s.data(),
+                                scratch->query_s.size(), scratch->read.data(), nullptr);
+    return scratch->read;
   }
 
   size_t num_frames() const { return base_s_.size(); }
@@ -53,8 +60,6 @@ class SensorReader {
   absl::Span<const double> sensor_;
   int joints_;
   std::vector<double> base_s_;
-  std::vector<double> read_;
-  std::vector<double> q_;
 };
 
 }  // namespace
@@ -88,7 +93,7 @@ absl::Status ClockOffsetOptions::Validate() const {
 absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
     absl::Span<const double> mocap_timestamps_s, const Eigen::MatrixXd& marker_angles_rad,
     absl::Span<const double> sensor_timestamps_s, absl::Span<const double> sensor_angles_rad,
-    const ClockOffsetOptions& options) {
+    const ClockOffsetOptions& options, ThreadBudget* threads) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   const int J = static_cast<int>(marker_angles_rad.rows());
   const size_t F = mocap_timestamps_s.size();
@@ -153,7 +158,9 @@ absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
   };
   ClockOffsetEstimate e;
   std::vector<Joint> used;
-  const std::vector<double>& mid = reader.Read(0.5 * (options.search_min_s + options.search_max_s));
+  SensorReader::Scratch mid_scratch;
+  const std::vector<double>& mid =
+      reader.Read(0.5 * (options.search_min_s + options.search_max_s), &mid_scratch);
   double best_spread = 0;
   int best_spread_joint = 0;
   std::vector<uint8_t> frame_used(V, 0);
@@ -205,9 +212,8 @@ absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
   // *sse_total (if given) gets the summed squared residual. The mapping is
   // piecewise linear in the sensor angle (hat basis on the joint's knots, end
   // segments extended), so its normal equations are tridiagonal.
-  auto cost = [&](double d, double* sse_total = nullptr) {
-    ++e.evaluations;
-    const std::vector<double>& read = reader.Read(d);
+  auto cost_with = [&](SensorReader::Scratch* scratch, double d, double* sse_total) {
+    const std::vector<double>& read = reader.Read(d, scratch);
     double total = 0, sse_sum = 0;
     for (const Joint& joint : used) {
       const int K = static_cast<int>(joint.knots.size());
@@ -240,15 +246,25 @@ absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
     if (sse_total != nullptr) *sse_total = sse_sum;
     return total / static_cast<double>(used.size());
   };
+  SensorReader::Scratch scratch;
+  auto cost = [&](double d, double* sse_total = nullptr) {
+    ++e.evaluations;
+    return cost_with(&scratch, d, sse_total);
+  };
 
   const int n = static_cast<int>(std::floor(
                     (options.search_max_s - options.search_min_s) / options.grid_step_s + 1e-9)) +
                 1;
   std::vector<double> grid_d(n), grid_c(n);
+  for (int i = 0; i < n; ++i) grid_d[i] = options.search_min_s + i * options.grid_step_s;
+  // The grid points are independent: scored in parallel, one scratch each.
+  std::vector<SensorReader::Scratch> scratches(threads != nullptr ? threads->slots() : 1);
+  ParallelFor(threads, n, [&](int worker, int64_t i) {
+    grid_c[i] = cost_with(&scratches[worker], grid_d[i], nullptr);
+  });
+  e.evaluations += n;
   int best = 0;
   for (int i = 0; i < n; ++i) {
-    grid_d[i] = options.search_min_s + i * options.grid_step_s;
-    grid_c[i] = cost(grid_d[i]);
     if (grid_c[i] < grid_c[best]) best = i;
   }
   if (best == 0 || best == n - 1) {

@@ -47,6 +47,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
+#include "calib/thread_budget.h"
 
 namespace calib::align {
 
@@ -110,11 +111,13 @@ struct ClockOffsetEstimate {
 // search window for min_frames frames, when no joint moved enough ("motion
 // too small to estimate the clock offset"), when the minimum lies on the edge of
 // the search window (the offset is probably outside it), or when the
-// residual fraction there exceeds max_residual_fraction.
+// residual fraction there exceeds max_residual_fraction. The coarse grid is
+// scored in parallel on what `threads` can spare (null: the caller alone);
+// the result does not depend on the number of threads.
 absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
     absl::Span<const double> mocap_timestamps_s, const Eigen::MatrixXd& marker_angles_rad,
     absl::Span<const double> sensor_timestamps_s, absl::Span<const double> sensor_angles_rad,
-    const ClockOffsetOptions& options = {});
+    const ClockOffsetOptions& options = {}, ThreadBudget* threads = nullptr);
 
 }  // namespace calib::align
 

@@ -356,7 +356,7 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
     align::ClockOffsetOptions clock_options = options.clock;
     clock_options.median_window = 1;
     absl::StatusOr<align::ClockOffsetEstimate> e = align::EstimateClockOffset(
-        times, marker_angles, s.sensor_timestamps_s, sensor_angles, clock_options);
+        times, marker_angles, s.sensor_timestamps_s, sensor_angles, clock_options, options.threads);
     if (!e.ok()) {
       return absl::FailedPreconditionError(absl::StrCat(
           "the clock offset between the sensor and mocap streams could not be estimated (",
