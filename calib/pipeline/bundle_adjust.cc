@@ -26,69 +26,60 @@ struct FrameBlocks {
   std::vector<uint8_t> held;  // joints held at a bound this step
 };
 
+// Frames per chunk of the per-frame loops: the unit of parallel work. The
+// chunks' partial sums are added in chunk order, so the result does not
+// depend on the number of threads.
+constexpr int64_t kFramesPerChunk = 64;
+
+int64_t NumChunks(size_t frames) {
+  return (static_cast<int64_t>(frames) + kFramesPerChunk - 1) / kFramesPerChunk;
+}
+
 class Bundle {
  public:
   Bundle(const HandKinematics& kin, const SitePriors& priors, const BundleOptions& options,
-         mjData* data)
-      : kin_(kin), priors_(priors), options_(options), data_(data) {
+         std::vector<MjDataPtr> data, ThreadBudget* threads)
+      : kin_(kin), priors_(priors), options_(options), data_(std::move(data)), threads_(threads) {
     shared_ = 6 + 3 * kin.num_markers();
   }
   int shared() const { return shared_; }
+  ThreadBudget* threads() const { return threads_; }
 
   // The objective at (state, angles); with blocks non-null also the
   // normal equations (IRLS weights at this point).
   double Evaluate(const SiteTransformState& state, const AlignmentFrames& frames,
                   const std::vector<Eigen::VectorXd>& angles, std::vector<FrameBlocks>* blocks,
                   Eigen::MatrixXd* hgg, Eigen::VectorXd* gg) const {
-    const double c2 = options_.loss_scale_m * options_.loss_scale_m;
-    const double inv_noise2 = 1.0 / (options_.marker_noise_m * options_.marker_noise_m);
-    const int n = kin_.num_joints();
+    const int64_t chunks = NumChunks(frames.size());
+    struct Partial {
+      double cost = 0;
+      Eigen::MatrixXd hgg;
+      Eigen::VectorXd gg;
+    };
+    std::vector<Partial> partial(chunks);
+    if (blocks != nullptr) blocks->resize(frames.size());
+    ParallelFor(threads_, chunks, [&](int worker, int64_t c) {
+      Partial& p = partial[c];
+      if (blocks != nullptr) {
+        p.hgg.setZero(shared_, shared_);
+        p.gg.setZero(shared_);
+      }
+      const size_t end = std::min(frames.size(), static_cast<size_t>((c + 1) * kFramesPerChunk));
+      for (size_t f = static_cast<size_t>(c * kFramesPerChunk); f < end; ++f) {
+        p.cost += EvaluateFrame(state, frames, angles, f, data_[worker].get(),
+                                blocks != nullptr ? &(*blocks)[f] : nullptr, &p.hgg, &p.gg);
+      }
+    });
+    double cost = 0;
     if (blocks != nullptr) {
-      blocks->resize(frames.size());
       hgg->setZero(shared_, shared_);
       gg->setZero(shared_);
     }
-    double cost = 0;
-    Eigen::Matrix<double, 3, Eigen::Dynamic, 0, 3, 16> jq;
-    Eigen::Matrix<double, 3, 9> jg;
-    for (size_t f = 0; f < frames.size(); ++f) {
-      kin_.composed().SetPose(angles[f], data_);
-      FrameBlocks* b = blocks != nullptr ? &(*blocks)[f] : nullptr;
-      if (b != nullptr) {
-        b->hqq.setZero(n, n);
-        b->hqg.setZero(n, shared_);
-        b->gq.setZero(n);
-      }
-      for (int m = 0; m < kin_.num_markers(); ++m) {
-        if (!frames.visible[f][m]) continue;
-        const int body = kin_.marker_body(m);
-        const Eigen::Vector3d x = HandKinematics::Point(*data_, body, state.sites[m]);
-        const Eigen::Vector3d u = state.rotation * frames.mocap_m[f].col(m);
-        const Eigen::Vector3d r = u + state.translation_m - x;
-        const double s = r.squaredNorm();
-        cost += c2 * inv_noise2 * std::log1p(s / c2);
-        if (b == nullptr) continue;
-        // This residual touches its joints, the transform and its site.
-        const std::vector<int>& joints = kin_.marker_joints(m);
-        const int k = static_cast<int>(joints.size());
-        jq.resize(3, k);
-        for (int a = 0; a < k; ++a) jq.col(a) = -kin_.JacobianColumn(*data_, joints[a], x);
-        jg.block<3, 3>(0, 0) = -Skew(u);
-        jg.block<3, 3>(0, 3).setIdentity();
-        jg.block<3, 3>(0, 6) =
-            -Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(data_->xmat + 9 * body);
-        const double w = inv_noise2 / (1.0 + s / c2);
-        auto gcol = [m](int a) { return a < 6 ? a : SiteColumn(m) + a - 6; };
-        for (int a = 0; a < k; ++a) {
-          b->gq[joints[a]] += w * jq.col(a).dot(r);
-          for (int c = 0; c < k; ++c) b->hqq(joints[a], joints[c]) += w * jq.col(a).dot(jq.col(c));
-          for (int c = 0; c < 9; ++c) b->hqg(joints[a], gcol(c)) += w * jq.col(a).dot(jg.col(c));
-        }
-        for (int a = 0; a < 9; ++a) {
-          (*gg)[gcol(a)] += w * jg.col(a).dot(r);
-          for (int c = 0; c < 9; ++c) (*hgg)(gcol(a), gcol(c)) += w * jg.col(a).dot(jg.col(c));
-        }
-      }
+    for (const Partial& p : partial) {
+      cost += p.cost;
+      if (blocks == nullptr) continue;
+      *hgg += p.hgg;
+      *gg += p.gg;
     }
     // Site priors: each site at its measured position.
     for (int m = 0; m < kin_.num_markers(); ++m) {
@@ -105,10 +96,61 @@ class Bundle {
   }
 
  private:
+  // Frame f's robust cost; with b non-null also its blocks, and its share of
+  // the shared normal equations added to *hgg, *gg.
+  double EvaluateFrame(const SiteTransformState& state, const AlignmentFrames& frames,
+                       const std::vector<Eigen::VectorXd>& angles, size_t f, mjData* data,
+                       FrameBlocks* b, Eigen::MatrixXd* hgg, Eigen::VectorXd* gg) const {
+    const double c2 = options_.loss_scale_m * options_.loss_scale_m;
+    const double inv_noise2 = 1.0 / (options_.marker_noise_m * options_.marker_noise_m);
+    const int n = kin_.num_joints();
+    double cost = 0;
+    Eigen::Matrix<double, 3, Eigen::Dynamic, 0, 3, 16> jq;
+    Eigen::Matrix<double, 3, 9> jg;
+    kin_.composed().SetPose(angles[f], data);
+    if (b != nullptr) {
+      b->hqq.setZero(n, n);
+      b->hqg.setZero(n, shared_);
+      b->gq.setZero(n);
+    }
+    for (int m = 0; m < kin_.num_markers(); ++m) {
+      if (!frames.visible[f][m]) continue;
+      const int body = kin_.marker_body(m);
+      const Eigen::Vector3d x = HandKinematics::Point(*data, body, state.sites[m]);
+      const Eigen::Vector3d u = state.rotation * frames.mocap_m[f].col(m);
+      const Eigen::Vector3d r = u + state.translation_m - x;
+      const double s = r.squaredNorm();
+      cost += c2 * inv_noise2 * std::log1p(s / c2);
+      if (b == nullptr) continue;
+      // This residual touches its joints, the transform and its site.
+      const std::vector<int>& joints = kin_.marker_joints(m);
+      const int k = static_cast<int>(joints.size());
+      jq.resize(3, k);
+      for (int a = 0; a < k; ++a) jq.col(a) = -kin_.JacobianColumn(*data, joints[a], x);
+      jg.block<3, 3>(0, 0) = -Skew(u);
+      jg.block<3, 3>(0, 3).setIdentity();
+      jg.block<3, 3>(0, 6) =
+          -Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(data->xmat + 9 * body);
+      const double w = inv_noise2 / (1.0 + s / c2);
+      auto gcol = [m](int a) { return a < 6 ? a : SiteColumn(m) + a - 6; };
+      for (int a = 0; a < k; ++a) {
+        b->gq[joints[a]] += w * jq.col(a).dot(r);
+        for (int c = 0; c < k; ++c) b->hqq(joints[a], joints[c]) += w * jq.col(a).dot(jq.col(c));
+        for (int c = 0; c < 9; ++c) b->hqg(joints[a], gcol(c)) += w * jq.col(a).dot(jg.col(c));
+      }
+      for (int a = 0; a < 9; ++a) {
+        (*gg)[gcol(a)] += w * jg.col(a).dot(r);
+        for (int c = 0; c < 9; ++c) (*hgg)(gcol(a), gcol(c)) += w * jg.col(a).dot(jg.col(c));
+      }
+    }
+    return cost;
+  }
+
   const HandKinematics& kin_;
   const SitePriors& priors_;
   const BundleOptions& options_;
-  mjData* data_;
+  std::vector<MjDataPtr> data_;  // one per worker of ParallelFor
+  ThreadBudget* threads_;
   int shared_ = 0;
 };
 
@@ -168,7 +210,7 @@ absl::Status BundleOptions::Validate() const {
 
 absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SitePriors& priors,
                                           const BundleOptions& options, AlignmentFrames* frames,
-                                          SiteTransformState* state) {
+                                          SiteTransformState* state, ThreadBudget* threads) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   const int markers = kin.num_markers();
   const int n = kin.num_joints();
@@ -196,9 +238,13 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
     return absl::FailedPreconditionError("no marker is visible in any frame used for alignment");
   }
 
-  absl::StatusOr<MjDataPtr> data = kin.composed().model.MakeData();
-  if (!data.ok()) return data.status();
-  Bundle bundle(kin, priors, options, data->get());
+  std::vector<MjDataPtr> data;
+  for (int w = 0; w < (threads != nullptr ? threads->slots() : 1); ++w) {
+    absl::StatusOr<MjDataPtr> d = kin.composed().model.MakeData();
+    if (!d.ok()) return d.status();
+    data.push_back(*std::move(d));
+  }
+  Bundle bundle(kin, priors, options, std::move(data), threads);
   // The limits, widened so that joints resting at a stop scatter both ways
   // (a clamp makes their residuals one-sided, and the sites absorb that).
   std::vector<double> lower(n), upper(n);
@@ -233,32 +279,45 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
     Eigen::MatrixXd schur = hgg;
     schur.diagonal() += lambda * hgg.diagonal();
     Eigen::VectorXd rhs = gg;
-    for (size_t f = 0; f < frames->size(); ++f) {
-      FrameBlocks& b = blocks[f];
-      const Eigen::VectorXd& q = frames->angles_rad[f];
-      if (!held_valid) {
-        b.held.assign(n, 0);
+    const int64_t chunks = NumChunks(frames->size());
+    std::vector<Eigen::MatrixXd> schur_part(chunks);
+    std::vector<Eigen::VectorXd> rhs_part(chunks);
+    ParallelFor(threads, chunks, [&](int, int64_t c) {
+      schur_part[c].setZero(shared, shared);
+      rhs_part[c].setZero(shared);
+      Eigen::LDLT<Eigen::MatrixXd> frame_ldlt;
+      const size_t end = std::min(frames->size(), static_cast<size_t>((c + 1) * kFramesPerChunk));
+      for (size_t f = static_cast<size_t>(c * kFramesPerChunk); f < end; ++f) {
+        FrameBlocks& b = blocks[f];
+        const Eigen::VectorXd& q = frames->angles_rad[f];
+        if (!held_valid) {
+          b.held.assign(n, 0);
+          for (int k = 0; k < n; ++k) {
+            b.held[k] = (q[k] <= lower[k] && b.gq[k] > 0) || (q[k] >= upper[k] && b.gq[k] < 0);
+          }
+        }
+        Eigen::MatrixXd a = b.hqq;
+        Eigen::MatrixXd hqg = b.hqg;
+        Eigen::VectorXd gq = b.gq;
+        const double max_diag = std::max(a.diagonal().maxCoeff(), 1e-300);
         for (int k = 0; k < n; ++k) {
-          b.held[k] = (q[k] <= lower[k] && b.gq[k] > 0) || (q[k] >= upper[k] && b.gq[k] < 0);
+          if (b.held[k]) {
+            a.row(k).setZero(), a.col(k).setZero(), hqg.row(k).setZero(), gq[k] = 0;
+            a(k, k) = 1;
+          } else {
+            a(k, k) += lambda * a(k, k) + 1e-12 * max_diag;
+          }
         }
+        frame_ldlt.compute(a);
+        x_shared[f] = frame_ldlt.solve(hqg);
+        x_grad[f] = frame_ldlt.solve(gq);
+        schur_part[c].noalias() -= hqg.transpose() * x_shared[f];
+        rhs_part[c].noalias() -= hqg.transpose() * x_grad[f];
       }
-      Eigen::MatrixXd a = b.hqq;
-      Eigen::MatrixXd hqg = b.hqg;
-      Eigen::VectorXd gq = b.gq;
-      const double max_diag = std::max(a.diagonal().maxCoeff(), 1e-300);
-      for (int k = 0; k < n; ++k) {
-        if (b.held[k]) {
-          a.row(k).setZero(), a.col(k).setZero(), hqg.row(k).setZero(), gq[k] = 0;
-          a(k, k) = 1;
-        } else {
-          a(k, k) += lambda * a(k, k) + 1e-12 * max_diag;
-        }
-      }
-      ldlt.compute(a);
-      x_shared[f] = ldlt.solve(hqg);
-      x_grad[f] = ldlt.solve(gq);
-      schur.noalias() -= hqg.transpose() * x_shared[f];
-      rhs.noalias() -= hqg.transpose() * x_grad[f];
+    });
+    for (int64_t c = 0; c < chunks; ++c) {
+      schur += schur_part[c];
+      rhs += rhs_part[c];
     }
     held_valid = true;
     ldlt.compute(schur);

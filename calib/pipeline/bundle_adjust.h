@@ -40,6 +40,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "calib/pipeline/hand_kinematics.h"
+#include "calib/thread_budget.h"
 
 namespace calib::pipeline {
 
@@ -99,10 +100,14 @@ struct BundleSummary {
 // Updates *state and frames->angles_rad (within the widened limits).
 // Errors: INVALID_ARGUMENT for bad options or mismatched sizes;
 // FAILED_PRECONDITION when no marker is visible in any frame; CANCELLED when
-// keep_going returned false.
+// keep_going returned false. The per-frame work (FK, Jacobians, the Schur
+// elimination) runs in parallel on what `threads` can spare (null: the
+// caller alone), in fixed chunks of frames: the result does not depend on
+// the number of threads.
 absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SitePriors& priors,
                                           const BundleOptions& options, AlignmentFrames* frames,
-                                          SiteTransformState* state);
+                                          SiteTransformState* state,
+                                          ThreadBudget* threads = nullptr);
 
 namespace internal {
 

@@ -196,18 +196,32 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
 
   PoseSolverOptions pose_options = options.pose;
   pose_options.limit_margin = options.limit_margin_rad;
-  absl::StatusOr<PoseSolver> solver = PoseSolver::Create(kin, pose_options);
-  if (!solver.ok()) return solver.status();
+  const int max_workers = threads != nullptr ? threads->slots() : 1;
+  std::vector<std::optional<PoseSolver>> alignment_solvers(max_workers);
+  for (std::optional<PoseSolver>& solver : alignment_solvers) {
+    absl::StatusOr<PoseSolver> created = PoseSolver::Create(kin, pose_options);
+    if (!created.ok()) return created.status();
+    solver.emplace(*std::move(created));
+  }
+  // Each frame from its own start: independent, so in parallel chunks.
   auto solve_alignment_frames = [&]() {
-    for (size_t f = 0; f < frames.size(); ++f) {
-      if (f % kProgressEveryFrames == kProgressEveryFrames - 1 && progress &&
-          !progress("alignment", 0.05)) {
-        return false;
+    std::atomic<bool> cancelled{false};
+    const int64_t chunks =
+        (static_cast<int64_t>(frames.size()) + kFinalPassChunkFrames - 1) / kFinalPassChunkFrames;
+    ParallelFor(threads, chunks, [&](int worker, int64_t c) {
+      if (cancelled.load()) return;
+      if (worker == 0 && progress && !progress("alignment", 0.05)) {
+        cancelled = true;
+        return;
       }
-      solver->Solve(ToModel(result.state, frames.mocap_m[f]), frames.visible[f].data(),
-                    result.state.sites, &frames.angles_rad[f]);
-    }
-    return true;
+      const size_t end = std::min(frames.size(), static_cast<size_t>((c + 1) * kFinalPassChunkFrames));
+      for (size_t f = static_cast<size_t>(c * kFinalPassChunkFrames); f < end; ++f) {
+        alignment_solvers[worker]->Solve(ToModel(result.state, frames.mocap_m[f]),
+                                         frames.visible[f].data(), result.state.sites,
+                                         &frames.angles_rad[f]);
+      }
+    });
+    return !cancelled.load();
   };
 
   // Per-frame angles from the initial transform and measured sites, then
@@ -232,11 +246,12 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   };
   BundleOptions wide = bundle_options;
   wide.loss_scale_m = std::max(options.wide_loss_scale_m, options.loss_scale_m);
-  absl::StatusOr<BundleSummary> coarse = SolveBundle(kin, priors, wide, &frames, &result.state);
+  absl::StatusOr<BundleSummary> coarse =
+      SolveBundle(kin, priors, wide, &frames, &result.state, threads);
   if (!coarse.ok()) return coarse.status();
   if (progress && !progress("alignment", 0.5)) return Cancelled("alignment");
   absl::StatusOr<BundleSummary> bundle =
-      SolveBundle(kin, priors, bundle_options, &frames, &result.state);
+      SolveBundle(kin, priors, bundle_options, &frames, &result.state, threads);
   if (!bundle.ok()) return bundle.status();
   result.rounds = coarse->iterations + bundle->iterations;
   result.converged = bundle->converged;
@@ -266,7 +281,6 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   const auto start = std::chrono::steady_clock::now();
   PoseSolverOptions final_options = options.pose;
   final_options.limit_margin = options.limit_margin_rad;
-  const int max_workers = threads != nullptr ? threads->slots() : 1;
   std::vector<std::optional<PoseSolver>> solvers(max_workers);
   for (std::optional<PoseSolver>& solver : solvers) {
     absl::StatusOr<PoseSolver> created = PoseSolver::Create(kin, final_options);
