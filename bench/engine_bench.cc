@@ -157,7 +157,8 @@ int main(int argc, char** argv) {
   const CalibrationResult& r = main.result;
   std::printf("simulate %.1f s, calibrate %.1f s (one thread)\n", main.simulate_s,
               main.calibrate_s);
-  for (const auto& t : r.stage_times) std::printf("  %-14s %6.2f s\n", t.stage.c_str(), t.seconds);
+  for (const auto& t : r.stage_times)
+    std::printf("  %-14s %6.2f s\n", calib::pipeline::StageName(t.stage).data(), t.seconds);
   std::printf(
       "alignment: %d frames, %d iterations (converged %d); final pass %lld frames, %.2f "
       "LM iterations and %.2f FK per frame, %.1f us per frame (all digits at once)\n",
@@ -188,7 +189,7 @@ int main(int argc, char** argv) {
                 main.manual_deg[k], main.new_deg[k], main.new_mean_deg[k],
                 ablations ? no_loop.new_deg[k] : NAN, ablations ? no_ext.new_deg[k] : NAN,
                 j.residual_rms_deg, j.num_samples, j.covered_range_fraction, j.fit_seconds,
-                j.fit_iterations, j.status.c_str());
+                j.fit_iterations, calib::pipeline::JointStatusName(j.status).data());
     if (j.joint.rfind("TH", 0) != 0 && j.joint.rfind("WR", 0) != 0) {
       worst_finger = std::max(worst_finger, main.new_deg[k]);
     }

@@ -42,7 +42,7 @@ add_executable(calibctl
 # simulate runs the engine's simulator in the client (no server needed);
 # calibrate's progress display redraws from a thread (absl::Mutex).
 target_link_libraries(calibctl PRIVATE calib_client calib_sim calib_spec_proto
-  calib_report absl::synchronization)
+  calib_report calib_stage_proto absl::synchronization)
 target_compile_definitions(calibctl PRIVATE CALIB_DEFAULT_MODELS_DIR="${CALIB_MODELS_DIR}")
 if(TARGET CLI11::CLI11)
   target_link_libraries(calibctl PRIVATE CLI11::CLI11)

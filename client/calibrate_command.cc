@@ -14,6 +14,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
+#include "calib/pipeline/stage_proto.h"
 #include "client/calibration_commands.h"
 #include "client/progress.h"
 
@@ -91,7 +92,8 @@ class StageDisplay {
       stage_.clear();
     }
     attempts_ = std::max(attempts_, c.attempts());
-    const bool new_stage = c.stage() != stage_;
+    const std::string stage(pipeline::StageProtoName(c.current_stage()));
+    const bool new_stage = stage != stage_;
     if (IsTerminal(c.state())) {
       // The last stage's bar ends where the job did; no bar for "done".
       if (active_) {
@@ -103,11 +105,11 @@ class StageDisplay {
     }
     if (!terminal_) {
       if (new_stage) {
-        out_ << absl::StrFormat("calibrate: %s (%d%% done, %s elapsed)\n", c.stage(),
+        out_ << absl::StrFormat("calibrate: %s (%d%% done, %s elapsed)\n", stage,
                                 static_cast<int>(c.progress() * 100), FormatClock(now - start_))
              << std::flush;
       }
-      stage_ = c.stage();
+      stage_ = stage;
       return;
     }
     if (new_stage) {
@@ -115,7 +117,7 @@ class StageDisplay {
       // its own elapsed time.
       progress_ = c.progress();
       EndLine();
-      stage_ = c.stage();
+      stage_ = stage;
       stage_start_ = now;
     }
     progress_ = c.progress();
@@ -269,8 +271,9 @@ absl::Status RunCalibrate(CommandContext& ctx, const CalibrateFlags& flags) {
       std::cout << last->name() << " succeeded in " << took << "\n\n";
     } else {
       // The error itself goes to stderr, as for any failed command.
-      std::cout << last->name() << " " << StateName(last->state()) << " at stage " << last->stage()
-                << " after " << took << " (attempt " << last->attempts() << ")\n";
+      std::cout << last->name() << " " << StateName(last->state()) << " at stage "
+                << pipeline::StageProtoName(last->current_stage()) << " after " << took
+                << " (attempt " << last->attempts() << ")\n";
     }
   }
   if (human && last->state() != Calibration::SUCCEEDED) return TerminalStatus(*last);

@@ -10,7 +10,6 @@
 #include <cmath>
 #include <fstream>
 #include <iostream>
-#include <map>
 #include <nlohmann/json.hpp>
 
 #include "absl/strings/ascii.h"
@@ -18,17 +17,13 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "calib/pipeline/stage_proto.h"
 
 namespace calib::calibctl {
 namespace {
 
 using calib::v1::Calibration;
 using calib::v1::CalibrationResult;
-
-// The stages in the order a job runs them, for listing stage times in order
-// (stage_seconds is a map).
-constexpr const char* kStageOrder[] = {"loading",    "alignment",  "poses",        "clock_offset",
-                                       "sensor_fit", "refinement", "loop_closure", "validation"};
 
 // The protobuf JSON of `message` (as PrintJson prints it), parsed, so that
 // two messages can be printed as one JSON document.
@@ -77,7 +72,8 @@ std::string ErrorLine(const Calibration& c) {
 void PrintCalibration(const Calibration& c) {
   std::cout << c.name() << "\n";
   std::cout << "  state:      " << StateName(c.state()) << "\n";
-  std::cout << "  stage:      " << c.stage() << " (" << Percent(c.progress()) << ")\n";
+  std::cout << "  stage:      " << pipeline::StageProtoName(c.current_stage()) << " ("
+            << Percent(c.progress()) << ")\n";
   std::cout << "  sessions:   " << absl::StrJoin(c.sessions(), ", ") << "\n";
   const calib::v1::CalibrationOptions& o = c.options();
   std::vector<std::string> options;
@@ -111,9 +107,10 @@ void PrintJoints(const CalibrationResult& result) {
   Table table({"  JOINT", "KIND", "STATUS", "RESIDUAL (deg)", "SAMPLES", "COVERAGE",
                "CHANGE VS MANUAL (deg)", "ZERO 1-SIGMA (deg)", "WARNINGS"});
   for (const calib::v1::JointResult& j : result.joints()) {
-    const bool fitted = j.status() == "ok";
+    const bool fitted = j.joint_status() == calib::v1::JOINT_OK;
+    const std::string status(pipeline::JointStatusProtoName(j.joint_status()));
     table.AddRow({"  " + j.joint(), calib::v1::SensorKind_Name(j.kind()),
-                  j.loop_corrected() ? j.status() + " (loop)" : j.status(),
+                  j.loop_corrected() ? status + " (loop)" : status,
                   fitted ? Deg(j.residual_rms_deg()) : "-", absl::StrCat(j.samples()),
                   j.samples() > 0 ? Percent(j.covered_range_fraction()) : "-",
                   fitted ? Deg(j.max_change_vs_manual_deg()) : "-",
@@ -170,18 +167,11 @@ void PrintResult(const CalibrationResult& result) {
                                result.clock_offset_estimated() ? "estimated" : "given");
   std::cout << "marker residual: " << Mm(result.residual_rms_m()) << " mm RMS over "
             << result.markers_size() << " markers\n";
-  if (!result.stage_seconds().empty()) {
+  if (result.stage_times_size() > 0) {
     std::vector<std::string> parts;
-    std::map<std::string, double> rest(result.stage_seconds().begin(),
-                                       result.stage_seconds().end());
-    for (const char* stage : kStageOrder) {
-      if (auto it = rest.find(stage); it != rest.end()) {
-        parts.push_back(absl::StrFormat("%s %.1f s", it->first, it->second));
-        rest.erase(it);
-      }
-    }
-    for (const auto& [stage, seconds] : rest) {
-      parts.push_back(absl::StrFormat("%s %.1f s", stage, seconds));
+    for (const calib::v1::StageTime& t : result.stage_times()) {
+      parts.push_back(
+          absl::StrFormat("%s %.1f s", pipeline::StageProtoName(t.stage()), t.seconds()));
     }
     std::cout << "stage times: " << absl::StrJoin(parts, ", ") << "\n";
   }
@@ -276,7 +266,8 @@ absl::Status RunList(CommandContext& ctx, const std::string& robot_arg, const st
   }
   Table table({"NAME", "STATE", "STAGE", "PROGRESS", "ATTEMPTS", "CREATED", "RESULT"});
   for (const Calibration& c : all.calibrations()) {
-    table.AddRow({c.name(), StateName(c.state()), c.stage(), Percent(c.progress()),
+    table.AddRow({c.name(), StateName(c.state()),
+                  std::string(pipeline::StageProtoName(c.current_stage())), Percent(c.progress()),
                   absl::StrCat(c.attempts()), FormatTime(c.create_time()), ResultColumn(c)});
   }
   table.Print(std::cout);
@@ -303,7 +294,8 @@ absl::Status RunCancel(CommandContext& ctx, const std::string& arg) {
   } else if (c.state() == Calibration::RUNNING || c.state() == Calibration::QUEUED) {
     // A running job is stopped by its worker, at its next progress report.
     std::cout << "cancel requested: " << c.name() << " is " << StateName(c.state()) << " (stage "
-              << c.stage() << ") and stops at its next progress report\n";
+              << pipeline::StageProtoName(c.current_stage())
+              << ") and stops at its next progress report\n";
   } else {
     std::cout << c.name() << " already " << StateName(c.state()) << ": nothing to cancel\n";
   }

@@ -582,7 +582,7 @@ TEST(ShadowCalibrationTest, OurOwnExportImportsCleanly) {
   v1::JointResult* ffj3 = result.add_joints();
   ffj3->set_joint("FFJ3");
   ffj3->set_kind(v1::POTENTIOMETER);
-  ffj3->set_status("ok");
+  ffj3->set_joint_status(v1::JOINT_OK);
   constexpr double kRad = M_PI / 180;
   ffj3->mutable_affine()->set_slope_rad_per_count(-90.0 / 2817 * kRad);
   ffj3->mutable_affine()->set_offset_rad(3477 * 90.0 / 2817 * kRad);
@@ -590,7 +590,7 @@ TEST(ShadowCalibrationTest, OurOwnExportImportsCleanly) {
   v1::JointResult* lfj5 = result.add_joints();
   lfj5->set_joint("LFJ5");
   lfj5->set_kind(v1::POTENTIOMETER);
-  lfj5->set_status("unobserved");
+  lfj5->set_joint_status(v1::JOINT_UNOBSERVED);
   lfj5->set_correction_gain(1);
   absl::StatusOr<server::ShadowYamlExport> exported = server::ExportShadowYaml(result, robot, 0.05);
   ASSERT_TRUE(exported.ok()) << exported.status();

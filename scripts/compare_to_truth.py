@@ -61,14 +61,14 @@ def main():
         j = joints[name]
         lo, hi = sensor["range_deg"]
         pts = [(r, a) for r, a in sensor["true_curve_raw_deg"] if lo <= a <= hi]
-        fitted = j.get("status", "ok") == "ok" and ("affine" in j or "rational" in j)
+        fitted = j.get("joint_status") == "JOINT_OK" and ("affine" in j or "rational" in j)
         e_manual = math.sqrt(sum((manual_angle(tables[name], r) - a) ** 2 for r, a in pts) / len(pts))
         e_new = (math.sqrt(sum((new_angle(j, r) - a) ** 2 for r, a in pts) / len(pts))
                  if fitted else e_manual)
         worst["manual"] = max(worst["manual"], e_manual)
         worst["new"] = max(worst["new"], e_new)
         print("%-6s %-6s %10.3f %10.3f%s" % (name, "hall" if sensor["kind"] == "HALL" else "pot", e_manual, e_new,
-                                             "" if fitted else "   (kept manual: " + j.get("status", "") + ")"))
+                                             "" if fitted else "   (kept manual: " + j.get("joint_status", "") + ")"))
     print("worst joint: manual %.3f deg, new %.3f deg" % (worst["manual"], worst["new"]))
 
 

@@ -16,6 +16,7 @@ add_library(calib_server STATIC
   stream_supervisor.cc)
 target_link_libraries(calib_server PUBLIC
   calib_proto calib_engine calib_storage calib_calibrate calib_spec_proto calib_export
+  calib_stage_proto
   gRPC::grpc++ gRPC::grpc++_reflection protobuf::libprotobuf
   absl::status absl::statusor absl::strings absl::str_format absl::time absl::flat_hash_map
   absl::flat_hash_set absl::synchronization OpenSSL::Crypto Threads::Threads)
@@ -39,6 +40,6 @@ add_subdirectory(fuzz)
 # Exporting a calibration result as files: JSON, Shadow calibration.yaml, paper form.
 add_library(calib_export STATIC calibration_export.cc)
 target_link_libraries(calib_export PUBLIC
-  calib_messages calib_fit calib_curve_proto nlohmann_json::nlohmann_json
+  calib_messages calib_fit calib_curve_proto calib_stage_proto nlohmann_json::nlohmann_json
   absl::status absl::statusor absl::strings absl::str_format absl::flat_hash_set)
 calib_test(calibration_export_test DEPS calib_export yaml-cpp)

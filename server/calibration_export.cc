@@ -13,6 +13,7 @@
 #include "absl/strings/str_format.h"
 #include "calib/fit/curve_proto.h"
 #include "calib/fit/manual_calibration.h"
+#include "calib/pipeline/stage_proto.h"
 
 namespace calib::server {
 namespace {
@@ -119,11 +120,11 @@ absl::StatusOr<JointCurve> JointCurve::Make(const JointResult& j, const RobotCon
   }
   absl::StatusOr<fit::PiecewiseLinearCalibration> manual =
       fit::PiecewiseLinearCalibration::Create(TableFromProto(*c.sensor_));
-  if (j.status() != "ok") {
+  if (j.joint_status() != v1::JOINT_OK) {
     if (!manual.ok()) {
-      return absl::InvalidArgumentError(
-          absl::StrFormat("%s: kept manual (status \"%s\") but its manual table is invalid: %s",
-                          label, j.status(), manual.status().message()));
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "%s: kept manual (status \"%s\") but its manual table is invalid: %s", label,
+          pipeline::JointStatusProtoName(j.joint_status()), manual.status().message()));
     }
     c.manual_.emplace(*std::move(manual));
     c.Cover(c.manual_->raw_min(), c.manual_->raw_max());
@@ -402,7 +403,7 @@ absl::StatusOr<Json> JointJson(const PreparedJoint& pj, const ExportContext& con
   }
   return Json{{"joint", j.joint()},
               {"kind", KindName(j.kind())},
-              {"status", j.status()},
+              {"status", std::string(pipeline::JointStatusProtoName(j.joint_status()))},
               {"message", j.message()},
               {"source", c.fitted() ? "fitted" : "manual"},
               {"curve", curve},
@@ -507,8 +508,10 @@ absl::StatusOr<ShadowYamlExport> ExportShadowYaml(const calib::v1::CalibrationRe
     const JointResult& j = *pj.result;
     if (!pj.curve.fitted()) {
       out.joints.push_back({.joint = j.joint(), .points = TableFromProto(pj.curve.sensor())});
-      notes.push_back(absl::StrFormat("manual (status \"%s\"), %d points", CommentText(j.status()),
-                                      out.joints.back().points.size()));
+      notes.push_back(absl::StrFormat(
+          "manual (status \"%s\"), %d points",
+          CommentText(std::string(pipeline::JointStatusProtoName(j.joint_status()))),
+          out.joints.back().points.size()));
       continue;
     }
     absl::StatusOr<Range> range = TableRange(pj.curve, j.joint(), pj.label, context);
@@ -583,7 +586,8 @@ absl::StatusOr<std::string> ExportPaperForm(const calib::v1::CalibrationResult& 
     const JointResult& j = *pj.result;
     absl::StrAppend(
         &y, "  - joint: ", Quoted(j.joint()), "\n    kind: ", Quoted(KindName(j.kind())),
-        "\n    status: ", Quoted(j.status()), "\n    model: ", Quoted(pj.curve.form_name()), "\n");
+        "\n    status: ", Quoted(std::string(pipeline::JointStatusProtoName(j.joint_status()))),
+        "\n    model: ", Quoted(pj.curve.form_name()), "\n");
     if (!pj.curve.fitted()) {
       absl::StrAppend(&y, "    manual_table: ", YamlRows(TableFromProto(pj.curve.sensor())), "\n");
       continue;

@@ -15,14 +15,14 @@
 //  - A joint's calibrated curve is, in radians,
 //      angle = correction_offset_rad + correction_gain * curve(raw)
 //    with curve the AffineCurve or RationalCurve (linear beyond [raw_min,
-//    raw_max], calib/fit/sensor_models.h). A JointResult whose status is not
-//    "ok" kept its manual calibration: the robot config's table for that
+//    raw_max], calib/fit/sensor_models.h). A JointResult whose joint_status is
+//    not JOINT_OK kept its manual calibration: the robot config's table for that
 //    joint, interpolated the driver's way (calib/fit/manual_calibration.h);
 //    its curve and corrections are ignored. The identity correction is gain 1,
 //    offset 0: a proto left at its default gain 0 is rejected, not guessed.
 //  - Errors: INVALID_ARGUMENT naming the joint (`joints[2] (joint "FFJ4"):
 //    ...`) when a JointResult names a joint absent from the config, appears
-//    twice, has no curve while status == "ok", has a non-finite parameter, a
+//    twice, has no curve while JOINT_OK, has a non-finite parameter, a
 //    rational curve with the wrong number of coefficients or a pole on its
 //    raw range, or (kept manual) an invalid manual table; also for a bad
 //    max_error_deg or joint limits. FAILED_PRECONDITION naming the joint when
@@ -78,7 +78,7 @@ struct ExportContext {
 };
 
 // Joint `joint`'s calibrated angle at `raw`, degrees (see the contract above:
-// the fitted curve with its corrections, or for status != "ok" the config's
+// the fitted curve with its corrections, or for joint_status != JOINT_OK the config's
 // manual table). Errors as above; also INVALID_ARGUMENT for a non-finite raw.
 absl::StatusOr<double> JointAngleDeg(const calib::v1::JointResult& joint,
                                      const calib::v1::RobotConfig& config, double raw);

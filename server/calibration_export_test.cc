@@ -86,7 +86,7 @@ struct Fixture {
     v1::JointResult* pot = result.add_joints();
     pot->set_joint("FFJ3");
     pot->set_kind(v1::POTENTIOMETER);
-    pot->set_status("ok");
+    pot->set_joint_status(v1::JOINT_OK);
     pot->mutable_affine()->set_slope_rad_per_count(-90.0 / 2820 * kRad);
     pot->mutable_affine()->set_offset_rad(3480 * 90.0 / 2820 * kRad);
     pot->set_correction_gain(1);
@@ -99,7 +99,7 @@ struct Fixture {
     v1::JointResult* hall = result.add_joints();
     hall->set_joint("FFJ4");
     hall->set_kind(v1::HALL);
-    hall->set_status("ok");
+    hall->set_joint_status(v1::JOINT_OK);
     *hall->mutable_rational() = FittedHallCurve();
     hall->set_correction_offset_rad(0.002);
     hall->set_correction_gain(0.995);
@@ -111,7 +111,7 @@ struct Fixture {
     v1::JointResult* manual = result.add_joints();
     manual->set_joint("LFJ5");
     manual->set_kind(v1::POTENTIOMETER);
-    manual->set_status("unobserved");
+    manual->set_joint_status(v1::JOINT_UNOBSERVED);
     manual->set_message("no frame gave a valid marker angle");
     manual->set_correction_gain(1);
 

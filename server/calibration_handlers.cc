@@ -20,6 +20,7 @@
 #include "calib/pipeline/hand_kinematics.h"
 #include "calib/pipeline/joint_calibration.h"
 #include "calib/pipeline/loop/loop_test.h"
+#include "calib/pipeline/stage_proto.h"
 #include "server/auth.h"
 #include "server/calib_service.h"
 #include "server/calibration_export.h"
@@ -52,7 +53,8 @@ v1::Calibration::State StateToProto(storage::CalibrationState s) {
 // corrections, or the manual table when the joint kept it.
 absl::StatusOr<pipeline::JointCalibration> JointFromProto(
     const v1::JointResult& j, const pipeline::JointCalibration& manual) {
-  if (j.status() != "ok" || j.curve_case() == v1::JointResult::CURVE_NOT_SET) return manual;
+  if (j.joint_status() != v1::JOINT_OK || j.curve_case() == v1::JointResult::CURVE_NOT_SET)
+    return manual;
   absl::StatusOr<fit::FittedCurve> curve =
       fit::FittedCurveFromProto(j, absl::StrCat("stored curve of ", j.joint()));
   // The server wrote the result itself: a malformed one is its own fault.
@@ -138,7 +140,7 @@ absl::StatusOr<v1::Calibration> CalibServiceImpl::ToCalibration(
   }
   c.set_name(CalibrationResourceName(row.robot_id, row.id));
   c.set_state(StateToProto(row.state));
-  c.set_stage(row.stage);
+  c.set_current_stage(pipeline::StageToProto(row.stage));
   c.set_progress(row.progress);
   *c.mutable_create_time() = TimeUtil::MicrosecondsToTimestamp(row.create_time_us);
   if (row.start_time_us > 0) {
@@ -173,6 +175,7 @@ absl::StatusOr<v1::CalibrationResult> CalibServiceImpl::LoadResult(const std::st
   if (!result.ParseFromString(*bytes)) {
     return absl::InternalError(absl::StrCat("calibration ", id, ": stored result is corrupt"));
   }
+  pipeline::UpgradeStoredResult(&result);
   return result;
 }
 

@@ -247,9 +247,9 @@ void CalibrationJobs::RunOne(const storage::CalibrationRow& queued) {
   CALIB_LOG("calibration %s/%s started (attempt %d)", row->robot_id, row->id, row->attempts);
 
   // Progress: written through (throttled), and the cancel flag consulted.
-  std::string last_stage;
+  std::optional<pipeline::Stage> last_stage;
   absl::Time last_write = absl::InfinitePast();
-  const JobProgressFn progress = [&](const std::string& stage, double fraction) {
+  const JobProgressFn progress = [&](pipeline::Stage stage, double fraction) {
     if (job->cancel.load()) return false;
     const absl::Time now = absl::Now();
     if (stage != last_stage || now - last_write >= options_.progress_interval) {
@@ -300,13 +300,14 @@ void CalibrationJobs::RunOne(const storage::CalibrationRow& queued) {
   } else {
     // The stage it failed in, with the engine's cause: "in stage alignment:
     // Procrustes needs 3 weighted point pairs, got 2".
-    finished = db_->FinishCalibration(
-                       row->robot_id, row->id, storage::CalibrationState::kFailed,
-                       static_cast<int>(result.status().code()),
-                       absl::StrCat("in stage ", last_stage.empty() ? row->stage : last_stage,
-                                    ": ", result.status().message()),
-                       "")
-                   .get();
+    finished =
+        db_->FinishCalibration(
+               row->robot_id, row->id, storage::CalibrationState::kFailed,
+               static_cast<int>(result.status().code()),
+               absl::StrCat("in stage ", pipeline::StageName(last_stage.value_or(row->stage)), ": ",
+                            result.status().message()),
+               "")
+            .get();
     CALIB_LOG("calibration %s/%s failed: %s", row->robot_id, row->id, result.status().ToString());
   }
   if (!finished.ok()) {

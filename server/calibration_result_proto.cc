@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "calib/pipeline/calibrate.h"
+#include "calib/pipeline/stage_proto.h"
 #include "server/calibration_runner.h"
 
 namespace calib::server {
@@ -39,9 +40,10 @@ v1::CalibrationResult ResultToProto(const pipeline::CalibrationResult& result,
     v1::JointResult* p = out.add_joints();
     p->set_joint(j.joint);
     p->set_kind(KindToProto(j.kind));
-    p->set_status(j.status);
+    p->set_joint_status(pipeline::JointStatusToProto(j.status));
     p->set_message(j.message);
-    if (c.source() == pipeline::JointCalibration::Source::kFitted && j.status == "ok") {
+    if (c.source() == pipeline::JointCalibration::Source::kFitted &&
+        j.status == pipeline::JointStatus::kOk) {
       const fit::SensorFit& f = c.fit();
       if (f.kind == SensorKind::kHall) {
         v1::RationalCurve* r = p->mutable_rational();
@@ -111,7 +113,9 @@ v1::CalibrationResult ResultToProto(const pipeline::CalibrationResult& result,
   }
   for (const std::string& w : result.warnings) out.add_warnings(w);
   for (const pipeline::StageTime& t : result.stage_times) {
-    (*out.mutable_stage_seconds())[t.stage] = t.seconds;
+    v1::StageTime* p = out.add_stage_times();
+    p->set_stage(pipeline::StageToProto(t.stage));
+    p->set_seconds(t.seconds);
   }
   out.set_alignment_iterations(result.tracking.rounds);
   // Per-frame angles of the final pass, NaN where not valid.

@@ -16,24 +16,28 @@
 namespace calib::server {
 namespace {
 
-// Share of the whole job each engine stage ends at (measured on the
-// reference session: alignment and poses dominate).
-double StageEnd(const std::string& stage) {
-  static const auto* ends = new absl::flat_hash_map<std::string, double>{
-      {"loading", 0.05},    {"alignment", 0.50},  {"poses", 0.62},        {"clock_offset", 0.70},
-      {"sensor_fit", 0.80}, {"refinement", 0.92}, {"loop_closure", 0.96}, {"validation", 0.99}};
-  auto it = ends->find(stage);
-  return it == ends->end() ? 0.99 : it->second;
-}
+// Share of the whole job done when each stage ends, in stage.h's order
+// (engine_bench --seed 7 stage times, with loading taken as 5%: alignment
+// and poses dominate).
+constexpr double kStageEnd[pipeline::kNumStages] = {
+    0.0,   // queued
+    0.05,  // loading
+    0.17,  // time_alignment
+    0.57,  // alignment
+    0.61,  // poses
+    0.72,  // clock_offset
+    0.83,  // sensor_fit
+    0.95,  // refinement
+    0.97,  // loop_closure
+    0.99,  // validation
+    1.0,   // done
+};
 
-double StageStart(const std::string& stage) {
-  static const std::vector<std::string> order = {"loading",      "alignment",  "poses",
-                                                 "clock_offset", "sensor_fit", "refinement",
-                                                 "loop_closure", "validation"};
-  for (size_t i = 0; i < order.size(); ++i) {
-    if (order[i] == stage) return i == 0 ? 0.0 : StageEnd(order[i - 1]);
-  }
-  return 0.99;
+double StageEnd(pipeline::Stage stage) { return kStageEnd[static_cast<int>(stage)]; }
+
+double StageStart(pipeline::Stage stage) {
+  const int i = static_cast<int>(stage);
+  return i == 0 ? 0.0 : kStageEnd[i - 1];
 }
 
 }  // namespace
@@ -275,7 +279,9 @@ absl::StatusOr<v1::CalibrationResult> RunCalibrationJob(storage::Database& db,
   if (!robot.ParseFromString(robot_row->body)) {
     return absl::InternalError("stored robot record is corrupt");
   }
-  if (!progress("loading", 0)) return absl::CancelledError("calibration cancelled while loading");
+  if (!progress(pipeline::Stage::kLoading, 0)) {
+    return absl::CancelledError("calibration cancelled while loading");
+  }
   absl::StatusOr<ComposedModel> composed = ComposeRobot(robot, models_dir, &calibration.options());
   if (!composed.ok()) return composed.status();
 
@@ -290,7 +296,8 @@ absl::StatusOr<v1::CalibrationResult> RunCalibrationJob(storage::Database& db,
     if (s->kind == pipeline::SessionKind::kTracking)
       tracking_names.push_back(calibration.sessions(i));
     sessions.push_back(*std::move(s));
-    if (!progress("loading", StageEnd("loading") * (i + 1) / calibration.sessions_size())) {
+    if (!progress(pipeline::Stage::kLoading,
+                  StageEnd(pipeline::Stage::kLoading) * (i + 1) / calibration.sessions_size())) {
       return absl::CancelledError("calibration cancelled while loading");
     }
   }
@@ -304,7 +311,7 @@ absl::StatusOr<v1::CalibrationResult> RunCalibrationJob(storage::Database& db,
   options.use_loop_closure = !o.skip_loop_closure();
 
   // The engine reports its own stages; map them onto the job's fraction.
-  const pipeline::ProgressFn engine_progress = [&](const std::string& stage, double fraction) {
+  const pipeline::ProgressFn engine_progress = [&](pipeline::Stage stage, double fraction) {
     const double start = StageStart(stage), end = StageEnd(stage);
     return progress(stage, start + (end - start) * std::clamp(fraction, 0.0, 1.0));
   };
@@ -328,7 +335,7 @@ absl::StatusOr<v1::CalibrationResult> RunCalibrationJob(storage::Database& db,
       pipeline::JointResult& j = result->joints[k];
       if (wanted.contains(j.joint)) continue;
       result->calibration[k] = (*manual)[k];
-      j.status = "not_requested";
+      j.status = pipeline::JointStatus::kNotRequested;
       j.message = "not among calibration.options.joints";
       j.fitted = false;
     }
@@ -345,7 +352,7 @@ absl::StatusOr<v1::CalibrationResult> RunCalibrationJob(storage::Database& db,
 v1::CalibrationSummary SummarizeResult(const v1::CalibrationResult& result) {
   v1::CalibrationSummary s;
   for (const v1::JointResult& j : result.joints()) {
-    if (j.status() == "ok") {
+    if (j.joint_status() == v1::JOINT_OK) {
       s.set_joints_calibrated(s.joints_calibrated() + 1);
     } else {
       s.set_joints_kept_manual(s.joints_kept_manual() + 1);

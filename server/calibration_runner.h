@@ -12,7 +12,7 @@
 //
 // Example:
 //   absl::StatusOr<v1::CalibrationResult> r =
-//       RunCalibrationJob(db, "models", row, [](const std::string& stage, double f) { return true;
+//       RunCalibrationJob(db, "models", row, [](pipeline::Stage stage, double f) { return true;
 //       });
 #ifndef CALIB_SERVER_CALIBRATION_RUNNER_H_
 #define CALIB_SERVER_CALIBRATION_RUNNER_H_
@@ -33,7 +33,7 @@ namespace calib::server {
 
 // Overall progress of a job: `stage` and the fraction of the whole job done
 // in [0, 1]. Returning false cancels the job.
-using JobProgressFn = std::function<bool(const std::string& stage, double fraction)>;
+using JobProgressFn = std::function<bool(pipeline::Stage stage, double fraction)>;
 
 // The robot's composed model (built-in or uploaded MJCF) with its stored
 // config, the sensor kinds overridden by `options` (may be null).

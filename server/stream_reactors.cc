@@ -504,8 +504,8 @@ class WatchReactor final : public SupervisedWriter<v1::Calibration> {
     absl::StatusOr<storage::CalibrationRow> row =
         service_->db_->GetCalibration(name_.robot_id, name_.calibration_id);
     if (!row.ok()) return FinishLocked(ToGrpcStatus(row.status()));
-    const std::string fingerprint =
-        absl::StrFormat("%d|%s|%.4f", static_cast<int>(row->state), row->stage, row->progress);
+    const std::string fingerprint = absl::StrFormat("%d|%d|%.4f", static_cast<int>(row->state),
+                                                    static_cast<int>(row->stage), row->progress);
     if (fingerprint == last_fingerprint_) return;
     absl::StatusOr<v1::Calibration> c = service_->ToCalibration(*row);
     if (!c.ok()) return FinishLocked(ToGrpcStatus(c.status()));

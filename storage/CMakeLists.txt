@@ -14,6 +14,7 @@ add_library(calib_storage STATIC
 )
 # PUBLIC so the internal unit tests can include sqlite.h / writer.h.
 target_link_libraries(calib_storage PUBLIC
+  calib_stage
   SQLite::SQLite3
   absl::status
   absl::statusor

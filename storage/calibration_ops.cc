@@ -20,13 +20,22 @@ constexpr absl::string_view kCalibrationColumns =
 constexpr int kFirstGrpcErrorCode = 1;
 constexpr int kLastGrpcErrorCode = 16;
 
-CalibrationRow ReadCalibration(const Statement& stmt) {
+// The stage column holds the stage's name (pipeline::StageName): readable
+// in the file, and what rows written before the enum hold.
+absl::StatusOr<CalibrationRow> ReadCalibration(const Statement& stmt) {
+  const std::string stage_name = stmt.ColumnString(5);
+  const std::optional<pipeline::Stage> stage = pipeline::ParseStage(stage_name);
+  if (!stage.has_value()) {
+    return absl::InternalError(
+        absl::StrFormat("%s: stored stage \"%s\" is not a stage",
+                        CalibrationName(stmt.ColumnString(0), stmt.ColumnString(1)), stage_name));
+  }
   return CalibrationRow{.robot_id = stmt.ColumnString(0),
                         .id = stmt.ColumnString(1),
                         .request_id = stmt.ColumnString(2),
                         .body = stmt.ColumnString(3),
                         .state = static_cast<CalibrationState>(stmt.ColumnInt64(4)),
-                        .stage = stmt.ColumnString(5),
+                        .stage = *stage,
                         .progress = stmt.ColumnDouble(6),
                         .create_time_us = stmt.ColumnInt64(7),
                         .start_time_us = stmt.ColumnInt64(8),
@@ -110,7 +119,7 @@ absl::Status StoreCalibration(Connection& conn, const CalibrationRow& row) {
   update.BindText(1, row.robot_id)
       .BindText(2, row.id)
       .Bind(3, StateValue(row.state))
-      .BindText(4, row.stage)
+      .BindText(4, std::string(pipeline::StageName(row.stage)))
       .Bind(5, row.progress)
       .Bind(6, row.start_time_us)
       .Bind(7, row.finish_time_us)
@@ -134,7 +143,7 @@ void RequeueOrCancel(CalibrationRow* row) {
     return;
   }
   row->state = CalibrationState::kQueued;
-  row->stage = "queued";
+  row->stage = pipeline::Stage::kQueued;
   row->progress = 0;
   row->start_time_us = 0;
 }
@@ -144,7 +153,8 @@ absl::StatusOr<std::vector<CalibrationRow>> Collect(Statement& stmt) {
   while (true) {
     CALIB_STORAGE_ASSIGN_OR_RETURN(bool has_row, stmt.Step());
     if (!has_row) return rows;
-    rows.push_back(ReadCalibration(stmt));
+    CALIB_STORAGE_ASSIGN_OR_RETURN(CalibrationRow row, ReadCalibration(stmt));
+    rows.push_back(std::move(row));
   }
 }
 
@@ -165,12 +175,7 @@ absl::Status ValidateCalibrationState(absl::string_view field, CalibrationState 
   return absl::OkStatus();
 }
 
-absl::Status ValidateProgress(const std::string& robot_id, const std::string& id,
-                              const std::string& stage, double progress) {
-  if (stage.empty()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("stage of ", CalibrationName(robot_id, id), " must be non-empty"));
-  }
+absl::Status ValidateProgress(const std::string& robot_id, const std::string& id, double progress) {
   // Written so that NaN fails too.
   if (!(progress >= 0 && progress <= 1)) {
     return absl::InvalidArgumentError(absl::StrFormat("progress of %s is %g; must be in [0, 1]",
@@ -216,7 +221,7 @@ absl::StatusOr<CalibrationRow> InsertCalibration(Connection& conn, const Calibra
   created.request_id = row.request_id;
   created.body = row.body;
   created.state = CalibrationState::kQueued;
-  created.stage = "queued";
+  created.stage = pipeline::Stage::kQueued;
   created.create_time_us = NowMicros();
   static const std::string sql =
       absl::StrCat("INSERT INTO calibrations (", kCalibrationColumns,
@@ -227,7 +232,7 @@ absl::StatusOr<CalibrationRow> InsertCalibration(Connection& conn, const Calibra
       .BindText(3, created.request_id)
       .BindBlob(4, created.body)
       .Bind(5, StateValue(created.state))
-      .BindText(6, created.stage)
+      .BindText(6, std::string(pipeline::StageName(created.stage)))
       .Bind(7, created.progress)
       .Bind(8, created.create_time_us)
       .Bind(9, created.start_time_us)
@@ -248,14 +253,14 @@ absl::StatusOr<CalibrationRow> StartCalibration(Connection& conn, const std::str
   row.state = CalibrationState::kRunning;
   row.attempts += 1;
   row.start_time_us = NowMicros();
-  row.stage = "loading";
+  row.stage = pipeline::Stage::kLoading;
   row.progress = 0;
   CALIB_STORAGE_RETURN_IF_ERROR(StoreCalibration(conn, row));
   return row;
 }
 
 absl::StatusOr<bool> UpdateCalibrationProgress(Connection& conn, const std::string& robot_id,
-                                               const std::string& id, const std::string& stage,
+                                               const std::string& id, pipeline::Stage stage,
                                                double progress) {
   CALIB_STORAGE_ASSIGN_OR_RETURN(CalibrationRow row, LoadCalibration(conn, robot_id, id));
   CALIB_STORAGE_RETURN_IF_ERROR(CheckState(row, CalibrationState::kRunning, "report progress"));
@@ -273,7 +278,7 @@ absl::Status FinishCalibration(Connection& conn, const std::string& robot_id, co
   row.finish_time_us = NowMicros();
   switch (fields.state) {
     case CalibrationState::kSucceeded:
-      row.stage = "done";
+      row.stage = pipeline::Stage::kDone;
       row.progress = 1;
       row.summary = fields.summary;
       break;
@@ -349,7 +354,7 @@ absl::StatusOr<RecoveredCalibrations> RequeueInterruptedCalibrations(Connection&
       row.finish_time_us = NowMicros();
       row.error_code = static_cast<int>(absl::StatusCode::kAborted);
       row.error_message = absl::StrCat("interrupted ", row.attempts, " times; last stage ",
-                                       row.stage.empty() ? "unknown" : row.stage);
+                                       pipeline::StageName(row.stage));
       ++recovered.failed;
     } else {
       ++(row.cancel_requested ? recovered.cancelled : recovered.requeued);

@@ -24,6 +24,7 @@ namespace {
 
 constexpr int kMaxAttempts = 3;
 
+using ::calib::pipeline::Stage;
 using ::calib::storage::testing::Batch;
 using ::calib::storage::testing::DatabaseTestBase;
 using ::calib::storage::testing::RawDb;
@@ -95,7 +96,7 @@ TEST_F(CalibrationTest, CreateThenGet) {
   row.body = std::string("\0\xff\x01sessions\0", 12);
   // Everything but the identity and the body is the store's to set.
   row.state = CalibrationState::kSucceeded;
-  row.stage = "done";
+  row.stage = Stage::kDone;
   row.progress = 0.5;
   row.start_time_us = row.finish_time_us = 7;
   row.error_code = 3;
@@ -106,7 +107,7 @@ TEST_F(CalibrationTest, CreateThenGet) {
   absl::StatusOr<CalibrationRow> created = db_->CreateCalibration(row).get();
   ASSERT_TRUE(created.ok()) << created.status();
   EXPECT_EQ(created->state, CalibrationState::kQueued);
-  EXPECT_EQ(created->stage, "queued");
+  EXPECT_EQ(created->stage, Stage::kQueued);
   EXPECT_EQ(created->progress, 0);
   EXPECT_GT(created->create_time_us, 0);
   EXPECT_EQ(created->start_time_us, 0);
@@ -123,7 +124,7 @@ TEST_F(CalibrationTest, CreateThenGet) {
   EXPECT_EQ(got.request_id, "req-1");
   EXPECT_EQ(got.body, row.body);
   EXPECT_EQ(got.state, CalibrationState::kQueued);
-  EXPECT_EQ(got.stage, "queued");
+  EXPECT_EQ(got.stage, Stage::kQueued);
   EXPECT_EQ(got.create_time_us, created->create_time_us);
   EXPECT_FALSE(got.cancel_requested);
 }
@@ -255,7 +256,7 @@ TEST_F(CalibrationTest, StartTakesQueuedOnly) {
   EXPECT_EQ(started->state, CalibrationState::kRunning);
   EXPECT_EQ(started->attempts, 1);
   EXPECT_GE(started->start_time_us, create_time_us);
-  EXPECT_EQ(started->stage, "loading");
+  EXPECT_EQ(started->stage, Stage::kLoading);
   EXPECT_EQ(started->progress, 0);
   EXPECT_EQ(started->body, "calibration-body-c1");
   CalibrationRow got = Get("c1");
@@ -283,44 +284,62 @@ TEST_F(CalibrationTest, SecondStartLoses) {
 
 TEST_F(CalibrationTest, ProgressOnlyWhileRunning) {
   Create("c1");
-  EXPECT_EQ(db_->UpdateCalibrationProgress("hand-1", "c1", "alignment", 0.2).get().status(),
+  EXPECT_EQ(db_->UpdateCalibrationProgress("hand-1", "c1", Stage::kAlignment, 0.2).get().status(),
             absl::FailedPreconditionError(
                 Name("c1") + " is QUEUED; only a RUNNING calibration can report progress"));
   ASSERT_TRUE(db_->StartCalibration("hand-1", "c1").get().ok());
 
   absl::StatusOr<bool> cancel =
-      db_->UpdateCalibrationProgress("hand-1", "c1", "alignment", 0.2).get();
+      db_->UpdateCalibrationProgress("hand-1", "c1", Stage::kAlignment, 0.2).get();
   ASSERT_TRUE(cancel.ok()) << cancel.status();
   EXPECT_FALSE(*cancel);
   CalibrationRow got = Get("c1");
-  EXPECT_EQ(got.stage, "alignment");
+  EXPECT_EQ(got.stage, Stage::kAlignment);
   EXPECT_EQ(got.progress, 0.2);
   EXPECT_EQ(got.state, CalibrationState::kRunning);
-  ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "c1", "sensor_fit", 1.0).get().ok());
+  ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "c1", Stage::kSensorFit, 1.0).get().ok());
   EXPECT_EQ(Get("c1").progress, 1.0);
 
   // Malformed updates are refused before queuing and change nothing.
-  EXPECT_EQ(db_->UpdateCalibrationProgress("hand-1", "c1", "", 0.5).get().status(),
-            absl::InvalidArgumentError("stage of " + Name("c1") + " must be non-empty"));
   for (double bad : {-0.01, 1.01, std::nan("")}) {
     absl::Status status =
-        db_->UpdateCalibrationProgress("hand-1", "c1", "poses", bad).get().status();
+        db_->UpdateCalibrationProgress("hand-1", "c1", Stage::kPoses, bad).get().status();
     EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << bad;
     EXPECT_THAT(status.message(), HasSubstr("progress of " + Name("c1")));
     EXPECT_THAT(status.message(), HasSubstr("must be in [0, 1]"));
   }
-  EXPECT_EQ(Get("c1").stage, "sensor_fit");
-  EXPECT_EQ(db_->UpdateCalibrationProgress("hand-1", "c9", "poses", 0.5).get().status(),
+  EXPECT_EQ(Get("c1").stage, Stage::kSensorFit);
+  EXPECT_EQ(db_->UpdateCalibrationProgress("hand-1", "c9", Stage::kPoses, 0.5).get().status(),
             absl::NotFoundError(Name("c9") + " not found"));
 
   ASSERT_TRUE(Finish("c1", CalibrationState::kCancelled).ok());
-  EXPECT_EQ(db_->UpdateCalibrationProgress("hand-1", "c1", "poses", 0.5).get().status().code(),
-            absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(
+      db_->UpdateCalibrationProgress("hand-1", "c1", Stage::kPoses, 0.5).get().status().code(),
+      absl::StatusCode::kFailedPrecondition);
+}
+
+// The stage column holds the stage's name, as rows written before the enum
+// do; text that names no stage makes the row corrupt, not some other stage.
+TEST_F(CalibrationTest, StageColumnHoldsTheStageName) {
+  CreateRunning("c1");
+  ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "c1", Stage::kClockOffset, 0.3).get().ok());
+  {
+    RawDb raw(path_);
+    EXPECT_EQ(raw.QueryText("SELECT stage FROM calibrations WHERE id = 'c1'"), "clock_offset");
+    ASSERT_EQ(raw.Exec("UPDATE calibrations SET stage = 'poses' WHERE id = 'c1'"), SQLITE_OK);
+  }
+  EXPECT_EQ(Get("c1").stage, Stage::kPoses);
+  {
+    RawDb raw(path_);
+    ASSERT_EQ(raw.Exec("UPDATE calibrations SET stage = 'Poses' WHERE id = 'c1'"), SQLITE_OK);
+  }
+  EXPECT_EQ(db_->GetCalibration("hand-1", "c1").status(),
+            absl::InternalError(Name("c1") + ": stored stage \"Poses\" is not a stage"));
 }
 
 TEST_F(CalibrationTest, SucceededStoresResultAndSummary) {
   CreateRunning("c1");
-  ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "c1", "validation", 0.9).get().ok());
+  ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "c1", Stage::kValidation, 0.9).get().ok());
   const int64_t start_time_us = Get("c1").start_time_us;
   // Large and binary, as a result with per-frame angles is.
   std::string result(3 << 20, '\0');
@@ -330,7 +349,7 @@ TEST_F(CalibrationTest, SucceededStoresResultAndSummary) {
 
   CalibrationRow got = Get("c1");
   EXPECT_EQ(got.state, CalibrationState::kSucceeded);
-  EXPECT_EQ(got.stage, "done");
+  EXPECT_EQ(got.stage, Stage::kDone);
   EXPECT_EQ(got.progress, 1.0);
   EXPECT_GE(got.finish_time_us, start_time_us);
   EXPECT_EQ(got.error_code, 0);
@@ -360,7 +379,7 @@ TEST_F(CalibrationTest, EmptyResultIsStillAResult) {
 
 TEST_F(CalibrationTest, FailedStoresErrorAndKeepsStage) {
   CreateRunning("c1");
-  ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "c1", "clock_offset", 0.4).get().ok());
+  ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "c1", Stage::kClockOffset, 0.4).get().ok());
   ASSERT_TRUE(Finish("c1", CalibrationState::kFailed, 9, "too few frames: 12", "ignored result",
                      "ignored summary")
                   .ok());
@@ -368,7 +387,7 @@ TEST_F(CalibrationTest, FailedStoresErrorAndKeepsStage) {
   EXPECT_EQ(got.state, CalibrationState::kFailed);
   EXPECT_EQ(got.error_code, 9);
   EXPECT_EQ(got.error_message, "too few frames: 12");
-  EXPECT_EQ(got.stage, "clock_offset");  // where it failed
+  EXPECT_EQ(got.stage, Stage::kClockOffset);  // where it failed
   EXPECT_EQ(got.progress, 0.4);
   EXPECT_GT(got.finish_time_us, 0);
   EXPECT_EQ(got.summary, "");
@@ -466,13 +485,13 @@ TEST_F(CalibrationTest, CancelBeforeStartWins) {
 
 TEST_F(CalibrationTest, CancelRunningIsRequestedThenFinishedByWorker) {
   CreateRunning("c1");
-  ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "c1", "poses", 0.3).get().ok());
+  ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "c1", Stage::kPoses, 0.3).get().ok());
   absl::StatusOr<CalibrationRow> requested = db_->CancelCalibration("hand-1", "c1").get();
   ASSERT_TRUE(requested.ok()) << requested.status();
   EXPECT_EQ(requested->state, CalibrationState::kRunning);
   EXPECT_TRUE(requested->cancel_requested);
   EXPECT_EQ(requested->finish_time_us, 0);
-  EXPECT_EQ(requested->stage, "poses");
+  EXPECT_EQ(requested->stage, Stage::kPoses);
   // Idempotent.
   absl::StatusOr<CalibrationRow> again = db_->CancelCalibration("hand-1", "c1").get();
   ASSERT_TRUE(again.ok());
@@ -480,13 +499,14 @@ TEST_F(CalibrationTest, CancelRunningIsRequestedThenFinishedByWorker) {
   EXPECT_TRUE(again->cancel_requested);
 
   // The worker learns it from its next progress update.
-  absl::StatusOr<bool> cancel = db_->UpdateCalibrationProgress("hand-1", "c1", "poses", 0.35).get();
+  absl::StatusOr<bool> cancel =
+      db_->UpdateCalibrationProgress("hand-1", "c1", Stage::kPoses, 0.35).get();
   ASSERT_TRUE(cancel.ok());
   EXPECT_TRUE(*cancel);
   ASSERT_TRUE(Finish("c1", CalibrationState::kCancelled).ok());
   CalibrationRow got = Get("c1");
   EXPECT_EQ(got.state, CalibrationState::kCancelled);
-  EXPECT_EQ(got.stage, "poses");
+  EXPECT_EQ(got.stage, Stage::kPoses);
   EXPECT_EQ(got.progress, 0.35);
   EXPECT_GT(got.finish_time_us, 0);
   EXPECT_EQ(db_->GetCalibrationResult("hand-1", "c1").status().code(), absl::StatusCode::kNotFound);
@@ -535,7 +555,8 @@ TEST_F(CalibrationTest, CancelMissingIsNotFound) {
 TEST_F(CalibrationTest, RequeueAfterRestart) {
   Create("queued");
   CreateRunning("running");
-  ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "running", "refinement", 0.7).get().ok());
+  ASSERT_TRUE(
+      db_->UpdateCalibrationProgress("hand-1", "running", Stage::kRefinement, 0.7).get().ok());
   CreateRunning("cancelling");
   ASSERT_TRUE(db_->CancelCalibration("hand-1", "cancelling").get().ok());
   CreateRunning("done");
@@ -546,7 +567,7 @@ TEST_F(CalibrationTest, RequeueAfterRestart) {
   Reopen();
   // Nothing changes by itself at open: recovery is the caller's call.
   EXPECT_EQ(Get("running").state, CalibrationState::kRunning);
-  EXPECT_EQ(Get("running").stage, "refinement");
+  EXPECT_EQ(Get("running").stage, Stage::kRefinement);
   absl::StatusOr<RecoveredCalibrations> recovered =
       db_->RequeueInterruptedCalibrations(kMaxAttempts).get();
   ASSERT_TRUE(recovered.ok()) << recovered.status();
@@ -556,7 +577,7 @@ TEST_F(CalibrationTest, RequeueAfterRestart) {
 
   CalibrationRow running = Get("running");
   EXPECT_EQ(running.state, CalibrationState::kQueued);
-  EXPECT_EQ(running.stage, "queued");
+  EXPECT_EQ(running.stage, Stage::kQueued);
   EXPECT_EQ(running.progress, 0);
   EXPECT_EQ(running.start_time_us, 0);
   EXPECT_EQ(running.attempts, 1);
@@ -588,7 +609,8 @@ TEST_F(CalibrationTest, RequeueFailsAJobInterruptedMaxAttemptsTimes) {
   CreateRunning("poison");
   CreateRunning("other");
   for (int attempt = 1; attempt <= kMaxAttempts; ++attempt) {
-    ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "poison", "loop_closure", 0.5).get().ok());
+    ASSERT_TRUE(
+        db_->UpdateCalibrationProgress("hand-1", "poison", Stage::kLoopClosure, 0.5).get().ok());
     Reopen();
     absl::StatusOr<RecoveredCalibrations> recovered =
         db_->RequeueInterruptedCalibrations(kMaxAttempts).get();
@@ -629,12 +651,12 @@ TEST_F(CalibrationTest, RequeueFailsAJobInterruptedMaxAttemptsTimes) {
 // the cap; a requested cancel is honoured; only a RUNNING job is released.
 TEST_F(CalibrationTest, ReleaseGivesTheAttemptBack) {
   CreateRunning("c1");
-  ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "c1", "alignment", 0.3).get().ok());
+  ASSERT_TRUE(db_->UpdateCalibrationProgress("hand-1", "c1", Stage::kAlignment, 0.3).get().ok());
   for (int restart = 0; restart < kMaxAttempts + 1; ++restart) {
     absl::StatusOr<CalibrationRow> released = db_->ReleaseCalibration("hand-1", "c1").get();
     ASSERT_TRUE(released.ok()) << released.status();
     EXPECT_EQ(released->state, CalibrationState::kQueued);
-    EXPECT_EQ(released->stage, "queued");
+    EXPECT_EQ(released->stage, Stage::kQueued);
     EXPECT_EQ(released->attempts, 0);
     EXPECT_EQ(released->start_time_us, 0);
     ASSERT_TRUE(db_->StartCalibration("hand-1", "c1").get().ok());
@@ -665,7 +687,7 @@ TEST(CalibrationCrashTest, KillNineThenRequeue) {
     if (!db.ok() || !(*db)->CreateRobot(Robot("hand-1")).get().ok() ||
         !(*db)->CreateCalibration(Calibration("hand-1", "c1")).get().ok() ||
         !(*db)->StartCalibration("hand-1", "c1").get().ok() ||
-        !(*db)->UpdateCalibrationProgress("hand-1", "c1", "alignment", 0.25).get().ok()) {
+        !(*db)->UpdateCalibrationProgress("hand-1", "c1", Stage::kAlignment, 0.25).get().ok()) {
       _exit(2);
     }
     char ack = 1;
@@ -687,7 +709,7 @@ TEST(CalibrationCrashTest, KillNineThenRequeue) {
   absl::StatusOr<CalibrationRow> before = (*db)->GetCalibration("hand-1", "c1");
   ASSERT_TRUE(before.ok()) << before.status();
   EXPECT_EQ(before->state, CalibrationState::kRunning);
-  EXPECT_EQ(before->stage, "alignment");
+  EXPECT_EQ(before->stage, Stage::kAlignment);
   EXPECT_EQ((*db)->RequeueInterruptedCalibrations(kMaxAttempts).get()->requeued, 1);
   absl::StatusOr<CalibrationRow> after = (*db)->GetCalibration("hand-1", "c1");
   ASSERT_TRUE(after.ok());

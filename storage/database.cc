@@ -394,9 +394,9 @@ std::future<absl::StatusOr<CalibrationRow>> Database::StartCalibration(const std
 
 std::future<absl::StatusOr<bool>> Database::UpdateCalibrationProgress(const std::string& robot_id,
                                                                       const std::string& id,
-                                                                      const std::string& stage,
+                                                                      pipeline::Stage stage,
                                                                       double progress) {
-  if (absl::Status s = internal::ValidateProgress(robot_id, id, stage, progress); !s.ok()) {
+  if (absl::Status s = internal::ValidateProgress(robot_id, id, progress); !s.ok()) {
     return Ready<absl::StatusOr<bool>>(s);
   }
   return impl_->writer().Submit(0, [robot_id, id, stage, progress](Connection& conn) {

@@ -37,6 +37,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "calib/pipeline/stage.h"
 
 namespace calib::storage {
 
@@ -177,7 +178,9 @@ struct CalibrationRow {
   std::string request_id;  // idempotency key of the create, may be empty
   std::string body;        // serialized calib.v1.Calibration (sessions, options), opaque
   CalibrationState state = CalibrationState::kQueued;
-  std::string stage;    // e.g. "queued", "alignment"
+  // Stored as its name (pipeline::StageName); a name that does not parse
+  // back makes the row INTERNAL (corrupt).
+  pipeline::Stage stage = pipeline::Stage::kQueued;
   double progress = 0;  // [0, 1]
   int64_t create_time_us = 0, start_time_us = 0, finish_time_us = 0;
   int error_code = 0;  // gRPC code number when FAILED
@@ -321,11 +324,11 @@ class Database {
                                                                const std::string& id);
   // Records a RUNNING job's stage and progress and returns whether a cancel
   // was requested, so the worker learns it with the write it makes anyway.
-  // INVALID_ARGUMENT at once for an empty stage or a progress outside [0, 1];
+  // INVALID_ARGUMENT at once for a progress outside [0, 1];
   // FAILED_PRECONDITION when not RUNNING.
   std::future<absl::StatusOr<bool>> UpdateCalibrationProgress(const std::string& robot_id,
                                                               const std::string& id,
-                                                              const std::string& stage,
+                                                              pipeline::Stage stage,
                                                               double progress);
   // Ends a RUNNING job (FAILED_PRECONDITION otherwise) with finish_time now:
   //  * SUCCEEDED: stage "done", progress 1; `result` goes to the results table

@@ -73,8 +73,7 @@ absl::StatusOr<std::vector<TokenRow>> ListTokens(Connection& conn);
 absl::Status ValidateCalibrationState(absl::string_view field, CalibrationState state);
 // The checks of UpdateCalibrationProgress / FinishCalibration made before
 // queuing (see database.h).
-absl::Status ValidateProgress(const std::string& robot_id, const std::string& id,
-                              const std::string& stage, double progress);
+absl::Status ValidateProgress(const std::string& robot_id, const std::string& id, double progress);
 absl::Status ValidateFinish(const std::string& robot_id, const std::string& id,
                             CalibrationState final_state, int error_code);
 
@@ -90,7 +89,7 @@ absl::StatusOr<std::vector<CalibrationRow>> ListCalibrationsInState(Connection& 
 absl::StatusOr<CalibrationRow> StartCalibration(Connection& conn, const std::string& robot_id,
                                                 const std::string& id);
 absl::StatusOr<bool> UpdateCalibrationProgress(Connection& conn, const std::string& robot_id,
-                                               const std::string& id, const std::string& stage,
+                                               const std::string& id, pipeline::Stage stage,
                                                double progress);
 // What FinishCalibration stores besides the state.
 struct FinishFields {

@@ -5,9 +5,10 @@ target_link_libraries(calib_test_support PUBLIC calib_proto gRPC::grpc++ protobu
   nlohmann_json::nlohmann_json
   absl::strings GTest::gtest Threads::Threads)
 
-foreach(t api_test upload_test lifecycle_test auth_matrix_test stream_limits_test simulate_e2e_test calibration_e2e_test)
+foreach(t api_test upload_test lifecycle_test auth_matrix_test stream_limits_test simulate_e2e_test)
   calib_test(${t} DEPS calib_test_support LABELS integration)
 endforeach()
+calib_test(calibration_e2e_test DEPS calib_test_support calib_stage_proto LABELS integration)
 # kill -9 at seeded points of an upload and of jobs (simulates with $CALIBCTL).
 calib_test(crash_recovery_test DEPS calib_test_support calib_client LABELS integration)
 # calibctl report rendered by headless Chromium (skips without /usr/bin/chromium).

@@ -15,6 +15,8 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "absl/strings/str_cat.h"
+#include "calib/pipeline/stage_proto.h"
 #include "tests/calibd_process.h"
 
 namespace calib::testing {
@@ -64,9 +66,9 @@ v1::Calibration Create(v1::CalibService::Stub& stub, const CalibdProcess& calibd
 // Watches until the calibration is terminal (or `until` state is reached);
 // returns the last message and the states seen.
 v1::Calibration Watch(v1::CalibService::Stub& stub, const CalibdProcess& calibd,
-                      const std::string& name, std::vector<std::string>* stages = nullptr,
+                      const std::string& name, std::vector<v1::CalibrationStage>* stages = nullptr,
                       v1::Calibration::State until = v1::Calibration::STATE_UNSPECIFIED,
-                      const std::string& until_stage = "") {
+                      v1::CalibrationStage until_stage = v1::CALIBRATION_STAGE_UNSPECIFIED) {
   grpc::ClientContext context;
   calibd.Authorize(context);
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(5));
@@ -76,11 +78,11 @@ v1::Calibration Watch(v1::CalibService::Stub& stub, const CalibdProcess& calibd,
   v1::Calibration c, last;
   while (reader->Read(&c)) {
     last = c;
-    if (stages != nullptr && (stages->empty() || stages->back() != c.stage())) {
-      stages->push_back(c.stage());
+    if (stages != nullptr && (stages->empty() || stages->back() != c.current_stage())) {
+      stages->push_back(c.current_stage());
     }
     if ((until != v1::Calibration::STATE_UNSPECIFIED && c.state() == until) ||
-        (!until_stage.empty() && c.stage() == until_stage)) {
+        (until_stage != v1::CALIBRATION_STAGE_UNSPECIFIED && c.current_stage() == until_stage)) {
       context.TryCancel();
       break;
     }
@@ -152,10 +154,13 @@ TEST_F(CalibrationE2eTest, SucceedsAndMatchesTruth) {
       Create(*stub, calibd, "hand", "first", {"tracking", "loop-th-ff", "loop-th-mf"});
   EXPECT_EQ(created.name(), "robots/hand/calibrations/first");
   EXPECT_EQ(created.state(), v1::Calibration::QUEUED);
-  std::vector<std::string> stages;
+  std::vector<v1::CalibrationStage> stages;
   const v1::Calibration done = Watch(*stub, calibd, created.name(), &stages);
   ASSERT_EQ(done.state(), v1::Calibration::SUCCEEDED) << done.error_message();
-  EXPECT_THAT(stages, ::testing::IsSupersetOf({"alignment", "sensor_fit", "done"}));
+  EXPECT_THAT(stages,
+              ::testing::IsSupersetOf({v1::STAGE_ALIGNMENT, v1::STAGE_SENSOR_FIT, v1::STAGE_DONE}));
+  // Stages arrive in the order the job runs them.
+  EXPECT_TRUE(std::is_sorted(stages.begin(), stages.end()));
   EXPECT_EQ(done.attempts(), 1);
   EXPECT_EQ(done.summary().joints_calibrated(), 24);
   EXPECT_LT(done.summary().loop_mean_new_m(), done.summary().loop_mean_manual_m());
@@ -200,9 +205,9 @@ TEST_F(CalibrationE2eTest, CancelStopsARunningJob) {
   SimulateAndUpload(calibd, "hand", 8, 40, dir + "/sim");
   auto stub = calibd.Stub();
   const v1::Calibration c = Create(*stub, calibd, "hand", "stopme", {"tracking"});
-  const v1::Calibration running =
-      Watch(*stub, calibd, c.name(), nullptr, v1::Calibration::STATE_UNSPECIFIED, "alignment");
-  ASSERT_EQ(running.stage(), "alignment");
+  const v1::Calibration running = Watch(*stub, calibd, c.name(), nullptr,
+                                        v1::Calibration::STATE_UNSPECIFIED, v1::STAGE_ALIGNMENT);
+  ASSERT_EQ(running.current_stage(), v1::STAGE_ALIGNMENT);
   const auto t0 = std::chrono::steady_clock::now();
   grpc::ClientContext context;
   calibd.Authorize(context);
@@ -218,7 +223,7 @@ TEST_F(CalibrationE2eTest, CancelStopsARunningJob) {
   // It stopped inside the stage it was cancelled in (alignment lasts ~8 s
   // and checks for a cancel every iteration) instead of running on; the
   // time is printed above, not asserted (bench/ measures speed).
-  EXPECT_EQ(done.stage(), "alignment");
+  EXPECT_EQ(done.current_stage(), v1::STAGE_ALIGNMENT);
   EXPECT_LT(done.progress(), 0.5);
 }
 
@@ -235,9 +240,9 @@ TEST_F(CalibrationE2eTest, DeletingTheRobotStopsItsRunningJob) {
   auto stub = calibd.Stub();
   const v1::Calibration doomed = Create(*stub, calibd, "doomed", "c", {"tracking"});
   ASSERT_EQ(Watch(*stub, calibd, doomed.name(), nullptr, v1::Calibration::STATE_UNSPECIFIED,
-                  "alignment")
-                .stage(),
-            "alignment");
+                  v1::STAGE_ALIGNMENT)
+                .current_stage(),
+            v1::STAGE_ALIGNMENT);
   const v1::Calibration other = Create(*stub, calibd, "other", "c", {"tracking"});
 
   grpc::ClientContext context;
@@ -314,18 +319,19 @@ TEST_F(CalibrationE2eTest, AJobInterruptedMaxAttemptsTimesFails) {
     SimulateAndUpload(calibd, "hand", 10, 20, dir + "/sim");
     Create(*stub, calibd, "hand", "poison", {"tracking"});
     Create(*stub, calibd, "hand", "behind", {"tracking"});
-    ASSERT_EQ(Watch(*stub, calibd, name, nullptr, v1::Calibration::STATE_UNSPECIFIED, "alignment")
-                  .attempts(),
-              1);
+    ASSERT_EQ(
+        Watch(*stub, calibd, name, nullptr, v1::Calibration::STATE_UNSPECIFIED, v1::STAGE_ALIGNMENT)
+            .attempts(),
+        1);
     const int exit_status = calibd.Terminate();
     ASSERT_TRUE(WIFEXITED(exit_status) && WEXITSTATUS(exit_status) == 0) << exit_status;
   }
   for (int attempt = 1; attempt <= kMaxAttempts; ++attempt) {
     CalibdProcess calibd = CalibdProcess::StartOrDie(dir, flags);
     auto stub = calibd.Stub();
-    const v1::Calibration running =
-        Watch(*stub, calibd, name, nullptr, v1::Calibration::STATE_UNSPECIFIED, "alignment");
-    ASSERT_EQ(running.stage(), "alignment") << "attempt " << attempt;
+    const v1::Calibration running = Watch(*stub, calibd, name, nullptr,
+                                          v1::Calibration::STATE_UNSPECIFIED, v1::STAGE_ALIGNMENT);
+    ASSERT_EQ(running.current_stage(), v1::STAGE_ALIGNMENT) << "attempt " << attempt;
     ASSERT_EQ(running.attempts(), attempt);
     calibd.Kill();
   }
@@ -433,7 +439,9 @@ TEST_F(CalibrationE2eTest, RefusesBadRequestsAndFailsClearly) {
   EXPECT_EQ(done.error_code(), static_cast<int>(grpc::StatusCode::FAILED_PRECONDITION));
   EXPECT_THAT(done.error_message(), ::testing::HasSubstr("too few frames"));
   // It names the stage it failed in, first.
-  EXPECT_EQ(done.error_message().rfind("in stage " + done.stage() + ": ", 0), 0u)
+  EXPECT_EQ(done.error_message().rfind(
+                absl::StrCat("in stage ", pipeline::StageProtoName(done.current_stage()), ": "), 0),
+            0u)
       << done.error_message();
   grpc::ClientContext result_context;
   calibd.Authorize(result_context);

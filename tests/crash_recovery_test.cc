@@ -249,16 +249,9 @@ TEST(CrashRecoveryTest, UploadSurvivesTenKillsAtSeededPoints) {
 
 // ---------------------------------------------------------------- jobs
 
-const std::vector<std::string>& EngineStages() {
-  static const auto* stages =
-      new std::vector<std::string>{"loading",    "alignment",  "poses",        "clock_offset",
-                                   "sensor_fit", "refinement", "loop_closure", "validation"};
-  return *stages;
-}
-
-int StageIndex(const std::string& stage) {
-  const auto& stages = EngineStages();
-  return static_cast<int>(std::find(stages.begin(), stages.end(), stage) - stages.begin());
+// A running job's stages are STAGE_LOADING .. STAGE_VALIDATION, in enum order.
+bool IsRunningStage(v1::CalibrationStage stage) {
+  return stage >= v1::STAGE_LOADING && stage <= v1::STAGE_VALIDATION;
 }
 
 v1::Calibration CreateJob(const CalibdProcess& calibd, const std::string& id) {
@@ -281,7 +274,7 @@ v1::Calibration CreateJob(const CalibdProcess& calibd, const std::string& id) {
 // or a later one (a stage shorter than one watch message is not missed);
 // returns the last message.
 v1::Calibration WatchUntil(const CalibdProcess& calibd, const std::string& name,
-                           const std::string& stage = "") {
+                           v1::CalibrationStage stage = v1::CALIBRATION_STAGE_UNSPECIFIED) {
   auto stub = calibd.Stub();
   grpc::ClientContext context;
   calibd.Authorize(context);
@@ -292,9 +285,8 @@ v1::Calibration WatchUntil(const CalibdProcess& calibd, const std::string& name,
   v1::Calibration c, last;
   while (reader->Read(&c)) {
     last = c;
-    if (!stage.empty() && c.state() == v1::Calibration::RUNNING &&
-        StageIndex(c.stage()) >= StageIndex(stage) &&
-        StageIndex(c.stage()) < static_cast<int>(EngineStages().size())) {
+    if (stage != v1::CALIBRATION_STAGE_UNSPECIFIED && c.state() == v1::Calibration::RUNNING &&
+        c.current_stage() >= stage && IsRunningStage(c.current_stage())) {
       context.TryCancel();
       break;
     }
@@ -346,20 +338,23 @@ TEST(CrashRecoveryTest, JobsSurviveKillsAtSeededStages) {
   // Seeded stages to kill at: two (in order) for the first job, one for the
   // second. "validation" is left out: it can end before a watch sees it.
   std::mt19937 rng(kSeed);
-  std::uniform_int_distribution<int> stage(0, StageIndex("loop_closure"));
-  std::vector<std::vector<std::string>> plans(2);
+  std::uniform_int_distribution<int> stage(v1::STAGE_LOADING, v1::STAGE_LOOP_CLOSURE);
+  std::vector<std::vector<v1::CalibrationStage>> plans(2);
   int a = stage(rng), b = stage(rng);
-  plans[0] = {EngineStages()[std::min(a, b)], EngineStages()[std::max(a, b)]};
-  plans[1] = {EngineStages()[stage(rng)]};
+  plans[0] = {static_cast<v1::CalibrationStage>(std::min(a, b)),
+              static_cast<v1::CalibrationStage>(std::max(a, b))};
+  plans[1] = {static_cast<v1::CalibrationStage>(stage(rng))};
 
   for (size_t j = 0; j < plans.size(); ++j) {
     const std::string name = CreateJob(calibd, "job-" + std::to_string(j)).name();
-    for (const std::string& at : plans[j]) {
+    for (const v1::CalibrationStage at : plans[j]) {
       const v1::Calibration seen = WatchUntil(calibd, name, at);
       ASSERT_EQ(seen.state(), v1::Calibration::RUNNING)
-          << name << " ended before stage " << at << ": " << seen.error_message();
+          << name << " ended before stage " << v1::CalibrationStage_Name(at) << ": "
+          << seen.error_message();
       std::printf("%s: kill -9 at stage %s (target %s), attempt %d\n", name.c_str(),
-                  seen.stage().c_str(), at.c_str(), seen.attempts());
+                  v1::CalibrationStage_Name(seen.current_stage()).c_str(),
+                  v1::CalibrationStage_Name(at).c_str(), seen.attempts());
       calibd.Kill();
       calibd = CalibdProcess::StartOrDie(dir, flags);
     }

@@ -10,7 +10,7 @@ target_link_libraries(calib_fit PUBLIC
 
 # A stored result's fitted curve read back from the wire (calib.v1.JointResult).
 add_library(calib_curve_proto STATIC curve_proto.cc)
-target_link_libraries(calib_curve_proto PUBLIC calib_fit calib_messages)
+target_link_libraries(calib_curve_proto PUBLIC calib_fit calib_messages calib_stage_proto)
 calib_test(curve_proto_test DEPS calib_curve_proto)
 
 calib_test(manual_calibration_test DEPS calib_fit)

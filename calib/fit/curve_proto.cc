@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "absl/strings/str_format.h"
+#include "calib/pipeline/stage_proto.h"
 
 namespace calib::fit {
 
@@ -32,9 +33,10 @@ std::vector<std::pair<std::string, double>> PaperParams(const v1::JointResult& j
 
 absl::StatusOr<FittedCurve> FittedCurveFromProto(const v1::JointResult& j,
                                                  absl::string_view label) {
-  if (j.status() != "ok") {
+  if (j.joint_status() != v1::JOINT_OK) {
     return absl::InvalidArgumentError(
-        absl::StrFormat("%s: status \"%s\": it kept its manual calibration", label, j.status()));
+        absl::StrFormat("%s: status \"%s\": it kept its manual calibration", label,
+                        pipeline::JointStatusProtoName(j.joint_status())));
   }
   if (j.curve_case() == v1::JointResult::CURVE_NOT_SET) {
     return absl::InvalidArgumentError(

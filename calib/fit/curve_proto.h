@@ -1,5 +1,5 @@
 // FittedCurve: a fitted joint calibration as the wire carries it
-// (calib.v1.JointResult with status "ok": an affine or rational curve plus an
+// (calib.v1.JointResult with joint_status JOINT_OK: an affine or rational curve plus an
 // affine correction of its angle), read back once and validated.
 //
 // Purpose: everything that evaluates a stored result (ValidateCalibration,
@@ -7,7 +7,7 @@
 // malformed input with the same message.
 //
 // Contract: FittedCurveFromProto returns INVALID_ARGUMENT starting with
-// `label` when the joint kept its manual calibration (status != "ok"), no
+// `label` when the joint kept its manual calibration (joint_status != JOINT_OK), no
 // curve is set, a rational curve lacks 4 p / 2 q coefficients, a parameter is
 // not finite, the correction gain is 0 (proto3's unset value; the identity is
 // 1), a rational curve has sigma <= 0 or an empty raw range, or its

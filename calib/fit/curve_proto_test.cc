@@ -15,7 +15,7 @@ constexpr double kDeg = M_PI / 180;
 v1::JointResult AffineJoint() {
   v1::JointResult j;
   j.set_joint("FFJ3");
-  j.set_status("ok");
+  j.set_joint_status(v1::JOINT_OK);
   j.mutable_affine()->set_slope_rad_per_count(0.001);
   j.mutable_affine()->set_offset_rad(-1);
   j.set_correction_offset_rad(0.01);
@@ -33,7 +33,7 @@ TEST(FittedCurveFromProtoTest, AppliesTheCorrectionToTheAffineCurve) {
 TEST(FittedCurveFromProtoTest, RationalCurveMatchesTheEngineModelInsideAndBeyondItsRange) {
   v1::JointResult j;
   j.set_joint("WRJ1");
-  j.set_status("ok");
+  j.set_joint_status(v1::JOINT_OK);
   v1::RationalCurve* r = j.mutable_rational();
   r->set_mu(2000);
   r->set_sigma(300);
@@ -56,7 +56,7 @@ TEST(FittedCurveFromProtoTest, RationalCurveMatchesTheEngineModelInsideAndBeyond
 
 TEST(FittedCurveFromProtoTest, RejectsWhatIsNotANewCurve) {
   v1::JointResult kept = AffineJoint();
-  kept.set_status("unobserved");
+  kept.set_joint_status(v1::JOINT_UNOBSERVED);
   EXPECT_THAT(FittedCurveFromProto(kept, "joint " + kept.joint()).status().message(),
               HasSubstr("FFJ3"));
   v1::JointResult no_curve = AffineJoint();

@@ -1,3 +1,11 @@
+# Stages and joint statuses (stage.h), and their wire form (stage_proto.h):
+# small, so storage and calibctl can name them without the engine.
+add_library(calib_stage STATIC stage.cc)
+target_link_libraries(calib_stage PUBLIC absl::status absl::strings)
+add_library(calib_stage_proto STATIC stage_proto.cc)
+target_link_libraries(calib_stage_proto PUBLIC calib_stage calib_messages)
+calib_test(stage_proto_test DEPS calib_stage_proto)
+
 # calib/pipeline: the paper's calibration pipeline (issue 4) on in-memory
 # sessions: kinematics, per-frame pose solves, site/transform estimation,
 # loop closure, sensor fits, the loop test.
@@ -11,6 +19,7 @@ add_library(calib_pipeline STATIC
   direct_refine.cc
   gross_outliers.cc)
 target_link_libraries(calib_pipeline PUBLIC
+  calib_stage
   calib_compose
   calib_fit
   calib_align
@@ -31,6 +40,6 @@ calib_test(gross_outliers_test DEPS calib_pipeline)
 add_subdirectory(loop)
 
 # The whole pipeline.
-add_library(calib_calibrate STATIC calibrate.cc)
+add_library(calib_calibrate STATIC calibrate.cc calibrate_stages.cc)
 target_link_libraries(calib_calibrate PUBLIC calib_loop calib_pipeline)
 calib_test(calibrate_test DEPS calib_calibrate calib_test_sessions)

@@ -1,27 +1,29 @@
 // Calibrate: the whole calibration pipeline (paper III-A..E and the IV-A
 // loop test) on in-memory sessions. The server runs it as a job.
 //
-// Stages (progress names in quotes):
-//  0. gross outliers (gross_outliers.h) dropped from every session, each
-//     drop named in the warnings;
-//  1. time alignment: sensor raw values resampled at mocap timestamps, at a
+// Stages (stage.h; one function each, calibrate_stages.h; each reports
+// progress from 0 and is timed in CalibrationResult::stage_times):
+//  0. before any stage, gross outliers (gross_outliers.h) dropped from every
+//     session, each drop named in the warnings;
+//  1. kTimeAlignment: sensor raw values resampled at mocap timestamps, at a
 //     known clock offset or (first) at 0;
-//  2. initial guess: angles from the manual calibration, transform by
-//     Procrustes;
-//  3. "alignment": sites, transform and per-frame angles estimated together
-//     (bundle_adjust.h), then "poses": the per-frame angles of every frame
-//     the fit uses (tracking_solve.h);
-//  4. "clock_offset": estimated from marker angles vs manual sensor angles
+//  2.   and the initial guess: angles from the manual calibration, transform
+//     by Procrustes;
+//  3. kAlignment: sites, transform and per-frame angles estimated together
+//     (bundle_adjust.h), then kPoses (progress only, timed with kAlignment):
+//     the per-frame angles of every frame the fit uses (tracking_solve.h);
+//  4. kClockOffset: estimated from marker angles vs manual sensor angles
 //     when not given (align/clock_offset.h), and the raw values resampled at
 //     it;
-//  5. "sensor_fit": per joint, affine (potentiometer) or rational (Hall)
+//  5. kSensorFit: per joint, affine (potentiometer) or rational (Hall)
 //     fitted to (raw, marker angle) pairs, started from the manual table;
-//     then "refinement": each fitted curve's affine correction, the
+//     then kRefinement: each fitted curve's affine correction, the
 //     transform and the sites, fitted to the markers with the angles the
 //     sensors give (direct_refine.h; removes the per-frame estimates' bias);
-//  6. "loop_closure": affine corrections of the thumb base joints from the
+//  6. kLoopClosure: affine corrections of the thumb base joints from the
 //     LOOP_CLOSURE sessions (loop/loop_closure_fit.h);
-//  7. "validation": the fingertip loop test, manual vs new, per session.
+//  7. kValidation: each fitted curve's change against the manual one, and
+//     the fingertip loop test, manual vs new, per session.
 //
 // Degenerate input: an error for what makes the whole run meaningless (no
 // tracking session, too few frames, a clock offset that cannot be
@@ -34,7 +36,7 @@
 // Example:
 //   absl::StatusOr<CalibrationResult> r = Calibrate(composed, sessions, {}, nullptr);
 //   for (const JointResult& j : r->joints) std::printf("%s %s\n", j.joint.c_str(),
-//   j.status.c_str());
+//   JointStatusName(j.status).data());
 #ifndef CALIB_CALIB_PIPELINE_CALIBRATE_H_
 #define CALIB_CALIB_PIPELINE_CALIBRATE_H_
 
@@ -54,6 +56,7 @@
 #include "calib/pipeline/loop/loop_closure_fit.h"
 #include "calib/pipeline/loop/loop_test.h"
 #include "calib/pipeline/session_data.h"
+#include "calib/pipeline/stage.h"
 #include "calib/pipeline/tracking_solve.h"
 
 namespace calib::pipeline {
@@ -110,10 +113,10 @@ struct CalibrationOptions {
 struct JointResult {
   std::string joint;
   SensorKind kind = SensorKind::kPotentiometer;
-  // "ok", or why the joint kept its manual calibration: "no_sensor_stream",
-  // "unobserved" (no frame gave a valid marker angle), "fit_failed".
-  std::string status = "ok";
-  std::string message;  // the reason in words, when status != "ok"
+  // kOk, or why the joint kept its manual calibration: kNoSensorStream,
+  // kUnobserved (no frame gave a valid marker angle), kFitFailed.
+  JointStatus status = JointStatus::kOk;
+  std::string message;  // the reason in words, when status != kOk
   bool fitted = false;
   // Fit quality (fitted joints): residual RMS over inliers (deg), samples,
   // fraction of the joint range covered, raw range covered.
@@ -154,7 +157,7 @@ struct LoopValidation {
 };
 
 struct StageTime {
-  std::string stage;
+  Stage stage = Stage::kTimeAlignment;
   double seconds = 0;
 };
 
@@ -179,7 +182,7 @@ struct CalibrationResult {
   std::optional<LoopClosureResult> loop_closure;
   std::vector<LoopValidation> loop_test;
   std::vector<std::string> warnings;
-  std::vector<StageTime> stage_times;
+  std::vector<StageTime> stage_times;  // the stages run, in order
 };
 
 // Errors: INVALID_ARGUMENT for bad options or sessions (naming the session

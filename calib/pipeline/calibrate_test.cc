@@ -2,6 +2,7 @@
 // built-in hand, and its answers to degenerate input.
 #include "calib/pipeline/calibrate.h"
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -72,9 +73,9 @@ TEST(Calibrate, ShortSessionsMatchTruth) {
     const double after = ErrorVsTruthDeg(run.sim.truth.sensors[k], r.calibration[k]);
     std::printf("%-5s %-4s %8.3f %8.3f %8.3f %7d %6.2f %s%s\n", j.joint.c_str(),
                 j.kind == SensorKind::kHall ? "hall" : "pot", before, after, j.residual_rms_deg,
-                j.num_samples, j.covered_range_fraction, j.status.c_str(),
+                j.num_samples, j.covered_range_fraction, JointStatusName(j.status).data(),
                 j.loop_corrected ? " +loop" : "");
-    EXPECT_EQ(j.status, "ok") << j.joint << ": " << j.message;
+    EXPECT_EQ(j.status, JointStatus::kOk) << j.joint << ": " << j.message;
     // The plot's data points are real (raw, marker angle) pairs: they scatter
     // about the fitted curve by the per-frame angle noise (a few degrees).
     ASSERT_FALSE(j.fit_samples.empty()) << j.joint;
@@ -99,8 +100,15 @@ TEST(Calibrate, ShortSessionsMatchTruth) {
   std::printf("clock offset %.3f ms (true %.3f), residual %.3f mm, %d iterations\n",
               1e3 * r.clock_offset_s, 1e3 * run.sim.truth.sensor_clock_offset_s,
               1e3 * r.residual_rms_m, r.tracking.rounds);
-  for (const StageTime& t : r.stage_times)
-    std::printf("  %-14s %.2f s\n", t.stage.c_str(), t.seconds);
+  std::vector<Stage> timed;
+  for (const StageTime& t : r.stage_times) {
+    std::printf("  %-14s %.2f s\n", StageName(t.stage).data(), t.seconds);
+    timed.push_back(t.stage);
+  }
+  EXPECT_THAT(timed,
+              ::testing::ElementsAre(Stage::kTimeAlignment, Stage::kAlignment, Stage::kClockOffset,
+                                     Stage::kSensorFit, Stage::kRefinement, Stage::kLoopClosure,
+                                     Stage::kValidation));
   for (const LoopValidation& v : r.loop_test) {
     std::printf("loop %s-%s: manual mean %.2f p95 %.2f mm, new mean %.2f p95 %.2f mm\n",
                 v.manual.thumb.c_str(), v.manual.finger.c_str(), 1e3 * v.manual.mean_m,
@@ -241,12 +249,12 @@ TEST(Calibrate, DegenerateJointsAreFlaggedNotGarbage) {
   EXPECT_TRUE(warned);
   const RobotSpec& spec = testing::BuiltinHand().spec;
   const JointResult& ffj1 = r->joints[spec.SensorIndex("FFJ1")];
-  EXPECT_EQ(ffj1.status, "unobserved") << ffj1.message;
+  EXPECT_EQ(ffj1.status, JointStatus::kUnobserved) << ffj1.message;
   EXPECT_EQ(r->calibration[spec.SensorIndex("FFJ1")].source(), JointCalibration::Source::kManual);
   const JointResult& mf = r->joints[spec.SensorIndex("MFJ3")];
-  EXPECT_EQ(mf.status, "fit_failed");
+  EXPECT_EQ(mf.status, JointStatus::kFitFailed);
   EXPECT_NE(mf.message.find("never moved"), std::string::npos) << mf.message;
-  EXPECT_EQ(r->joints[spec.SensorIndex("RFJ3")].status, "ok");
+  EXPECT_EQ(r->joints[spec.SensorIndex("RFJ3")].status, JointStatus::kOk);
 }
 
 // A thumb base joint whose tracking fit cannot run still gets its loop
@@ -266,14 +274,14 @@ TEST(Calibrate, LoopClosureOnAKeptManualTableIsFlagged) {
   ASSERT_TRUE(r.ok()) << r.status();
   const RobotSpec& spec = testing::BuiltinHand().spec;
   const JointResult& j = r->joints[spec.SensorIndex("THJ5")];
-  EXPECT_EQ(j.status, "fit_failed") << j.message;
+  EXPECT_EQ(j.status, JointStatus::kFitFailed) << j.message;
   ASSERT_TRUE(j.loop_corrected);
   bool warned = false;
   for (const std::string& w : j.warnings) warned |= w.rfind("loop_corrected_manual", 0) == 0;
   EXPECT_TRUE(warned);
   // A joint whose fit ran carries no such warning.
   const JointResult& thj4 = r->joints[spec.SensorIndex("THJ4")];
-  EXPECT_EQ(thj4.status, "ok");
+  EXPECT_EQ(thj4.status, JointStatus::kOk);
   for (const std::string& w : thj4.warnings) EXPECT_NE(w.rfind("loop_corrected_manual", 0), 0u);
 }
 
@@ -317,7 +325,7 @@ TEST(Calibrate, GrossOutliersAreDroppedAndNamed) {
   double worst_extra = 0;
   for (size_t k = 0; k < r->joints.size(); ++k) {
     const JointResult& j = r->joints[k];
-    EXPECT_EQ(j.status, "ok") << j.joint << ": " << j.message;
+    EXPECT_EQ(j.status, JointStatus::kOk) << j.joint << ": " << j.message;
     const double clean = ErrorVsTruthDeg(run.sim.truth.sensors[k], run.result->calibration[k]);
     const double dirty = ErrorVsTruthDeg(run.sim.truth.sensors[k], r->calibration[k]);
     worst_extra = std::max(worst_extra, dirty - clean);
@@ -331,16 +339,17 @@ TEST(Calibrate, GrossOutliersAreDroppedAndNamed) {
 
 TEST(Calibrate, ProgressCanCancel) {
   const SimulatedRun& run = Reference();
-  std::vector<std::string> stages;
-  absl::StatusOr<CalibrationResult> r =
-      Calibrate(testing::BuiltinHand(), {Truncated(run.sessions[0], 4800)}, Fast(),
-                [&](const std::string& stage, double) {
-                  stages.push_back(stage);
-                  return stage != "poses";
-                });
+  std::vector<Stage> stages;
+  absl::StatusOr<CalibrationResult> r = Calibrate(
+      testing::BuiltinHand(), {Truncated(run.sessions[0], 4800)}, Fast(), [&](Stage stage, double) {
+        if (stages.empty() || stages.back() != stage) stages.push_back(stage);
+        return stage != Stage::kPoses;
+      });
   EXPECT_EQ(r.status().code(), absl::StatusCode::kCancelled) << r.status();
-  ASSERT_FALSE(stages.empty());
-  EXPECT_EQ(stages.front(), "alignment");
+  EXPECT_EQ(r.status().message(), "calibration cancelled during poses");
+  // Every stage reports from its start, in order, up to the cancelled one.
+  EXPECT_THAT(stages,
+              ::testing::ElementsAre(Stage::kTimeAlignment, Stage::kAlignment, Stage::kPoses));
 }
 
 TEST(Calibrate, InvalidOptionsNameTheField) {

@@ -62,10 +62,6 @@ Eigen::Matrix3Xd ToModel(const SiteTransformState& state, const Eigen::Matrix3Xd
   return (state.rotation * mocap_m).colwise() + state.translation_m;
 }
 
-absl::Status Cancelled(const std::string& stage) {
-  return absl::CancelledError(absl::StrFormat("calibration cancelled during %s", stage));
-}
-
 }  // namespace
 
 absl::Status TrackingOptions::Validate() const {
@@ -196,7 +192,7 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   auto solve_alignment_frames = [&]() {
     for (size_t f = 0; f < frames.size(); ++f) {
       if (f % kProgressEveryFrames == kProgressEveryFrames - 1 && progress &&
-          !progress("alignment", 0.05)) {
+          !progress(Stage::kAlignment, 0.05)) {
         return false;
       }
       solver->Solve(ToModel(result.state, frames.mocap_m[f]), frames.visible[f].data(),
@@ -207,8 +203,8 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
 
   // Per-frame angles from the initial transform and measured sites, then
   // everything together (bundle_adjust.h explains why not alternation).
-  if (!solve_alignment_frames() || (progress && !progress("alignment", 0.1))) {
-    return Cancelled("alignment");
+  if (!solve_alignment_frames() || (progress && !progress(Stage::kAlignment, 0.1))) {
+    return StageCancelled(Stage::kAlignment);
   }
   BundleOptions bundle_options;
   bundle_options.marker_noise_m = options.marker_noise_m;
@@ -221,15 +217,15 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   // final scale they would be taken for ghosts before their sites had moved,
   // and the fit would settle without them), then at the final scale.
   bundle_options.keep_going = [&](int iteration) {
-    return !progress ||
-           progress("alignment", 0.1 + 0.8 * std::min(1.0, static_cast<double>(iteration) /
+    return !progress || progress(Stage::kAlignment,
+                                 0.1 + 0.8 * std::min(1.0, static_cast<double>(iteration) /
                                                                options.max_alternation_rounds));
   };
   BundleOptions wide = bundle_options;
   wide.loss_scale_m = std::max(options.wide_loss_scale_m, options.loss_scale_m);
   absl::StatusOr<BundleSummary> coarse = SolveBundle(kin, priors, wide, &frames, &result.state);
   if (!coarse.ok()) return coarse.status();
-  if (progress && !progress("alignment", 0.5)) return Cancelled("alignment");
+  if (progress && !progress(Stage::kAlignment, 0.5)) return StageCancelled(Stage::kAlignment);
   absl::StatusOr<BundleSummary> bundle =
       SolveBundle(kin, priors, bundle_options, &frames, &result.state);
   if (!bundle.ok()) return bundle.status();
@@ -284,8 +280,8 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
     for (int64_t i = 0; i < count; ++i) {
       const int64_t f = out.frames[i];
       if (++done_frames % kProgressEveryFrames == 0 && progress &&
-          !progress("poses", static_cast<double>(done_frames) / total_frames)) {
-        return Cancelled("poses");
+          !progress(Stage::kPoses, static_cast<double>(done_frames) / total_frames)) {
+        return StageCancelled(Stage::kPoses);
       }
       FrameTargets(in, f, &mocap_m, &visible);
       int seen = 0;

@@ -33,11 +33,12 @@
 #include "calib/pipeline/hand_kinematics.h"
 #include "calib/pipeline/pose_solver.h"
 #include "calib/pipeline/session_data.h"
+#include "calib/pipeline/stage.h"
 
 namespace calib::pipeline {
 
 // Reports progress of a stage in [0, 1]; returning false cancels the run.
-using ProgressFn = std::function<bool(const std::string& stage, double fraction)>;
+using ProgressFn = std::function<bool(Stage stage, double fraction)>;
 
 struct TrackingOptions {
   // Mocap noise per axis, 1 sigma (> 0).

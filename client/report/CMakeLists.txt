@@ -6,6 +6,7 @@ target_link_libraries(calib_report PUBLIC
   calib_messages
   calib_fit
   calib_curve_proto
+  calib_stage_proto
   absl::status
   absl::statusor
   absl::strings

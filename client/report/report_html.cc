@@ -12,6 +12,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/time/time.h"
+#include "calib/pipeline/stage_proto.h"
 #include "client/report/joint_series.h"
 #include "client/report/svg_plot.h"
 
@@ -33,10 +34,6 @@ constexpr int kTimeChartW = 600, kCurveChartW = 400, kChartH = 250;
 constexpr double kCurvePointsToleranceDeg = 1e-3;
 // Plot-area width of the time chart, for the downsampling bins.
 constexpr int kTimeBuckets = kTimeChartW - 70;
-
-// The stages in the order a job runs them (stage_seconds is a map).
-constexpr const char* kStageOrder[] = {"loading",    "alignment",  "poses",        "clock_offset",
-                                       "sensor_fit", "refinement", "loop_closure", "validation"};
 
 constexpr char kStyle[] = R"css(
 body{font:14px/1.45 sans-serif;margin:0;color:#222;background:#f6f7f9}
@@ -94,12 +91,19 @@ std::string WarningTag(absl::string_view warning) {
                                                                     : warning.substr(0, colon));
 }
 
-std::string KeptReason(absl::string_view status) {
-  if (status == "not_requested") return "it was not among the joints requested";
-  if (status == "no_sensor_stream") return "the sessions carry no sensor stream for it";
-  if (status == "unobserved") return "no frame gave a valid marker estimate of its angle";
-  if (status == "fit_failed") return "its sensor fit failed";
-  return absl::StrCat("status \"", status, "\"");
+std::string KeptReason(v1::JointStatus status) {
+  switch (status) {
+    case v1::JOINT_NOT_REQUESTED:
+      return "it was not among the joints requested";
+    case v1::JOINT_NO_SENSOR_STREAM:
+      return "the sessions carry no sensor stream for it";
+    case v1::JOINT_UNOBSERVED:
+      return "no frame gave a valid marker estimate of its angle";
+    case v1::JOINT_FIT_FAILED:
+      return "its sensor fit failed";
+    default:
+      return absl::StrCat("status \"", pipeline::JointStatusProtoName(status), "\"");
+  }
 }
 
 // Everything known about one joint, prepared before any HTML is written.
@@ -169,14 +173,15 @@ void AppendSummary(std::string& out, const std::vector<JointView>& joints) {
                   "<th>max change vs manual (deg)</th><th class=\"l\">warnings</th></tr>");
   for (const JointView& v : joints) {
     const JointResult& j = *v.result;
-    const bool fitted = j.status() == "ok";
+    const bool fitted = j.joint_status() == v1::JOINT_OK;
     std::vector<std::string> tags;
     for (const std::string& w : j.warnings()) tags.push_back(E(WarningTag(w)));
     absl::StrAppend(&out, "<tr><td class=\"l\"><a href=\"#", Anchor(j.joint()), "\">", E(j.joint()),
                     "</a></td>");
     AppendCell(out, E(calib::v1::SensorKind_Name(j.kind())), true);
     AppendCell(out,
-               absl::StrCat(fitted ? "<span class=\"ok\">ok</span>" : E(j.status()),
+               absl::StrCat(fitted ? "<span class=\"ok\">ok</span>"
+                                   : E(pipeline::JointStatusProtoName(j.joint_status())),
                             j.loop_corrected() ? " (loop)" : ""),
                true);
     AppendCell(out, fitted ? Deg(j.residual_rms_deg()) : "-");
@@ -320,7 +325,7 @@ std::string TimeChart(const JointView& v, const SessionTimeSeries* series,
 void AppendJoint(std::string& out, const JointView& v, const SessionTimeSeries* series,
                  const std::string& session) {
   const JointResult& j = *v.result;
-  const bool fitted = j.status() == "ok";
+  const bool fitted = j.joint_status() == v1::JOINT_OK;
   absl::StrAppend(&out, "<section class=\"joint\" id=\"", Anchor(j.joint()), "\" data-joint=\"",
                   E(j.joint()), "\"><h3>", E(j.joint()), " · ",
                   E(calib::v1::SensorKind_Name(j.kind())), " · ",
@@ -343,7 +348,7 @@ void AppendJoint(std::string& out, const JointView& v, const SessionTimeSeries* 
         "</p>");
   } else {
     absl::StrAppend(
-        &out, "<p class=\"kept\">Kept its manual calibration: ", E(KeptReason(j.status())),
+        &out, "<p class=\"kept\">Kept its manual calibration: ", E(KeptReason(j.joint_status())),
         j.message().empty() ? "" : " (", E(j.message()), j.message().empty() ? "" : ")", ".</p>");
   }
   if (j.warnings_size() > 0 || !v.problems.empty()) {
@@ -464,15 +469,11 @@ void AppendDetails(std::string& out, const CalibrationResult& r) {
     absl::StrAppend(&out, "</ul>");
   }
   absl::StrAppend(&out, "</section><section id=\"details\"><h2>Details</h2>");
-  std::map<std::string, double> rest(r.stage_seconds().begin(), r.stage_seconds().end());
   std::vector<std::string> stages;
-  for (const char* stage : kStageOrder) {
-    if (auto it = rest.find(stage); it != rest.end()) {
-      stages.push_back(absl::StrFormat("%s %.1f s", stage, it->second));
-      rest.erase(it);
-    }
+  for (const v1::StageTime& t : r.stage_times()) {
+    stages.push_back(
+        absl::StrFormat("%s %.1f s", pipeline::StageProtoName(t.stage()), t.seconds()));
   }
-  for (const auto& [stage, s] : rest) stages.push_back(absl::StrFormat("%s %.1f s", stage, s));
   absl::StrAppend(&out, "<p>Stage times: ", E(absl::StrJoin(stages, "; ")),
                   absl::StrFormat(". Alignment iterations: %d.</p>", r.alignment_iterations()));
   if (r.rotation_size() == 9 && r.translation_m_size() == 3) {
@@ -538,7 +539,7 @@ absl::StatusOr<std::string> BuildReportHtml(const ReportInput& in) {
       v.problems.push_back(absl::StrCat("joint ", j.joint(), " has no sensor in the config of ",
                                         in.robot.name(), ": no manual table to compare with"));
     }
-    if (j.status() == "ok") {
+    if (j.joint_status() == v1::JOINT_OK) {
       absl::StatusOr<fit::FittedCurve> fresh =
           fit::FittedCurveFromProto(j, absl::StrCat("joint ", j.joint()));
       if (fresh.ok()) {

@@ -49,7 +49,7 @@ calib::v1::JointResult* AddFitted(calib::v1::CalibrationResult& r, const std::st
   calib::v1::JointResult* j = r.add_joints();
   j->set_joint(joint);
   j->set_kind(calib::v1::POTENTIOMETER);
-  j->set_status("ok");
+  j->set_joint_status(v1::JOINT_OK);
   j->mutable_affine()->set_slope_rad_per_count(0.0009);
   j->mutable_affine()->set_offset_rad(-1.8);
   j->set_correction_gain(1);
@@ -103,7 +103,7 @@ ReportInput MakeInput(double seconds = 5, double frame_hz = 100, int extra_joint
   calib::v1::JointResult* kept = r.add_joints();
   kept->set_joint("THJ5");
   kept->set_kind(calib::v1::POTENTIOMETER);
-  kept->set_status("unobserved");
+  kept->set_joint_status(v1::JOINT_UNOBSERVED);
   kept->set_message("no frame gave a valid marker angle");
   kept->set_correction_gain(1);
   joints.push_back("THJ5");
@@ -136,8 +136,12 @@ ReportInput MakeInput(double seconds = 5, double frame_hz = 100, int extra_joint
   no_manual->set_session("robots/hand/sessions/loop-th-mf");
   no_manual->mutable_manual()->Clear();
   r.add_warnings("joint THJ5 keeps its manual calibration: <script>alert(1)</script>");
-  (*r.mutable_stage_seconds())["alignment"] = 5.5;
-  (*r.mutable_stage_seconds())["sensor_fit"] = 1.25;
+  for (const auto& [stage, seconds] :
+       {std::pair{calib::v1::STAGE_ALIGNMENT, 5.5}, std::pair{calib::v1::STAGE_SENSOR_FIT, 1.25}}) {
+    calib::v1::StageTime* t = r.add_stage_times();
+    t->set_stage(stage);
+    t->set_seconds(seconds);
+  }
   for (double v : {1, 0, 0, 0, 1, 0, 0, 0, 1}) r.add_rotation(v);
   for (double v : {0.01, 0.02, 0.3}) r.add_translation_m(v);
 
@@ -185,6 +189,7 @@ TEST(BuildReportHtmlTest, HasEverySectionAndThreeChartsPerJoint) {
   // Header figures.
   EXPECT_THAT(*html, HasSubstr("8.00 ms (estimated)"));
   EXPECT_THAT(*html, HasSubstr("0.73 mm RMS over 2 markers"));
+  EXPECT_THAT(*html, HasSubstr("Stage times: alignment 5.5 s; sensor_fit 1.2 s."));
   EXPECT_THAT(*html, HasSubstr("2024-05-01 12:00:00 UTC"));
   // Every axis says its unit.
   EXPECT_THAT(*html, HasSubstr(">time on the mocap clock (s)</text>"));

@@ -67,12 +67,13 @@ class CalibrationFlowTest(unittest.TestCase):
         last = None
         for c in self.stub.WatchCalibration(
                 api.WatchCalibrationRequest(name=created.name), metadata=md, timeout=300):
-            if not stages or stages[-1] != c.stage:
-                stages.append(c.stage)
+            if not stages or stages[-1] != c.current_stage:
+                stages.append(c.current_stage)
             last = c
         self.assertEqual(last.state, calibration_pb2.Calibration.SUCCEEDED, last.error_message)
-        self.assertIn("alignment", stages)
-        self.assertEqual(stages[-1], "done")
+        self.assertIn(calibration_pb2.STAGE_ALIGNMENT, stages)
+        self.assertEqual(stages[-1], calibration_pb2.STAGE_DONE)
+        self.assertEqual(stages, sorted(stages))  # in the order the job runs them
 
         result = self.stub.GetCalibrationResult(
             api.GetCalibrationResultRequest(name=created.name, include_angles=True), metadata=md)
@@ -81,7 +82,7 @@ class CalibrationFlowTest(unittest.TestCase):
         worst = 0.0
         for sensor in truth["sensors"]:
             joint = next(j for j in result.joints if j.joint == sensor["joint"])
-            self.assertEqual(joint.status, "ok", joint.message)
+            self.assertEqual(joint.joint_status, calibration_pb2.JOINT_OK, joint.message)
             errors = [p.angle_deg - true_angle_deg(sensor["true_curve_raw_deg"], p.raw)
                       for p in joint.curve_points]
             rms = math.sqrt(sum(e * e for e in errors) / len(errors))
