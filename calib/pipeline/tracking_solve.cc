@@ -67,10 +67,6 @@ Eigen::Matrix3Xd ToModel(const SiteTransformState& state, const Eigen::Matrix3Xd
   return (state.rotation * mocap_m).colwise() + state.translation_m;
 }
 
-absl::Status Cancelled(const std::string& stage) {
-  return absl::CancelledError(absl::StrFormat("calibration cancelled during %s", stage));
-}
-
 }  // namespace
 
 absl::Status TrackingOptions::Validate() const {
@@ -210,7 +206,7 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
         (static_cast<int64_t>(frames.size()) + kFinalPassChunkFrames - 1) / kFinalPassChunkFrames;
     ParallelFor(threads, chunks, [&](int worker, int64_t c) {
       if (cancelled.load()) return;
-      if (worker == 0 && progress && !progress("alignment", 0.05)) {
+      if (worker == 0 && progress && !progress(Stage::kAlignment, 0.05)) {
         cancelled = true;
         return;
       }
@@ -226,8 +222,8 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
 
   // Per-frame angles from the initial transform and measured sites, then
   // everything together (bundle_adjust.h explains why not alternation).
-  if (!solve_alignment_frames() || (progress && !progress("alignment", 0.1))) {
-    return Cancelled("alignment");
+  if (!solve_alignment_frames() || (progress && !progress(Stage::kAlignment, 0.1))) {
+    return StageCancelled(Stage::kAlignment);
   }
   BundleOptions bundle_options;
   bundle_options.marker_noise_m = options.marker_noise_m;
@@ -240,8 +236,8 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   // final scale they would be taken for ghosts before their sites had moved,
   // and the fit would settle without them), then at the final scale.
   bundle_options.keep_going = [&](int iteration) {
-    return !progress ||
-           progress("alignment", 0.1 + 0.8 * std::min(1.0, static_cast<double>(iteration) /
+    return !progress || progress(Stage::kAlignment,
+                                 0.1 + 0.8 * std::min(1.0, static_cast<double>(iteration) /
                                                                options.max_alternation_rounds));
   };
   BundleOptions wide = bundle_options;
@@ -249,7 +245,7 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   absl::StatusOr<BundleSummary> coarse =
       SolveBundle(kin, priors, wide, &frames, &result.state, threads);
   if (!coarse.ok()) return coarse.status();
-  if (progress && !progress("alignment", 0.5)) return Cancelled("alignment");
+  if (progress && !progress(Stage::kAlignment, 0.5)) return StageCancelled(Stage::kAlignment);
   absl::StatusOr<BundleSummary> bundle =
       SolveBundle(kin, priors, bundle_options, &frames, &result.state, threads);
   if (!bundle.ok()) return bundle.status();
@@ -324,7 +320,7 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
     if (cancelled.load()) return;
     // Progress (and so a cancel) is reported from the calling thread only.
     if (worker == 0 && progress &&
-        !progress("poses", static_cast<double>(done_frames.load()) / total_frames)) {
+        !progress(Stage::kPoses, static_cast<double>(done_frames.load()) / total_frames)) {
       cancelled = true;
       return;
     }
@@ -380,7 +376,7 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
     }
     done_frames += chunk.end - chunk.begin;
   });
-  if (cancelled.load()) return Cancelled("poses");
+  if (cancelled.load()) return StageCancelled(Stage::kPoses);
   result.markers.assign(markers, {});
   std::vector<double> marker_ss(markers, 0.0);
   int64_t total_iterations = 0, total_fk = 0;
