@@ -10,3 +10,7 @@ target_link_libraries(engine_bench PRIVATE calib_calibrate calib_test_sessions)
 #   build/bench/jobs_bench [--minutes 10]
 add_executable(jobs_bench jobs_bench.cc)
 target_link_libraries(jobs_bench PRIVATE calib_test_support)
+
+#   build/bench/uncertainty_bench [--seeds 20] [--minutes 2] [--first-seed 1]
+add_executable(uncertainty_bench uncertainty_bench.cc)
+target_link_libraries(uncertainty_bench PRIVATE calib_calibrate calib_test_sessions)

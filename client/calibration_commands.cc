@@ -109,7 +109,7 @@ std::string Deg(double value) { return absl::StrFormat("%.3f", value); }
 void PrintJoints(const CalibrationResult& result) {
   std::cout << "\njoints (" << result.joints_size() << "):\n";
   Table table({"  JOINT", "KIND", "STATUS", "RESIDUAL (deg)", "SAMPLES", "COVERAGE",
-               "CHANGE VS MANUAL (deg)", "ZERO 1-SIGMA (deg)", "WARNINGS"});
+               "CHANGE VS MANUAL (deg)", "1-SIGMA RMS (deg)", "ZERO 1-SIGMA (deg)", "WARNINGS"});
   for (const calib::v1::JointResult& j : result.joints()) {
     const bool fitted = j.status() == "ok";
     table.AddRow({"  " + j.joint(), calib::v1::SensorKind_Name(j.kind()),
@@ -117,6 +117,7 @@ void PrintJoints(const CalibrationResult& result) {
                   fitted ? Deg(j.residual_rms_deg()) : "-", absl::StrCat(j.samples()),
                   j.samples() > 0 ? Percent(j.covered_range_fraction()) : "-",
                   fitted ? Deg(j.max_change_vs_manual_deg()) : "-",
+                  j.sigma_band_size() > 0 ? Deg(j.sigma_rms_deg()) : "-",
                   fitted ? Deg(j.zero_sigma_deg()) : "-", absl::StrCat(j.warnings_size())});
   }
   table.Print(std::cout);

@@ -361,6 +361,13 @@ Json RowsJson(const std::vector<CalibrationPoint>& rows) {
   return out;
 }
 
+// [[raw, sigma_deg], ...], as the tables.
+Json SigmaBandJson(const google::protobuf::RepeatedPtrField<v1::SigmaPoint>& band) {
+  Json out = Json::array();
+  for (const v1::SigmaPoint& p : band) out.push_back(Json::array({p.raw(), p.sigma_deg()}));
+  return out;
+}
+
 template <typename Repeated>
 Json ArrayJson(const Repeated& values) {
   Json out = Json::array();
@@ -413,6 +420,9 @@ absl::StatusOr<Json> JointJson(const PreparedJoint& pj, const ExportContext& con
                                {"raw_min", j.raw_min()},
                                {"raw_max", j.raw_max()},
                                {"zero_sigma_deg", j.zero_sigma_deg()},
+                               {"zero_gauge_sigma_deg", j.zero_gauge_sigma_deg()},
+                               {"sigma_rms_deg", j.sigma_rms_deg()},
+                               {"sigma_band", SigmaBandJson(j.sigma_band())},
                                {"raw_outside_table_fraction", j.raw_outside_table_fraction()},
                                {"max_change_vs_manual_deg", j.max_change_vs_manual_deg()},
                                {"loop_corrected", j.loop_corrected()}}},

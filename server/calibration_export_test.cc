@@ -107,6 +107,13 @@ struct Fixture {
     hall->set_raw_min(hall->rational().raw_min());
     hall->set_raw_max(hall->rational().raw_max());
     hall->set_zero_sigma_deg(std::numeric_limits<double>::quiet_NaN());  // -> null
+    hall->set_zero_gauge_sigma_deg(0.01);
+    hall->set_sigma_rms_deg(0.05);
+    for (double raw : {hall->raw_min(), hall->raw_max()}) {
+      v1::SigmaPoint* b = hall->add_sigma_band();
+      b->set_raw(raw);
+      b->set_sigma_deg(raw == hall->raw_min() ? 0.04 : 0.06);
+    }
 
     v1::JointResult* manual = result.add_joints();
     manual->set_joint("LFJ5");
@@ -359,6 +366,12 @@ TEST(ExportJson, ParsesBackWithTheDocumentedKeysAndExactNumbers) {
   EXPECT_EQ(hall["correction"]["gain"].get<double>(), 0.995);
   EXPECT_TRUE(hall["quality"]["loop_corrected"].get<bool>());
   EXPECT_TRUE(hall["quality"]["zero_sigma_deg"].is_null());  // NaN figure
+  EXPECT_EQ(hall["quality"]["zero_gauge_sigma_deg"].get<double>(), 0.01);
+  EXPECT_EQ(hall["quality"]["sigma_rms_deg"].get<double>(), 0.05);
+  ASSERT_EQ(hall["quality"]["sigma_band"].size(), 2u);
+  EXPECT_EQ(hall["quality"]["sigma_band"][1][0].get<double>(), r.raw_max());
+  EXPECT_EQ(hall["quality"]["sigma_band"][1][1].get<double>(), 0.06);
+  EXPECT_TRUE(joints[2]["quality"]["sigma_band"].empty());  // kept manual: no band
   ASSERT_EQ(hall["table"].size(), 33u);
   for (const auto& row : hall["table"]) {
     EXPECT_EQ(row[1].get<double>(),

@@ -76,6 +76,13 @@ v1::CalibrationResult ResultToProto(const pipeline::CalibrationResult& result,
     p->set_raw_min(j.raw_min);
     p->set_raw_max(j.raw_max);
     p->set_zero_sigma_deg(j.zero_sigma_deg);
+    p->set_zero_gauge_sigma_deg(j.zero_gauge_sigma_deg);
+    p->set_sigma_rms_deg(j.sigma_rms_deg);
+    for (const pipeline::SigmaPoint& pt : j.sigma_band) {
+      v1::SigmaPoint* q = p->add_sigma_band();
+      q->set_raw(pt.raw);
+      q->set_sigma_deg(pt.sigma_deg);
+    }
     p->set_raw_outside_table_fraction(j.raw_outside_table_fraction);
     p->set_max_change_vs_manual_deg(j.max_change_vs_manual_deg);
     p->set_loop_corrected(j.loop_corrected);

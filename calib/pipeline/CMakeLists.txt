@@ -9,7 +9,8 @@ add_library(calib_pipeline STATIC
   bundle_adjust.cc
   tracking_solve.cc
   direct_refine.cc
-  gross_outliers.cc)
+  gross_outliers.cc
+  uncertainty.cc)
 target_link_libraries(calib_pipeline PUBLIC
   calib_compose
   calib_fit
@@ -34,3 +35,4 @@ add_subdirectory(loop)
 add_library(calib_calibrate STATIC calibrate.cc)
 target_link_libraries(calib_calibrate PUBLIC calib_loop calib_pipeline)
 calib_test(calibrate_test DEPS calib_calibrate calib_test_sessions)
+calib_test(uncertainty_test DEPS calib_calibrate calib_test_sessions)

@@ -210,6 +210,7 @@ absl::Status CalibrationOptions::Validate() const {
   if (absl::Status s = prefixed("sensor_fit.", sensor_fit.Validate()); !s.ok()) return s;
   if (absl::Status s = prefixed("loop_closure.", loop_closure.Validate()); !s.ok()) return s;
   if (absl::Status s = prefixed("gross_outliers.", gross_outliers.Validate()); !s.ok()) return s;
+  if (absl::Status s = prefixed("uncertainty.", uncertainty.Validate()); !s.ok()) return s;
   return absl::OkStatus();
 }
 
@@ -404,12 +405,12 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
     JointResult j;
     j.joint = spec.sensors[k].joint;
     j.kind = spec.sensors[k].kind;
-    j.zero_sigma_deg = zero_sigma[k].sigma_rad / kDeg;
-    if (j.zero_sigma_deg > options.max_zero_sigma_deg) {
+    j.zero_sigma_deg = j.zero_gauge_sigma_deg = zero_sigma[k].sigma_rad / kDeg;
+    if (j.zero_gauge_sigma_deg > options.max_zero_sigma_deg) {
       j.warnings.push_back(absl::StrFormat(
           "weak_zero: markers cannot tell this joint's zero from a shift of their sites, and "
           "the priors of %s fix it only to %.2f deg (1 sigma); measure those more precisely",
-          absl::StrJoin(zero_sigma[k].markers, ", "), j.zero_sigma_deg));
+          absl::StrJoin(zero_sigma[k].markers, ", "), j.zero_gauge_sigma_deg));
     }
     j.raw_outside_table_fraction =
         raw_total[k] > 0 ? static_cast<double>(raw_outside[k]) / raw_total[k] : 0;
@@ -591,6 +592,25 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
           j.max_change_vs_manual_deg,
           std::abs(result.calibration[k].AngleDegFromRaw(raw) - (*manual)[k].AngleDegFromRaw(raw)));
     }
+  }
+
+  // Each final curve's 1-sigma band and zero 1-sigma (uncertainty.h).
+  for (int k = 0; k < n; ++k) {
+    JointResult& j = result.joints[k];
+    if (!j.fitted) continue;
+    UncertaintyOptions uo = options.uncertainty;
+    uo.outlier_threshold_deg =
+        std::max(options.sensor_fit.outlier_threshold_deg, 5 * j.median_angle_sigma_deg);
+    absl::StatusOr<CurveUncertainty> u = EstimateCurveUncertainty(
+        result.calibration[k], j.raw_min, j.raw_max, raw_pairs[k], angle_pairs[k],
+        sigma_pairs[k], zero_sigma[k].sigma_rad, uo);
+    if (!u.ok()) {
+      j.warnings.push_back(absl::StrCat("uncertainty_unavailable: ", u.status().message()));
+      continue;
+    }
+    j.sigma_band = u->band;
+    j.sigma_rms_deg = u->band_rms_deg;
+    j.zero_sigma_deg = u->zero_sigma_deg;
   }
 
   // 7. The loop test, manual vs new.

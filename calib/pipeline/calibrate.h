@@ -55,6 +55,7 @@
 #include "calib/pipeline/loop/loop_test.h"
 #include "calib/pipeline/session_data.h"
 #include "calib/pipeline/tracking_solve.h"
+#include "calib/pipeline/uncertainty.h"
 
 namespace calib::pipeline {
 
@@ -94,8 +95,11 @@ struct CalibrationOptions {
   // a warning; the fraction itself is always in the result.
   double raw_outside_table_warning_fraction = 0.2;
   // A joint whose zero the site priors fix only to worse than this (1 sigma,
-  // > 0) carries the warning "weak_zero" (JointResult::zero_sigma_deg).
+  // > 0) carries the warning "weak_zero" (JointResult::zero_gauge_sigma_deg).
   double max_zero_sigma_deg = 0.25;
+  // Each fitted curve's 1-sigma band and zero 1-sigma (uncertainty.h); its
+  // outlier threshold is the sensor fit's per joint.
+  UncertaintyOptions uncertainty;
   // Frames per loop session in the validation (0 = all).
   int loop_test_max_frames = 5000;
   // Values no hand could produce (a marker metres off, raw far outside the
@@ -128,12 +132,21 @@ struct JointResult {
   // Fraction of the joint's raw samples outside the manual table's raw range
   // (where the driver extrapolates).
   double raw_outside_table_fraction = 0;
-  // 1-sigma of the joint's zero where only the site priors determine it (an
-  // exact gauge, docs/design.md; 0 when the data fix it), deg. On the built-in
-  // hand: 0.09 for each J1 (its extension tip's 0.2 mm), 0.5 for WRJ2 (only
-  // the four forearm markers' 2 mm priors fix the transform's rotation
-  // about its axis), 0 for the rest.
+  // 1-sigma of the joint's zero, deg: for a fitted joint the final curve's
+  // (uncertainty.h: the fit's share and the gauge's together); otherwise the
+  // gauge's alone.
   double zero_sigma_deg = 0;
+  // Its share that only the site priors determine (an exact gauge,
+  // docs/design.md; 0 when the data fix it), deg. On the built-in hand: 0.09
+  // for each J1 (its extension tip's 0.2 mm), 0.5 for WRJ2 (only the four
+  // forearm markers' 2 mm priors fix the transform's rotation about its
+  // axis), 0 for the rest.
+  double zero_gauge_sigma_deg = 0;
+  // A fitted curve's 1-sigma band over [raw_min, raw_max] (deg) and its RMS;
+  // empty / 0 when unfitted or when the covariance failed (then the warning
+  // "uncertainty_unavailable").
+  std::vector<SigmaPoint> sigma_band;
+  double sigma_rms_deg = 0;
   // Largest |new - manual| over the covered raw range (deg).
   double max_change_vs_manual_deg = 0;
   // Direct refinement's correction of the fitted curve (0 / 1 if none).

@@ -130,8 +130,9 @@ TEST(Calibrate, ShortSessionsMatchTruth) {
   const JointResult& wrj2 = r.joints[run.sim.robot.SensorIndex("WRJ2")];
   ASSERT_FALSE(wrj2.warnings.empty());
   EXPECT_EQ(wrj2.warnings.front().rfind("weak_zero", 0), 0u) << wrj2.warnings.front();
-  EXPECT_GT(wrj2.zero_sigma_deg, 0.25);
-  EXPECT_LT(r.joints[run.sim.robot.SensorIndex("FFJ3")].zero_sigma_deg, 1e-9);
+  EXPECT_GT(wrj2.zero_gauge_sigma_deg, 0.25);
+  EXPECT_GE(wrj2.zero_sigma_deg, wrj2.zero_gauge_sigma_deg);  // the fit's share adds to it
+  EXPECT_LT(r.joints[run.sim.robot.SensorIndex("FFJ3")].zero_gauge_sigma_deg, 1e-9);
 }
 
 // The built-in hand with the given prior sigma on its hand-placed markers

@@ -317,6 +317,19 @@ std::string TimeChart(const JointView& v, const SessionTimeSeries* series,
   return RenderLineChart(chart);
 }
 
+// "; curve 1-sigma ... " from the band (calib/pipeline/uncertainty.h), or
+// nothing when the result has none (its warning says why).
+std::string SigmaBandSentence(const JointResult& j) {
+  if (j.sigma_band_size() == 0) return "";
+  double lo = INFINITY, hi = 0;
+  for (const calib::v1::SigmaPoint& p : j.sigma_band()) {
+    lo = std::min(lo, p.sigma_deg());
+    hi = std::max(hi, p.sigma_deg());
+  }
+  return absl::StrFormat("; curve 1-sigma %.3f deg RMS (%.3f..%.3f over the raw range)",
+                         j.sigma_rms_deg(), lo, hi);
+}
+
 void AppendJoint(std::string& out, const JointView& v, const SessionTimeSeries* series,
                  const std::string& session) {
   const JointResult& j = *v.result;
@@ -331,10 +344,11 @@ void AppendJoint(std::string& out, const JointView& v, const SessionTimeSeries* 
         &out, "<p class=\"figures\">",
         absl::StrFormat("residual %.3f deg RMS over %d samples; covers %s of the joint range "
                         "(raw %.0f..%.0f); largest change vs manual %.3f deg; zero 1-sigma "
-                        "%.3f deg; raw outside the manual table %s",
+                        "%.3f deg (site priors alone %.3f); raw outside the manual table %s",
                         j.residual_rms_deg(), j.samples(), Percent(j.covered_range_fraction()),
                         j.raw_min(), j.raw_max(), j.max_change_vs_manual_deg(), j.zero_sigma_deg(),
-                        Percent(j.raw_outside_table_fraction())),
+                        j.zero_gauge_sigma_deg(), Percent(j.raw_outside_table_fraction())),
+        SigmaBandSentence(j),
         j.correction_offset_rad() != 0 || j.correction_gain() != 1
             ? absl::StrFormat("; correction on top of the fit%s: %+.3f deg, gain %.4f",
                               j.loop_corrected() ? " (with loop closure)" : "",
