@@ -58,7 +58,9 @@
 // floor: the rational model fitted to the noise-free true curve is already
 // 0.04-0.14 deg RMS off it, the pairs' fit about as much, and that misfit
 // sits where the data are thin, so the lack-of-fit regression does not see
-// it (their error is 2.5-3.5 band RMS). Then a clock-offset error and
+// it (their error is 2-3.4 band RMS, median). uncertainty_bench, 20 seeds of
+// 2 minutes: 79.6% of the 480 (seed, joint) within 2 sigma; 91.5% of the
+// non-J4 joints, 20% of the Hall J4s. Then a clock-offset error and
 // pose-dependent marker bias that moves with the angle. The honest fix is
 // the covariance of the marker-level refinement (direct_refine on Ceres).
 //
