@@ -29,7 +29,8 @@ constexpr double kStageEnd[pipeline::kNumStages] = {
     0.72,  // clock_offset
     0.83,  // sensor_fit
     0.95,  // refinement
-    0.97,  // loop_closure
+    0.96,  // loop_closure
+    0.98,  // uncertainty
     0.99,  // validation
     1.0,   // done
 };

@@ -69,6 +69,7 @@ absl::Status CalibrationOptions::Validate() const {
   if (absl::Status s = prefixed("sensor_fit.", sensor_fit.Validate()); !s.ok()) return s;
   if (absl::Status s = prefixed("loop_closure.", loop_closure.Validate()); !s.ok()) return s;
   if (absl::Status s = prefixed("gross_outliers.", gross_outliers.Validate()); !s.ok()) return s;
+  if (absl::Status s = prefixed("uncertainty.", uncertainty.Validate()); !s.ok()) return s;
   return absl::OkStatus();
 }
 
@@ -121,6 +122,7 @@ absl::StatusOr<CalibrationResult> Calibrate(const ComposedModel& composed,
       {Stage::kSensorFit, &CalibrationRun::SensorFit},
       {Stage::kRefinement, &CalibrationRun::Refinement},
       {Stage::kLoopClosure, &CalibrationRun::LoopClosure},
+      {Stage::kUncertainty, &CalibrationRun::Uncertainty},
       {Stage::kValidation, &CalibrationRun::Validation},
   };
   for (const auto& [stage, run_stage] : kStages) {

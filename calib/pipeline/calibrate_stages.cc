@@ -3,6 +3,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -261,7 +262,9 @@ absl::Status CalibrationRun::ClockOffset() {
 
 // 5. Sensor fits from (raw at the offset, marker angle) pairs.
 absl::Status CalibrationRun::SensorFit() {
-  std::vector<std::vector<double>> raw_pairs(n), angle_pairs(n), sigma_pairs(n);
+  raw_pairs.assign(n, {});
+  angle_pairs.assign(n, {});
+  sigma_pairs.assign(n, {});
   std::vector<int64_t> raw_total(n, 0), raw_outside(n, 0);
   std::vector<bool> has_stream(n, false);
   for (size_t si = 0; si < tracking.size(); ++si) {
@@ -287,20 +290,29 @@ absl::Status CalibrationRun::SensorFit() {
     }
   }
   result.calibration = manual;
+  result.joints.assign(n, {});
   const std::vector<ZeroSigma> zero_sigma = ZeroSigmas(*kin, priors);
-  for (int k = 0; k < n; ++k) {
-    if (!Report(Stage::kSensorFit, static_cast<double>(k) / n)) {
-      return StageCancelled(Stage::kSensorFit);
+  zero_gauge_sigma_rad.clear();
+  for (const ZeroSigma& z : zero_sigma) zero_gauge_sigma_rad.push_back(z.sigma_rad);
+  // The joints' fits are independent: in parallel, one joint per chunk.
+  std::atomic<int> fits_done{0};
+  std::atomic<bool> cancelled{false};
+  ParallelFor(options.threads, n, [&](int worker, int64_t chunk) {
+    const int k = static_cast<int>(chunk);
+    if (cancelled.load()) return;
+    if (worker == 0 && !Report(Stage::kSensorFit, static_cast<double>(fits_done.load()) / n)) {
+      cancelled = true;
+      return;
     }
-    JointResult j;
+    JointResult& j = result.joints[k];
     j.joint = spec.sensors[k].joint;
     j.kind = spec.sensors[k].kind;
-    j.zero_sigma_deg = zero_sigma[k].sigma_rad / kDeg;
-    if (j.zero_sigma_deg > options.max_zero_sigma_deg) {
+    j.zero_sigma_deg = j.zero_gauge_sigma_deg = zero_sigma[k].sigma_rad / kDeg;
+    if (j.zero_gauge_sigma_deg > options.max_zero_sigma_deg) {
       j.warnings.push_back(absl::StrFormat(
           "weak_zero: markers cannot tell this joint's zero from a shift of their sites, and "
           "the priors of %s fix it only to %.2f deg (1 sigma); measure those more precisely",
-          absl::StrJoin(zero_sigma[k].markers, ", "), j.zero_sigma_deg));
+          absl::StrJoin(zero_sigma[k].markers, ", "), j.zero_gauge_sigma_deg));
     }
     j.raw_outside_table_fraction =
         raw_total[k] > 0 ? static_cast<double>(raw_outside[k]) / raw_total[k] : 0;
@@ -359,12 +371,40 @@ absl::Status CalibrationRun::SensorFit() {
         result.calibration[k] = JointCalibration::Fitted(*std::move(f));
       }
     }
+    ++fits_done;
+  });
+  if (cancelled.load()) return StageCancelled(Stage::kSensorFit);
+  for (const JointResult& j : result.joints) {
     if (j.status != JointStatus::kOk) {
       result.warnings.push_back(absl::StrFormat("joint %s keeps its manual calibration: %s (%s)",
                                                 j.joint, JointStatusName(j.status), j.message));
     }
-    result.joints.push_back(std::move(j));
   }
+  return absl::OkStatus();
+}
+
+// 6b. Each final curve's 1-sigma band and zero 1-sigma (uncertainty.h), from
+// the sensor fit's pairs against the curve after refinement and loop closure.
+absl::Status CalibrationRun::Uncertainty() {
+  if (raw_pairs.empty()) return absl::OkStatus();
+  ParallelFor(options.threads, n, [&](int, int64_t chunk) {
+    const int k = static_cast<int>(chunk);
+    JointResult& j = result.joints[k];
+    if (!j.fitted) return;
+    UncertaintyOptions uo = options.uncertainty;
+    uo.outlier_threshold_deg =
+        std::max(options.sensor_fit.outlier_threshold_deg, 5 * j.median_angle_sigma_deg);
+    absl::StatusOr<CurveUncertainty> u = EstimateCurveUncertainty(
+        result.calibration[k], j.raw_min, j.raw_max, raw_pairs[k], angle_pairs[k], sigma_pairs[k],
+        zero_gauge_sigma_rad[k], uo);
+    if (!u.ok()) {
+      j.warnings.push_back(absl::StrCat("uncertainty_unavailable: ", u.status().message()));
+      return;
+    }
+    j.sigma_band = u->band;
+    j.sigma_rms_deg = u->band_rms_deg;
+    j.zero_sigma_deg = u->zero_sigma_deg;
+  });
   return absl::OkStatus();
 }
 

@@ -34,6 +34,7 @@ struct CalibrationRun {
   absl::Status SensorFit();
   absl::Status Refinement();
   absl::Status LoopClosure();
+  absl::Status Uncertainty();
   absl::Status Validation();
 
   // False when the caller cancelled (progress returned false).
@@ -65,6 +66,11 @@ struct CalibrationRun {
   // Sensor fit: raw values at the clock offset, joints x final-pass frames,
   // per tracking session (read again by the refinement).
   std::vector<Eigen::MatrixXd> fit_raw_by_session;
+  // Sensor fit: per joint the (raw, marker angle, its 1-sigma) pairs the fit
+  // saw, and the zero's 1-sigma from the site priors alone (rad); read again
+  // by the uncertainty.
+  std::vector<std::vector<double>> raw_pairs, angle_pairs, sigma_pairs;
+  std::vector<double> zero_gauge_sigma_rad;
 
   CalibrationResult result;
 };

@@ -24,6 +24,8 @@ absl::string_view StageName(Stage stage) {
       return "refinement";
     case Stage::kLoopClosure:
       return "loop_closure";
+    case Stage::kUncertainty:
+      return "uncertainty";
     case Stage::kValidation:
       return "validation";
     case Stage::kDone:

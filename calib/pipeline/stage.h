@@ -33,6 +33,7 @@ enum class Stage {
   kSensorFit,
   kRefinement,
   kLoopClosure,
+  kUncertainty,  // each final curve's 1-sigma band and zero 1-sigma
   kValidation,  // the fingertip loop test, manual vs new
   kDone,
 };
