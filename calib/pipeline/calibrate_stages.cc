@@ -455,7 +455,7 @@ absl::Status CalibrationRun::Refinement() {
   SiteTransformState state = tracked->state;
   state.sites = result.sites;
   absl::StatusOr<DirectRefineSummary> refined =
-      RefineOnMarkers(*kin, priors, frames, refine, ro, &state, &result.calibration);
+      RefineOnMarkers(*kin, priors, frames, refine, ro, &state, &result.calibration, options.threads);
   if (!refined.ok() && refined.status().code() == absl::StatusCode::kCancelled) {
     return refined.status();
   }

@@ -31,60 +31,44 @@ class Problem {
  public:
   Problem(const HandKinematics& kin, const SitePriors& priors,
           const std::vector<RefineFrame>& frames, const std::vector<Eigen::VectorXd>& base,
-          const Layout& layout, const DirectRefineOptions& options, mjData* data)
+          const Layout& layout, const DirectRefineOptions& options, std::vector<MjDataPtr> data,
+          ThreadBudget* threads)
       : kin_(kin),
         priors_(priors),
         frames_(frames),
         base_(base),
         layout_(layout),
         options_(options),
-        data_(data) {}
+        data_(std::move(data)),
+        threads_(threads) {}
 
   double Evaluate(const Point& p, Eigen::MatrixXd* h, Eigen::VectorXd* g) const {
-    const double c2 = options_.loss_scale_m * options_.loss_scale_m;
-    const double inv_noise2 = 1.0 / (options_.marker_noise_m * options_.marker_noise_m);
-    const int n = kin_.num_joints();
+    // The frames in fixed chunks, in parallel; partial sums added in chunk
+    // order, so the result does not depend on the number of threads.
+    const int64_t chunks =
+        (static_cast<int64_t>(frames_.size()) + kFramesPerChunk - 1) / kFramesPerChunk;
+    struct Partial {
+      double cost = 0;
+      Eigen::MatrixXd h;
+      Eigen::VectorXd g;
+    };
+    std::vector<Partial> partial(chunks);
+    ParallelFor(threads_, chunks, [&](int worker, int64_t c) {
+      Partial& part = partial[c];
+      if (h != nullptr) part.h.setZero(layout_.size, layout_.size), part.g.setZero(layout_.size);
+      const size_t end = std::min(frames_.size(), static_cast<size_t>((c + 1) * kFramesPerChunk));
+      for (size_t f = static_cast<size_t>(c * kFramesPerChunk); f < end; ++f) {
+        part.cost += EvaluateFrame(p, f, data_[worker].get(), h != nullptr ? &part.h : nullptr,
+                                   &part.g);
+      }
+    });
     if (h != nullptr) h->setZero(layout_.size, layout_.size), g->setZero(layout_.size);
     double cost = 0;
-    Eigen::VectorXd q(n);
-    std::vector<int> index;
-    Eigen::Matrix<double, 3, Eigen::Dynamic> jac;
-    for (size_t f = 0; f < frames_.size(); ++f) {
-      for (int k = 0; k < n; ++k) q[k] = p.a[k] + p.b[k] * base_[f][k];
-      kin_.composed().SetPose(q, data_);
-      for (int m = 0; m < layout_.markers; ++m) {
-        if (!frames_[f].visible[m]) continue;
-        const int body = kin_.marker_body(m);
-        const Eigen::Vector3d x = HandKinematics::Point(*data_, body, p.state.sites[m]);
-        const Eigen::Vector3d u = p.state.rotation * frames_[f].mocap_m.col(m);
-        const Eigen::Vector3d r = u + p.state.translation_m - x;
-        const double s = r.squaredNorm();
-        cost += c2 * inv_noise2 * std::log1p(s / c2);
-        if (h == nullptr) continue;
-        const std::vector<int>& joints = kin_.marker_joints(m);
-        index.clear();
-        jac.resize(3, 9 + 2 * static_cast<int>(joints.size()));
-        for (int a = 0; a < 6; ++a) index.push_back(a);
-        for (int a = 0; a < 3; ++a) index.push_back(layout_.site(m) + a);
-        jac.block<3, 3>(0, 0) = -Skew(u);
-        jac.block<3, 3>(0, 3).setIdentity();
-        jac.block<3, 3>(0, 6) =
-            -Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(data_->xmat + 9 * body);
-        int col = 9;
-        for (int k : joints) {
-          if (layout_.joint_column[k] < 0) continue;
-          const Eigen::Vector3d dx = kin_.JacobianColumn(*data_, k, x);
-          index.push_back(layout_.joint_column[k]);
-          index.push_back(layout_.joint_column[k] + 1);
-          jac.col(col++) = -dx;
-          jac.col(col++) = -dx * base_[f][k];
-        }
-        const double w = inv_noise2 / (1.0 + s / c2);
-        for (int a = 0; a < col; ++a) {
-          (*g)[index[a]] += w * jac.col(a).dot(r);
-          for (int c = 0; c < col; ++c) (*h)(index[a], index[c]) += w * jac.col(a).dot(jac.col(c));
-        }
-      }
+    for (const Partial& part : partial) {
+      cost += part.cost;
+      if (h == nullptr) continue;
+      *h += part.h;
+      *g += part.g;
     }
     for (int m = 0; m < layout_.markers; ++m) {
       const double inv_s2 = 1.0 / (priors_.sigma_m[m] * priors_.sigma_m[m]);
@@ -96,6 +80,7 @@ class Problem {
         (*h)(layout_.site(m) + a, layout_.site(m) + a) += inv_s2;
       }
     }
+    const int n = kin_.num_joints();
     const double inv_a2 = 1.0 / (options_.offset_sigma_rad * options_.offset_sigma_rad);
     const double inv_b2 = 1.0 / (options_.gain_sigma * options_.gain_sigma);
     for (int k = 0; k < n; ++k) {
@@ -112,13 +97,65 @@ class Problem {
   }
 
  private:
+  static constexpr int64_t kFramesPerChunk = 256;
+
+  // Frame f's robust cost; with h non-null its normal equations added to
+  // *h, *g.
+  double EvaluateFrame(const Point& p, size_t f, mjData* data, Eigen::MatrixXd* h,
+                       Eigen::VectorXd* g) const {
+    const double c2 = options_.loss_scale_m * options_.loss_scale_m;
+    const double inv_noise2 = 1.0 / (options_.marker_noise_m * options_.marker_noise_m);
+    const int n = kin_.num_joints();
+    double cost = 0;
+    Eigen::VectorXd q(n);
+    std::vector<int> index;
+    Eigen::Matrix<double, 3, Eigen::Dynamic> jac;
+    for (int k = 0; k < n; ++k) q[k] = p.a[k] + p.b[k] * base_[f][k];
+    kin_.composed().SetPose(q, data);
+    for (int m = 0; m < layout_.markers; ++m) {
+      if (!frames_[f].visible[m]) continue;
+      const int body = kin_.marker_body(m);
+      const Eigen::Vector3d x = HandKinematics::Point(*data, body, p.state.sites[m]);
+      const Eigen::Vector3d u = p.state.rotation * frames_[f].mocap_m.col(m);
+      const Eigen::Vector3d r = u + p.state.translation_m - x;
+      const double s = r.squaredNorm();
+      cost += c2 * inv_noise2 * std::log1p(s / c2);
+      if (h == nullptr) continue;
+      const std::vector<int>& joints = kin_.marker_joints(m);
+      index.clear();
+      jac.resize(3, 9 + 2 * static_cast<int>(joints.size()));
+      for (int a = 0; a < 6; ++a) index.push_back(a);
+      for (int a = 0; a < 3; ++a) index.push_back(layout_.site(m) + a);
+      jac.block<3, 3>(0, 0) = -Skew(u);
+      jac.block<3, 3>(0, 3).setIdentity();
+      jac.block<3, 3>(0, 6) =
+          -Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(data->xmat + 9 * body);
+      int col = 9;
+      for (int k : joints) {
+        if (layout_.joint_column[k] < 0) continue;
+        const Eigen::Vector3d dx = kin_.JacobianColumn(*data, k, x);
+        index.push_back(layout_.joint_column[k]);
+        index.push_back(layout_.joint_column[k] + 1);
+        jac.col(col++) = -dx;
+        jac.col(col++) = -dx * base_[f][k];
+      }
+      const double w = inv_noise2 / (1.0 + s / c2);
+      for (int a = 0; a < col; ++a) {
+        (*g)[index[a]] += w * jac.col(a).dot(r);
+        for (int c = 0; c < col; ++c) (*h)(index[a], index[c]) += w * jac.col(a).dot(jac.col(c));
+      }
+    }
+    return cost;
+  }
+
   const HandKinematics& kin_;
   const SitePriors& priors_;
   const std::vector<RefineFrame>& frames_;
   const std::vector<Eigen::VectorXd>& base_;
   const Layout& layout_;
   const DirectRefineOptions& options_;
-  mjData* data_;
+  std::vector<MjDataPtr> data_;  // one per worker of ParallelFor
+  ThreadBudget* threads_;
 };
 
 Point Apply(const Point& p, const Layout& layout, const Eigen::VectorXd& step) {
@@ -153,7 +190,7 @@ absl::Status DirectRefineOptions::Validate() const {
 absl::StatusOr<DirectRefineSummary> RefineOnMarkers(
     const HandKinematics& kin, const SitePriors& priors, const std::vector<RefineFrame>& frames,
     const std::vector<uint8_t>& refine, const DirectRefineOptions& options,
-    SiteTransformState* state, std::vector<JointCalibration>* calibration) {
+    SiteTransformState* state, std::vector<JointCalibration>* calibration, ThreadBudget* threads) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   const int n = kin.num_joints();
   const int markers = kin.num_markers();
@@ -195,9 +232,13 @@ absl::StatusOr<DirectRefineSummary> RefineOnMarkers(
     layout.joint_column.push_back(refine[k] ? layout.size : -1);
     if (refine[k]) layout.size += 2;
   }
-  absl::StatusOr<MjDataPtr> data = kin.composed().model.MakeData();
-  if (!data.ok()) return data.status();
-  Problem problem(kin, priors, frames, base, layout, options, data->get());
+  std::vector<MjDataPtr> data;
+  for (int w = 0; w < (threads != nullptr ? threads->slots() : 1); ++w) {
+    absl::StatusOr<MjDataPtr> d = kin.composed().model.MakeData();
+    if (!d.ok()) return d.status();
+    data.push_back(*std::move(d));
+  }
+  Problem problem(kin, priors, frames, base, layout, options, std::move(data), threads);
 
   Point p{*state, Eigen::VectorXd::Zero(n), Eigen::VectorXd::Ones(n)};
   DirectRefineSummary summary;

@@ -36,6 +36,7 @@
 #include "calib/pipeline/bundle_adjust.h"
 #include "calib/pipeline/hand_kinematics.h"
 #include "calib/pipeline/joint_calibration.h"
+#include "calib/thread_budget.h"
 
 namespace calib::pipeline {
 
@@ -76,10 +77,14 @@ struct DirectRefineSummary {
 // into (*calibration)[k] (JointCalibration::SetCorrection); *state (the
 // transform and sites) is refined too. Errors: INVALID_ARGUMENT for bad
 // options or sizes; FAILED_PRECONDITION when no frame has a visible marker.
+// The frames are evaluated in parallel on what `threads` can spare (null:
+// the caller alone), in fixed chunks: the result does not depend on the
+// number of threads.
 absl::StatusOr<DirectRefineSummary> RefineOnMarkers(
     const HandKinematics& kin, const SitePriors& priors, const std::vector<RefineFrame>& frames,
     const std::vector<uint8_t>& refine, const DirectRefineOptions& options,
-    SiteTransformState* state, std::vector<JointCalibration>* calibration);
+    SiteTransformState* state, std::vector<JointCalibration>* calibration,
+    ThreadBudget* threads = nullptr);
 
 }  // namespace calib::pipeline
 
