@@ -8,7 +8,15 @@ target_link_libraries(calib_test_support PUBLIC calib_proto gRPC::grpc++ protobu
 foreach(t api_test upload_test lifecycle_test auth_matrix_test stream_limits_test simulate_e2e_test)
   calib_test(${t} DEPS calib_test_support LABELS integration)
 endforeach()
-calib_test(calibration_e2e_test DEPS calib_test_support calib_stage_proto LABELS integration)
+calib_test(calibration_e2e_test DEPS calib_test_support calib_stage_proto LABELS integration
+  ARGS --gtest_filter=-*.LoneJobUsesMoreThanOneCore)
+# The lone-job CPU test measures cores in use, so it runs with nothing beside it.
+add_test(NAME job_cores_test
+  COMMAND calibration_e2e_test --gtest_filter=*.LoneJobUsesMoreThanOneCore
+  WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+set_tests_properties(job_cores_test PROPERTIES
+  ENVIRONMENT "CALIBD=$<TARGET_FILE:calibd>;CALIBCTL=$<TARGET_FILE:calibctl>;CALIB_MODELS_DIR=${CALIB_MODELS_DIR}"
+  LABELS integration RUN_SERIAL TRUE TIMEOUT 600)
 # kill -9 at seeded points of an upload and of jobs (simulates with $CALIBCTL).
 calib_test(crash_recovery_test DEPS calib_test_support calib_client LABELS integration)
 # calibctl report rendered by headless Chromium (skips without /usr/bin/chromium).

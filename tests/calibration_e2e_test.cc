@@ -400,6 +400,25 @@ TEST_F(CalibrationE2eTest, FourJobsStayWithinTheCoreBudget) {
   EXPECT_LT(cpu / wall, 1.3);
 }
 
+// One job alone on a 2-core budget leases the idle worker's slot for its
+// parallel passes: calibd's CPU seconds over the job exceed its wall seconds
+// clearly (ctest runs this one serially: job_cores_test, tests/CMakeLists.txt).
+TEST_F(CalibrationE2eTest, LoneJobUsesMoreThanOneCore) {
+  const std::string dir = TempDir("cal-cores");
+  CalibdProcess calibd = CalibdProcess::StartOrDie(dir, {"--cores", "2"});
+  SimulateAndUpload(calibd, "hand", 31, 60, dir + "/sim");
+  auto stub = calibd.Stub();
+  const double cpu0 = ProcessCpuSeconds(calibd.pid());
+  const auto t0 = std::chrono::steady_clock::now();
+  Create(*stub, calibd, "hand", "c", {"tracking"});
+  const v1::Calibration c = Watch(*stub, calibd, "robots/hand/calibrations/c");
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double cpu = ProcessCpuSeconds(calibd.pid()) - cpu0;
+  std::printf("1 job on 2 cores: %.1f s wall, %.1f s CPU (%.2f cores)\n", wall, cpu, cpu / wall);
+  ASSERT_EQ(c.state(), v1::Calibration::SUCCEEDED) << c.error_message();
+  EXPECT_GT(cpu / wall, 1.15);
+}
+
 // Bad requests are refused with the right code and a message naming the
 // field, and leave nothing behind; a job on too little data fails clearly.
 TEST_F(CalibrationE2eTest, RefusesBadRequestsAndFailsClearly) {
