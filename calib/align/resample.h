@@ -30,6 +30,12 @@
 //       session.sensor_timestamps_s, session.raw, session.joints.size(),
 //       session.mocap_timestamps_s, /*offset_s=*/0.008);
 //   if (r.ok() && r->in_span[f]) double raw_j = r->Value(f, j);
+//
+// Threads: MedianPrefilter and ResampleStream take an optional ThreadBudget
+// (thread_budget.h; null = the caller's thread alone) and split their work
+// into fixed blocks of samples / targets. Every output value is computed by
+// the same arithmetic from the same inputs whichever block holds it, so the
+// result is bit-identical for any number of threads.
 #ifndef CALIB_CALIB_ALIGN_RESAMPLE_H_
 #define CALIB_CALIB_ALIGN_RESAMPLE_H_
 
@@ -39,6 +45,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
+#include "calib/thread_budget.h"
 
 namespace calib::align {
 
@@ -76,24 +83,30 @@ struct ResampledStream {
 // sensor_timestamps_s.size() * num_channels; at least one sample; all
 // timestamps, values and offset_s finite; both timestamp sequences
 // non-decreasing. Equal sensor timestamps are allowed (the later sample wins
-// at that instant).
+// at that instant). `threads` (not owned, may be null) lends extra threads to
+// the prefilter and the interpolation; the result does not depend on it.
 absl::StatusOr<ResampledStream> ResampleStream(absl::Span<const double> sensor_timestamps_s,
                                                absl::Span<const double> values, int num_channels,
                                                absl::Span<const double> target_timestamps_s,
                                                double offset_s,
-                                               const ResampleOptions& options = {});
+                                               const ResampleOptions& options = {},
+                                               ThreadBudget* threads = nullptr);
 
 // The same for raw ADC counts (SimulatedSession::raw, uploads).
 absl::StatusOr<ResampledStream> ResampleStream(absl::Span<const double> sensor_timestamps_s,
                                                absl::Span<const uint16_t> raw, int num_channels,
                                                absl::Span<const double> target_timestamps_s,
                                                double offset_s,
-                                               const ResampleOptions& options = {});
+                                               const ResampleOptions& options = {},
+                                               ThreadBudget* threads = nullptr);
 
 // The running median over samples, per channel, of [sample][channel] values
 // (window odd >= 1, end samples repeated as padding). Exposed for callers
 // that read the same stream at many offsets (EstimateClockOffset).
-std::vector<double> MedianPrefilter(absl::Span<const double> values, int num_channels, int window);
+// `threads` (not owned, may be null): blocks of samples run in parallel on
+// it; the output is the same for any number of threads.
+std::vector<double> MedianPrefilter(absl::Span<const double> values, int num_channels, int window,
+                                    ThreadBudget* threads = nullptr);
 
 // Checks timestamps as ResampleStream does (finite, non-decreasing);
 // `field` prefixes the messages, e.g. "sensor_timestamps_s".

@@ -1,8 +1,13 @@
 #include "calib/align/resample.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <random>
 #include <vector>
 
+#include "calib/align/interpolate_internal.h"
+#include "calib/thread_budget.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
@@ -88,6 +93,68 @@ TEST(ResampleTest, MedianLeavesMonotonicStretchesUnchanged) {
   const std::vector<double> v = {1, 2, 4, 7, 7, 9, 8, 3};
   const std::vector<double> m = MedianPrefilter(v, 1, 3);
   EXPECT_THAT(m, ::testing::ElementsAre(1, 2, 4, 7, 7, 8, 8, 3));
+}
+
+// Bitwise equality (NaN where out of span compares equal to NaN).
+bool SameBits(const std::vector<double>& a, const std::vector<double>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
+}
+
+// A minute of a 4-channel 1 kHz stream with jittered and repeated stamps and
+// ADC spikes: several prefilter and interpolation blocks, seams included.
+TEST(ResampleTest, ThreadBudgetGivesBitIdenticalResults) {
+  constexpr int kChannels = 4;
+  std::mt19937 rng(12);  // raw engine output: the same stream on every platform
+  std::vector<double> t_s;
+  std::vector<double> values;
+  double t = 5.0;
+  for (int i = 0; i < 60000; ++i) {
+    if (i % 997 != 0) t += 1e-3 + (static_cast<double>(rng() % 201) - 100) * 1e-6;  // repeats
+    t_s.push_back(t);
+    for (int c = 0; c < kChannels; ++c) {
+      double v = 2000 + 900 * std::sin(0.7 * t * (c + 1)) + static_cast<double>(rng() % 7);
+      if (rng() % 5000 == 0) v += 700;  // a spike
+      values.push_back(v);
+    }
+  }
+  std::vector<double> targets;  // from before the stream's start to after its end
+  for (int f = 0; f < 30000; ++f) targets.push_back(4.0 + f / 480.0);
+  const double offset_s = 0.0077;
+
+  // The reference: the per-channel median pass and one interpolation sweep
+  // over all targets, as before the split into blocks.
+  std::vector<double> want_filtered = values;
+  const int64_t n = static_cast<int64_t>(t_s.size());
+  for (int c = 0; c < kChannels; ++c) {
+    for (int64_t i = 0; i < n; ++i) {
+      double w[3];
+      for (int k = -1; k <= 1; ++k)
+        w[k + 1] = values[std::clamp<int64_t>(i + k, 0, n - 1) * kChannels + c];
+      std::nth_element(w, w + 1, w + 3);
+      want_filtered[i * kChannels + c] = w[1];
+    }
+  }
+  std::vector<double> q;
+  for (double target : targets) q.push_back(target + offset_s);
+  std::vector<double> want_values(q.size() * kChannels);
+  std::vector<uint8_t> want_in_span(q.size());
+  internal::InterpolateSorted(t_s, want_filtered.data(), kChannels, q.data(), q.size(),
+                              want_values.data(), want_in_span.data());
+  ASSERT_GT(std::count(want_in_span.begin(), want_in_span.end(), 0), 0);  // both ends covered
+  ASSERT_GT(std::count(want_in_span.begin(), want_in_span.end(), 1), 20000);
+
+  for (int slots : {1, 2}) {
+    SCOPED_TRACE(slots);
+    ThreadBudget budget(slots);
+    ThreadBudget::Lease base = budget.Acquire();  // the caller's own slot
+    EXPECT_TRUE(SameBits(MedianPrefilter(values, kChannels, 3, &budget), want_filtered));
+    absl::StatusOr<ResampledStream> r =
+        ResampleStream(t_s, values, kChannels, targets, offset_s, {}, &budget);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_TRUE(SameBits(r->values, want_values));
+    EXPECT_EQ(r->in_span, want_in_span);
+    EXPECT_EQ(budget.in_use(), 1);  // the extra slot went back
+  }
 }
 
 TEST(ResampleTest, ValidationNamesFieldAndIndex) {

@@ -44,7 +44,8 @@ double Median(std::vector<double> v) {
 absl::StatusOr<Eigen::MatrixXd> ResampledRaw(const SessionData& s,
                                              const std::vector<double>& filtered,
                                              const RobotSpec& spec, double offset_s,
-                                             const std::vector<int64_t>& frames) {
+                                             const std::vector<int64_t>& frames,
+                                             ThreadBudget* threads = nullptr) {
   std::vector<double> times;
   if (frames.empty()) {
     times = s.mocap_timestamps_s;
@@ -58,7 +59,7 @@ absl::StatusOr<Eigen::MatrixXd> ResampledRaw(const SessionData& s,
   align::ResampleOptions no_filter;
   no_filter.median_window = 1;  // `filtered` is already
   absl::StatusOr<align::ResampledStream> r = align::ResampleStream(
-      s.sensor_timestamps_s, filtered, s.num_joints(), times, offset_s, no_filter);
+      s.sensor_timestamps_s, filtered, s.num_joints(), times, offset_s, no_filter, threads);
   if (!r.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("session ", s.id, ": ", r.status().message()));
   }
@@ -155,9 +156,10 @@ absl::Status CalibrationRun::TimeAlignment() {
   // Each session's sensor stream is median-filtered once (align/resample.h:
   // it removes single-sample spikes); every later read uses the result.
   for (const SessionData* s : tracking) {
-    filtered.push_back(s->num_joints() > 0
-                           ? align::MedianPrefilter(s->raw, s->num_joints(), options.median_window)
-                           : std::vector<double>());
+    filtered.push_back(s->num_joints() > 0 ? align::MedianPrefilter(s->raw, s->num_joints(),
+                                                                    options.median_window,
+                                                                    options.threads)
+                                           : std::vector<double>());
   }
   for (const SessionData* s : tracking) {
     TrackingInput in;
@@ -171,15 +173,24 @@ absl::Status CalibrationRun::TimeAlignment() {
       }
     }
     absl::StatusOr<Eigen::MatrixXd> raw =
-        ResampledRaw(*s, filtered[inputs.size()], spec, seed_offset_s, {});
+        ResampledRaw(*s, filtered[inputs.size()], spec, seed_offset_s, {}, options.threads);
     if (!raw.ok()) return raw.status();
     in.initial_angles_rad = *raw;
-    for (int k = 0; k < n; ++k) {
-      for (int64_t f = 0; f < s->num_frames(); ++f) {
-        const double v = (*raw)(k, f);
-        in.initial_angles_rad(k, f) = std::isfinite(v) ? manual[k].AngleRadFromRaw(v) : v;
-      }
-    }
+    // Fixed blocks of frames (each value on its own: any thread count gives
+    // the same angles).
+    constexpr int64_t kFramesPerChunk = 8192;
+    const int64_t frames = s->num_frames();
+    ParallelFor(options.threads, (frames + kFramesPerChunk - 1) / kFramesPerChunk,
+                [&](int, int64_t chunk) {
+                  const int64_t end = std::min(frames, (chunk + 1) * kFramesPerChunk);
+                  for (int64_t f = chunk * kFramesPerChunk; f < end; ++f) {
+                    for (int k = 0; k < n; ++k) {
+                      const double v = (*raw)(k, f);
+                      in.initial_angles_rad(k, f) =
+                          std::isfinite(v) ? manual[k].AngleRadFromRaw(v) : v;
+                    }
+                  }
+                });
     inputs.push_back(std::move(in));
   }
   for (const MarkerSpec& m : spec.markers) {
