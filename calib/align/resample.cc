@@ -24,10 +24,25 @@ double Median3(double a, double b, double c) {
   return std::max(std::min(a, b), std::min(std::max(a, b), c));
 }
 
-absl::Status CheckValues(absl::Span<const double> values, int num_channels) {
+// In sample blocks on `threads`; the first non-finite value overall is named
+// (each block finds its first, the lowest block's wins), whatever the split.
+absl::Status CheckValues(absl::Span<const double> values, int num_channels, ThreadBudget* threads) {
   const size_t ch = static_cast<size_t>(num_channels);
-  for (size_t k = 0; k < values.size(); ++k) {
-    if (!std::isfinite(values[k])) {
+  const int64_t n = static_cast<int64_t>(values.size() / ch);
+  const int64_t chunks = NumChunks(n, kPrefilterChunkSamples);
+  std::vector<size_t> first_bad(static_cast<size_t>(chunks), values.size());
+  ParallelFor(threads, chunks, [&](int, int64_t chunk) {
+    const size_t begin = static_cast<size_t>(chunk * kPrefilterChunkSamples) * ch;
+    const size_t end = static_cast<size_t>(std::min(n, (chunk + 1) * kPrefilterChunkSamples)) * ch;
+    for (size_t k = begin; k < end; ++k) {
+      if (!std::isfinite(values[k])) {
+        first_bad[static_cast<size_t>(chunk)] = k;
+        return;
+      }
+    }
+  });
+  for (size_t k : first_bad) {
+    if (k < values.size()) {
       return absl::InvalidArgumentError(
           absl::StrFormat("values[%d][%d] = %g: must be finite", k / ch, k % ch, values[k]));
     }
@@ -173,7 +188,7 @@ absl::StatusOr<ResampledStream> ResampleStream(absl::Span<const double> sensor_t
       !s.ok()) {
     return s;
   }
-  if (absl::Status s = CheckValues(values, num_channels); !s.ok()) return s;
+  if (absl::Status s = CheckValues(values, num_channels, threads); !s.ok()) return s;
   return ResampleChecked(sensor_timestamps_s, values, num_channels, target_timestamps_s, offset_s,
                          options, threads);
 }

@@ -157,6 +157,23 @@ TEST(ResampleTest, ThreadBudgetGivesBitIdenticalResults) {
   }
 }
 
+// Checked in blocks on the budget: still the first bad value of the stream.
+TEST(ResampleTest, ValidationNamesTheFirstBadValueWithThreads) {
+  std::vector<double> t_s;
+  std::vector<double> v;
+  for (int i = 0; i < 40000; ++i) {
+    t_s.push_back(i * 1e-3);
+    v.push_back(i);
+    v.push_back(-i);
+  }
+  v[2 * 35000] = NAN;      // a later block
+  v[2 * 20000 + 1] = NAN;  // the first one, in an earlier block
+  ThreadBudget budget(2);
+  ThreadBudget::Lease base = budget.Acquire();
+  EXPECT_THAT(ResampleStream(t_s, v, 2, {0.5}, 0, {}, &budget).status().message(),
+              HasSubstr("values[20000][1]"));
+}
+
 TEST(ResampleTest, ValidationNamesFieldAndIndex) {
   const std::vector<double> t_s = {0, 1, 0.5, 2};
   const std::vector<double> v = {1, 2, 3, 4};

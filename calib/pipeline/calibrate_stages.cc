@@ -175,7 +175,7 @@ absl::Status CalibrationRun::TimeAlignment() {
     absl::StatusOr<Eigen::MatrixXd> raw =
         ResampledRaw(*s, filtered[inputs.size()], spec, seed_offset_s, {}, options.threads);
     if (!raw.ok()) return raw.status();
-    in.initial_angles_rad = *raw;
+    in.initial_angles_rad = *std::move(raw);  // converted in place
     // Fixed blocks of frames (each value on its own: any thread count gives
     // the same angles).
     constexpr int64_t kFramesPerChunk = 8192;
@@ -185,9 +185,8 @@ absl::Status CalibrationRun::TimeAlignment() {
                   const int64_t end = std::min(frames, (chunk + 1) * kFramesPerChunk);
                   for (int64_t f = chunk * kFramesPerChunk; f < end; ++f) {
                     for (int k = 0; k < n; ++k) {
-                      const double v = (*raw)(k, f);
-                      in.initial_angles_rad(k, f) =
-                          std::isfinite(v) ? manual[k].AngleRadFromRaw(v) : v;
+                      double& v = in.initial_angles_rad(k, f);
+                      if (std::isfinite(v)) v = manual[k].AngleRadFromRaw(v);
                     }
                   }
                 });
