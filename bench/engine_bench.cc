@@ -292,7 +292,7 @@ int main(int argc, char** argv) {
         1e3 * v.calibrated.p95_m, 1e3 * v.calibrated.max_m);
   }
   std::printf("zero 1-sigma from the site priors (deg):");
-  for (const auto& j : r.joints) std::printf(" %s %.2f", j.joint.c_str(), j.zero_sigma_deg);
+  for (const auto& j : r.joints) std::printf(" %s %.2f", j.joint.c_str(), j.zero_gauge_sigma_deg);
   std::printf("\n");
   for (const std::string& w : r.warnings) std::printf("warning: %s\n", w.c_str());
   for (const auto& j : r.joints) {

@@ -174,7 +174,7 @@ TEST_F(CalibctlTest, CalibrateShowExportValidate) {
   EXPECT_THAT(run.out, HasSubstr("robots/hand-1/calibrations/cal-1 succeeded in "));
   EXPECT_THAT(run.out, HasSubstr("  state:      succeeded\n"));
   EXPECT_THAT(run.out, HasSubstr("joints (24):\n  JOINT  KIND"));
-  EXPECT_THAT(run.out, HasSubstr("CHANGE VS MANUAL (deg)  ZERO 1-SIGMA (deg)  WARNINGS"));
+  EXPECT_THAT(run.out, HasSubstr("CHANGE VS MANUAL (deg)  1-SIGMA RMS (deg)  ZERO 1-SIGMA (deg)  WARNINGS"));
   EXPECT_THAT(run.out, HasSubstr("loop test (fingertip contact error, mm):"));
   EXPECT_THAT(run.out, HasSubstr("robots/hand-1/sessions/loop-th-ff  th-ff  manual"));
   EXPECT_THAT(run.out, HasSubstr("transform (mocap -> model"));
