@@ -205,6 +205,12 @@ absl::Status CalibrationRun::Alignment() {
       SolveTracking(*kin, inputs, priors, options.tracking, progress, options.threads);
   if (!solved.ok()) return solved.status();
   tracked.emplace(*std::move(solved));
+  if (!tracked->converged) {
+    result.warnings.push_back(absl::StrFormat(
+        "not_converged: alignment stopped at its cap of %d iterations "
+        "(tracking.max_alternation_rounds) before its tolerance; sites and transform may be off",
+        options.tracking.max_alternation_rounds));
+  }
   result.rotation = tracked->state.rotation;
   result.translation_m = tracked->state.translation_m;
   result.sites = tracked->state.sites;

@@ -258,6 +258,27 @@ TEST(Calibrate, DegenerateJointsAreFlaggedNotGarbage) {
   EXPECT_EQ(r->joints[spec.SensorIndex("RFJ3")].status, JointStatus::kOk);
 }
 
+// An alignment stopped by its iteration cap says so in the result, naming
+// its stage; the reference run, with the default cap, does not.
+TEST(Calibrate, AnAlignmentCapReachedIsANotConvergedWarning) {
+  const SimulatedRun& run = Reference();
+  ASSERT_TRUE(run.result.ok()) << run.result.status();
+  for (const std::string& w : run.result->warnings) {
+    EXPECT_EQ(w.find("not_converged: alignment"), std::string::npos) << w;
+  }
+  CalibrationOptions o = Fast();
+  o.clock_offset_s = run.sim.truth.sensor_clock_offset_s;
+  o.tracking.max_alternation_rounds = 1;
+  const SessionData s = Truncated(run.sessions[0], 9600);  // 20 s
+  absl::StatusOr<CalibrationResult> r = Calibrate(testing::BuiltinHand(), {s}, o, nullptr);
+  ASSERT_TRUE(r.ok()) << r.status();
+  bool warned = false;
+  for (const std::string& w : r->warnings) {
+    warned |= w.find("not_converged: alignment stopped at its cap of 1 iterations") == 0;
+  }
+  EXPECT_TRUE(warned);
+}
+
 // A thumb base joint whose tracking fit cannot run still gets its loop
 // closure correction, but on top of the jig table: the result says so.
 TEST(Calibrate, LoopClosureOnAKeptManualTableIsFlagged) {
