@@ -70,6 +70,18 @@ class ThreadBudget {
   int in_use_ ABSL_GUARDED_BY(mu_) = 0;
 };
 
+// Workers a ParallelFor on `budget` can use at most (its slots; 1 without a
+// budget): size per-worker scratch (an mjData, a solver) with it.
+inline int MaxWorkers(const ThreadBudget* budget) {
+  return budget != nullptr ? budget->slots() : 1;
+}
+
+// Chunks of `per_chunk` (>= 1) items covering `items` items, the last one
+// short.
+inline int64_t NumChunks(int64_t items, int64_t per_chunk) {
+  return (items + per_chunk - 1) / per_chunk;
+}
+
 // Calls body(worker, chunk) for every chunk in [0, num_chunks), on the
 // calling thread and on up to max_threads - 1 extra threads leased from
 // `budget` (null: the caller alone). worker in [0, threads used) tells the

@@ -258,7 +258,7 @@ absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
   std::vector<double> grid_d(n), grid_c(n);
   for (int i = 0; i < n; ++i) grid_d[i] = options.search_min_s + i * options.grid_step_s;
   // The grid points are independent: scored in parallel, one scratch each.
-  std::vector<SensorReader::Scratch> scratches(threads != nullptr ? threads->slots() : 1);
+  std::vector<SensorReader::Scratch> scratches(MaxWorkers(threads));
   ParallelFor(threads, n, [&](int worker, int64_t i) {
     grid_c[i] = cost_with(&scratches[worker], grid_d[i], nullptr);
   });

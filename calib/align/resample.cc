@@ -17,8 +17,6 @@ namespace {
 constexpr int64_t kPrefilterChunkSamples = 16384;
 constexpr int64_t kInterpolateChunkTargets = 8192;
 
-int64_t NumChunks(int64_t items, int64_t per_chunk) { return (items + per_chunk - 1) / per_chunk; }
-
 // The middle of three values (finite, as the callers check or the data are).
 double Median3(double a, double b, double c) {
   return std::max(std::min(a, b), std::min(std::max(a, b), c));

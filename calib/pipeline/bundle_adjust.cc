@@ -31,8 +31,8 @@ struct FrameBlocks {
 // depend on the number of threads.
 constexpr int64_t kFramesPerChunk = 64;
 
-int64_t NumChunks(size_t frames) {
-  return (static_cast<int64_t>(frames) + kFramesPerChunk - 1) / kFramesPerChunk;
+int64_t FrameChunks(size_t frames) {
+  return NumChunks(static_cast<int64_t>(frames), kFramesPerChunk);
 }
 
 class Bundle {
@@ -50,7 +50,7 @@ class Bundle {
   double Evaluate(const SiteTransformState& state, const AlignmentFrames& frames,
                   const std::vector<Eigen::VectorXd>& angles, std::vector<FrameBlocks>* blocks,
                   Eigen::MatrixXd* hgg, Eigen::VectorXd* gg) const {
-    const int64_t chunks = NumChunks(frames.size());
+    const int64_t chunks = FrameChunks(frames.size());
     struct Partial {
       double cost = 0;
       Eigen::MatrixXd hgg;
@@ -238,13 +238,9 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
     return absl::FailedPreconditionError("no marker is visible in any frame used for alignment");
   }
 
-  std::vector<MjDataPtr> data;
-  for (int w = 0; w < (threads != nullptr ? threads->slots() : 1); ++w) {
-    absl::StatusOr<MjDataPtr> d = kin.composed().model.MakeData();
-    if (!d.ok()) return d.status();
-    data.push_back(*std::move(d));
-  }
-  Bundle bundle(kin, priors, options, std::move(data), threads);
+  absl::StatusOr<std::vector<MjDataPtr>> data = MakeDataPerWorker(kin, threads);
+  if (!data.ok()) return data.status();
+  Bundle bundle(kin, priors, options, *std::move(data), threads);
   // The limits, widened so that joints resting at a stop scatter both ways
   // (a clamp makes their residuals one-sided, and the sites absorb that).
   std::vector<double> lower(n), upper(n);
@@ -279,7 +275,7 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
     Eigen::MatrixXd schur = hgg;
     schur.diagonal() += lambda * hgg.diagonal();
     Eigen::VectorXd rhs = gg;
-    const int64_t chunks = NumChunks(frames->size());
+    const int64_t chunks = FrameChunks(frames->size());
     std::vector<Eigen::MatrixXd> schur_part(chunks);
     std::vector<Eigen::VectorXd> rhs_part(chunks);
     ParallelFor(threads, chunks, [&](int, int64_t c) {

@@ -180,7 +180,7 @@ absl::Status CalibrationRun::TimeAlignment() {
     // the same angles).
     constexpr int64_t kFramesPerChunk = 8192;
     const int64_t frames = s->num_frames();
-    ParallelFor(options.threads, (frames + kFramesPerChunk - 1) / kFramesPerChunk,
+    ParallelFor(options.threads, NumChunks(frames, kFramesPerChunk),
                 [&](int, int64_t chunk) {
                   const int64_t end = std::min(frames, (chunk + 1) * kFramesPerChunk);
                   for (int64_t f = chunk * kFramesPerChunk; f < end; ++f) {

@@ -45,8 +45,7 @@ class Problem {
   double Evaluate(const Point& p, Eigen::MatrixXd* h, Eigen::VectorXd* g) const {
     // The frames in fixed chunks, in parallel; partial sums added in chunk
     // order, so the result does not depend on the number of threads.
-    const int64_t chunks =
-        (static_cast<int64_t>(frames_.size()) + kFramesPerChunk - 1) / kFramesPerChunk;
+    const int64_t chunks = NumChunks(static_cast<int64_t>(frames_.size()), kFramesPerChunk);
     struct Partial {
       double cost = 0;
       Eigen::MatrixXd h;
@@ -232,13 +231,9 @@ absl::StatusOr<DirectRefineSummary> RefineOnMarkers(
     layout.joint_column.push_back(refine[k] ? layout.size : -1);
     if (refine[k]) layout.size += 2;
   }
-  std::vector<MjDataPtr> data;
-  for (int w = 0; w < (threads != nullptr ? threads->slots() : 1); ++w) {
-    absl::StatusOr<MjDataPtr> d = kin.composed().model.MakeData();
-    if (!d.ok()) return d.status();
-    data.push_back(*std::move(d));
-  }
-  Problem problem(kin, priors, frames, base, layout, options, std::move(data), threads);
+  absl::StatusOr<std::vector<MjDataPtr>> data = MakeDataPerWorker(kin, threads);
+  if (!data.ok()) return data.status();
+  Problem problem(kin, priors, frames, base, layout, options, *std::move(data), threads);
 
   Point p{*state, Eigen::VectorXd::Zero(n), Eigen::VectorXd::Ones(n)};
   DirectRefineSummary summary;

@@ -72,4 +72,15 @@ Eigen::Vector3d HandKinematics::JacobianColumn(const mjData& data, int joint,
   return axis.cross(x - anchor);
 }
 
+absl::StatusOr<std::vector<MjDataPtr>> MakeDataPerWorker(const HandKinematics& kin,
+                                                         const ThreadBudget* threads) {
+  std::vector<MjDataPtr> data;
+  for (int w = 0; w < MaxWorkers(threads); ++w) {
+    absl::StatusOr<MjDataPtr> d = kin.composed().model.MakeData();
+    if (!d.ok()) return d.status();
+    data.push_back(*std::move(d));
+  }
+  return data;
+}
+
 }  // namespace calib::pipeline

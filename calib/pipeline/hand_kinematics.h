@@ -31,6 +31,7 @@
 
 #include "absl/status/statusor.h"
 #include "calib/compose.h"
+#include "calib/thread_budget.h"
 
 namespace calib::pipeline {
 
@@ -78,6 +79,11 @@ class HandKinematics {
   std::vector<int> marker_body_, fingertip_body_;
   std::vector<std::vector<int>> marker_joints_, joint_markers_, fingertip_joints_;
 };
+
+// One mjData of kin's model per worker a ParallelFor on `threads` can use
+// (MaxWorkers): mjData is per-thread scratch.
+absl::StatusOr<std::vector<MjDataPtr>> MakeDataPerWorker(const HandKinematics& kin,
+                                                         const ThreadBudget* threads);
 
 }  // namespace calib::pipeline
 

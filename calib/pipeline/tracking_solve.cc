@@ -192,9 +192,9 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
 
   PoseSolverOptions pose_options = options.pose;
   pose_options.limit_margin = options.limit_margin_rad;
-  const int max_workers = threads != nullptr ? threads->slots() : 1;
-  std::vector<std::optional<PoseSolver>> alignment_solvers(max_workers);
-  for (std::optional<PoseSolver>& solver : alignment_solvers) {
+  // One solver per worker, for the alignment frames and the final pass.
+  std::vector<std::optional<PoseSolver>> solvers(MaxWorkers(threads));
+  for (std::optional<PoseSolver>& solver : solvers) {
     absl::StatusOr<PoseSolver> created = PoseSolver::Create(kin, pose_options);
     if (!created.ok()) return created.status();
     solver.emplace(*std::move(created));
@@ -202,8 +202,7 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   // Each frame from its own start: independent, so in parallel chunks.
   auto solve_alignment_frames = [&]() {
     std::atomic<bool> cancelled{false};
-    const int64_t chunks =
-        (static_cast<int64_t>(frames.size()) + kFinalPassChunkFrames - 1) / kFinalPassChunkFrames;
+    const int64_t chunks = NumChunks(static_cast<int64_t>(frames.size()), kFinalPassChunkFrames);
     ParallelFor(threads, chunks, [&](int worker, int64_t c) {
       if (cancelled.load()) return;
       if (worker == 0 && progress && !progress(Stage::kAlignment, 0.05)) {
@@ -212,9 +211,8 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
       }
       const size_t end = std::min(frames.size(), static_cast<size_t>((c + 1) * kFinalPassChunkFrames));
       for (size_t f = static_cast<size_t>(c * kFinalPassChunkFrames); f < end; ++f) {
-        alignment_solvers[worker]->Solve(ToModel(result.state, frames.mocap_m[f]),
-                                         frames.visible[f].data(), result.state.sites,
-                                         &frames.angles_rad[f]);
+        solvers[worker]->Solve(ToModel(result.state, frames.mocap_m[f]), frames.visible[f].data(),
+                               result.state.sites, &frames.angles_rad[f]);
       }
     });
     return !cancelled.load();
@@ -275,14 +273,6 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   // cold, as a session's first frame does, so the result does not depend on
   // the number of threads).
   const auto start = std::chrono::steady_clock::now();
-  PoseSolverOptions final_options = options.pose;
-  final_options.limit_margin = options.limit_margin_rad;
-  std::vector<std::optional<PoseSolver>> solvers(max_workers);
-  for (std::optional<PoseSolver>& solver : solvers) {
-    absl::StatusOr<PoseSolver> created = PoseSolver::Create(kin, final_options);
-    if (!created.ok()) return created.status();
-    solver.emplace(*std::move(created));
-  }
   int64_t total_frames = 0;
   for (const TrackingInput& in : inputs) {
     total_frames += std::min<int64_t>(in.session->num_frames(), options.max_fit_frames_per_session);
