@@ -50,7 +50,7 @@ for n in "${LENGTHS[@]}"; do
   hwm=$(awk '/VmHWM/ {print $2}' "/proc/$PID/status")
   stop_calibd
   printf '%5d s session: job %.1f s (calibctl wall), calibd peak RSS %d MB\n' "$n" \
-    "$(echo "$t1 - $t0" | bc)" $((hwm / 1024))
+    "$(awk -v a="$t0" -v b="$t1" 'BEGIN {print b - a}')" $((hwm / 1024))
   grep -E "stage times|clock offset" "$WORK/out$n" | sed 's/^/    /'
   rm -f "$db"*
 done
