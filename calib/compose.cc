@@ -587,6 +587,13 @@ absl::StatusOr<ComposedModel> ComposeModelFromFile(const std::string& path, cons
                  dir);
 }
 
+ComposedModel ComposedModel::WithModel(Model corrected) const {
+  ComposedModel out{std::move(corrected), spec, dropped, marker_site_ids, marker_body_ids,
+                    extension_body_ids, extension_tip_site_ids, fingertip_site_ids,
+                    fingertip_body_ids, sensor_joint_ids, sensor_qpos_addresses};
+  return out;
+}
+
 void ComposedModel::SetPose(const Eigen::VectorXd& angles_rad, mjData* data) const {
   CALIB_CHECK(angles_rad.size() == num_sensors());
   for (int i = 0; i < num_sensors(); ++i) data->qpos[sensor_qpos_addresses[i]] = angles_rad[i];

@@ -80,6 +80,11 @@ struct ComposedModel {
 
   int num_sensors() const { return static_cast<int>(sensor_joint_ids.size()); }
 
+  // This composition with `corrected` as its model: a copy of this->model
+  // with different geometry (Model::WithGeometry), so every index above
+  // still holds. The spec and the dropped list are copied.
+  ComposedModel WithModel(Model corrected) const;
+
   // Writes the sensor joints' angles (spec.sensors order, radians) into
   // data->qpos and runs mj_kinematics. Joints without a sensor keep whatever
   // data->qpos holds (qpos0 for a fresh MakeData()). `data` must come from

@@ -421,6 +421,16 @@ absl::StatusOr<Model> Model::FromFile(const std::string& path) {
   return Model(std::move(loaded->first), path, std::move(loaded->second));
 }
 
+absl::StatusOr<Model> Model::WithGeometry(absl::FunctionRef<void(mjModel& model)> edit,
+                                          std::string_view label) const {
+  MjModelPtr copy;
+  absl::Status s = GuardMujoco("mj_copyModel", [&] { copy.reset(mj_copyModel(nullptr, model_.get())); });
+  if (!s.ok()) return s;
+  if (copy == nullptr) return absl::InternalError("mj_copyModel: MuJoCo could not copy the model");
+  edit(*copy);
+  return Model(std::move(copy), absl::StrCat(source_name_, ToAbsl(label)), load_warning_);
+}
+
 std::optional<int> Model::JointId(std::string_view name) const { return Lookup(joint_ids_, name); }
 std::optional<int> Model::BodyId(std::string_view name) const { return Lookup(body_ids_, name); }
 std::optional<int> Model::SiteId(std::string_view name) const { return Lookup(site_ids_, name); }

@@ -182,6 +182,17 @@ class Model {
   // Errors: INTERNAL if MuJoCo cannot allocate it.
   absl::StatusOr<MjDataPtr> MakeData() const;
 
+  // A copy of this model whose kinematic geometry `edit` changes: body_pos,
+  // body_quat, jnt_pos, jnt_axis (unit), site_pos and the like, in their
+  // local frames. The structure (counts, names, tree, addresses) must stay
+  // as it is; the copy keeps the names and the source name (`label` is
+  // appended to it, e.g. " (corrected)"). For the simulator's true hand and
+  // the identified (corrected) model, so that kinematics computed with the
+  // copy need no recompilation.
+  // Errors: INTERNAL if MuJoCo cannot copy the model.
+  absl::StatusOr<Model> WithGeometry(absl::FunctionRef<void(mjModel& model)> edit,
+                                     std::string_view label) const;
+
  private:
   using NameIndex = absl::flat_hash_map<std::string, int>;
 

@@ -130,6 +130,23 @@ TEST_F(HandTest, HasTheShadowJointsInOrderWithTheirRanges) {
   }
 }
 
+TEST_F(HandTest, WithGeometryEditsACopyOnly) {
+  const int distal = *model_->BodyId("ffdistal");
+  absl::StatusOr<Model> moved = model_->WithGeometry(
+      [&](mjModel& m) { m.body_pos[3 * distal + 0] += 0.001; }, " (moved)");
+  ASSERT_TRUE(moved.ok()) << moved.status();
+  EXPECT_EQ(moved->source_name(), model_->source_name() + " (moved)");
+  EXPECT_EQ(moved->BodyId("ffdistal"), distal);
+  auto moved_data = moved->MakeData();
+  ASSERT_TRUE(moved_data.ok());
+  mj_kinematics(&moved->mj(), moved_data->get());
+  mj_kinematics(&model_->mj(), data_.get());
+  // The copy's distal body moved 1 mm along its parent's x (parallel to the
+  // world's at the zero pose); the original did not change.
+  EXPECT_NEAR((*moved_data)->xpos[3 * distal] - data_->xpos[3 * distal], 0.001, 1e-12);
+  EXPECT_NEAR((*moved_data)->xpos[3 * distal + 1], data_->xpos[3 * distal + 1], 1e-12);
+}
+
 TEST_F(HandTest, LooksUpBodiesAndSitesByName) {
   EXPECT_EQ(model_->BodyId("world"), 0);
   ASSERT_TRUE(model_->BodyId("forearm").has_value());
