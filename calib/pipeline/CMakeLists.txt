@@ -13,6 +13,7 @@ add_library(calib_pipeline STATIC
   session_data.cc
   joint_calibration.cc
   hand_kinematics.cc
+  kinematic_corrections.cc
   pose_solver.cc
   bundle_adjust.cc
   tracking_solve.cc
@@ -35,6 +36,7 @@ add_library(calib_test_sessions STATIC ${CMAKE_SOURCE_DIR}/calib/testing/simulat
 target_link_libraries(calib_test_sessions PUBLIC calib_pipeline calib_sim calib_test_hand)
 
 calib_test(hand_kinematics_test DEPS calib_pipeline calib_test_hand)
+calib_test(kinematic_corrections_test DEPS calib_pipeline calib_test_hand)
 calib_test(tracking_solve_test DEPS calib_test_sessions)
 calib_test(gross_outliers_test DEPS calib_pipeline)
 calib_test(session_data_test DEPS calib_pipeline)
