@@ -14,6 +14,7 @@ add_library(calib_pipeline STATIC
   joint_calibration.cc
   hand_kinematics.cc
   kinematic_corrections.cc
+  kinematic_identifiability.cc
   pose_solver.cc
   bundle_adjust.cc
   tracking_solve.cc
@@ -37,6 +38,7 @@ target_link_libraries(calib_test_sessions PUBLIC calib_pipeline calib_sim calib_
 
 calib_test(hand_kinematics_test DEPS calib_pipeline calib_test_hand)
 calib_test(kinematic_corrections_test DEPS calib_pipeline calib_test_hand)
+calib_test(bundle_adjust_test DEPS calib_pipeline calib_test_hand)
 calib_test(tracking_solve_test DEPS calib_test_sessions)
 calib_test(gross_outliers_test DEPS calib_pipeline)
 calib_test(session_data_test DEPS calib_pipeline)

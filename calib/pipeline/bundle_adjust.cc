@@ -106,14 +106,41 @@ Eigen::VectorXd BoundedFrameStep(const FrameBlocks& b, double lambda, const Eige
 
 class Bundle {
  public:
+  // `kinematics` may be null (no kinematic unknowns); else it must outlive
+  // this object, and Init() must succeed before use.
   Bundle(const HandKinematics& kin, const SitePriors& priors, const BundleOptions& options,
-         std::vector<MjDataPtr> data, ThreadBudget* threads)
-      : kin_(kin), priors_(priors), options_(options), data_(std::move(data)), threads_(threads) {
-    shared_ = 6 + 3 * kin.num_markers();
+         std::vector<MjDataPtr> data, ThreadBudget* threads, const KinematicParameters* kinematics)
+      : kin_(kin),
+        priors_(priors),
+        options_(options),
+        data_(std::move(data)),
+        threads_(threads),
+        params_(kinematics != nullptr && !kinematics->empty() ? kinematics : nullptr) {
+    shared_base_ = 6 + 3 * kin.num_markers();
+    shared_ = shared_base_ + (params_ != nullptr ? static_cast<int>(params_->size()) : 0);
+    marker_params_.resize(kin.num_markers());
+    max_marker_columns_ = 9;
+    for (int m = 0; m < kin.num_markers() && params_ != nullptr; ++m) {
+      const std::vector<int>& joints = kin.marker_joints(m);
+      for (size_t i = 0; i < params_->size(); ++i) {
+        if (std::binary_search(joints.begin(), joints.end(), (*params_)[i].joint)) {
+          marker_params_[m].push_back(static_cast<int>(i));
+        }
+      }
+      max_marker_columns_ = std::max(max_marker_columns_, 9 + static_cast<int>(marker_params_[m].size()));
+    }
+  }
+  absl::Status Init() {
+    if (params_ == nullptr) return absl::OkStatus();
+    model_ = CopyMjModel(kin_.composed().model.mj());
+    if (model_ == nullptr) return absl::InternalError("alignment: MuJoCo could not copy the model");
+    return absl::OkStatus();
   }
   int shared() const { return shared_; }
+  int shared_base() const { return shared_base_; }
 
   // Frame f's robust cost at (state, q), on the caller's thread.
+  // The model must be prepared for `state` (the last Evaluate's).
   double FrameCost(const SiteTransformState& state, const AlignmentFrames& frames, size_t f,
                    const Eigen::VectorXd& q) const {
     return EvaluateFrame(state, frames, q, f, data_[0].get(), nullptr, nullptr, nullptr);
@@ -125,8 +152,12 @@ class Bundle {
   // frame_costs (sized frames.size()) receives each frame's robust cost.
   double Evaluate(const SiteTransformState& state, const AlignmentFrames& frames,
                   const std::vector<Eigen::VectorXd>& angles, std::vector<double>* frame_costs,
-                  std::vector<FrameBlocks>* blocks, Eigen::MatrixXd* hgg,
-                  Eigen::VectorXd* gg) const {
+                  std::vector<FrameBlocks>* blocks, Eigen::MatrixXd* hgg, Eigen::VectorXd* gg) {
+    // The corrected model, read by every worker's FK below.
+    if (params_ != nullptr) {
+      local_derivatives_ =
+          ApplyKinematicCorrections(kin_.composed(), *params_, state.kinematic_values, model_.get());
+    }
     const int64_t chunks = FrameChunks(frames.size());
     struct Partial {
       double cost = 0;
@@ -171,6 +202,15 @@ class Bundle {
         (*hgg)(SiteColumn(m) + a, SiteColumn(m) + a) += inv_s2;
       }
     }
+    // Kinematic priors: each correction within the model tolerance.
+    for (int i = 0; params_ != nullptr && i < static_cast<int>(params_->size()); ++i) {
+      const double inv_s2 = 1.0 / ((*params_)[i].prior_sigma * (*params_)[i].prior_sigma);
+      const double v = state.kinematic_values[i];
+      cost += inv_s2 * v * v;
+      if (blocks == nullptr) continue;
+      (*gg)[shared_base_ + i] += inv_s2 * v;
+      (*hgg)(shared_base_ + i, shared_base_ + i) += inv_s2;
+    }
     return cost;
   }
 
@@ -185,8 +225,10 @@ class Bundle {
     const int n = kin_.num_joints();
     double cost = 0;
     Eigen::Matrix<double, 3, Eigen::Dynamic, 0, 3, 16> jq;
-    Eigen::Matrix<double, 3, 9> jg;
-    kin_.composed().SetPose(q, data);
+    Eigen::Matrix3Xd jg(3, max_marker_columns_);
+    const mjModel& model = params_ != nullptr ? *model_ : kin_.composed().model.mj();
+    for (int k = 0; k < n; ++k) data->qpos[kin_.composed().sensor_qpos_addresses[k]] = q[k];
+    mj_kinematics(&model, data);
     if (b != nullptr) {
       b->hqq.setZero(n, n);
       b->hqg.setZero(n, shared_);
@@ -210,16 +252,26 @@ class Bundle {
       jg.block<3, 3>(0, 3).setIdentity();
       jg.block<3, 3>(0, 6) =
           -Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(data->xmat + 9 * body);
+      const std::vector<int>& kp = marker_params_[m];
+      const int g = 9 + static_cast<int>(kp.size());
+      for (size_t i = 0; i < kp.size(); ++i) {
+        const KinematicParameter& p = (*params_)[kp[i]];
+        jg.col(9 + static_cast<Eigen::Index>(i)) =
+            -KinematicColumn(model, *data, kin_.composed().sensor_joint_ids[p.joint], p.kind,
+                             local_derivatives_[kp[i]], x);
+      }
       const double w = inv_noise2 / (1.0 + s / c2);
-      auto gcol = [m](int a) { return a < 6 ? a : SiteColumn(m) + a - 6; };
+      auto gcol = [&](int a) {
+        return a < 6 ? a : a < 9 ? SiteColumn(m) + a - 6 : shared_base_ + kp[a - 9];
+      };
       for (int a = 0; a < k; ++a) {
         b->gq[joints[a]] += w * jq.col(a).dot(r);
         for (int c = 0; c < k; ++c) b->hqq(joints[a], joints[c]) += w * jq.col(a).dot(jq.col(c));
-        for (int c = 0; c < 9; ++c) b->hqg(joints[a], gcol(c)) += w * jq.col(a).dot(jg.col(c));
+        for (int c = 0; c < g; ++c) b->hqg(joints[a], gcol(c)) += w * jq.col(a).dot(jg.col(c));
       }
-      for (int a = 0; a < 9; ++a) {
+      for (int a = 0; a < g; ++a) {
         (*gg)[gcol(a)] += w * jg.col(a).dot(r);
-        for (int c = 0; c < 9; ++c) (*hgg)(gcol(a), gcol(c)) += w * jg.col(a).dot(jg.col(c));
+        for (int c = 0; c < g; ++c) (*hgg)(gcol(a), gcol(c)) += w * jg.col(a).dot(jg.col(c));
       }
     }
     return cost;
@@ -230,7 +282,13 @@ class Bundle {
   const BundleOptions& options_;
   std::vector<MjDataPtr> data_;  // one per worker of ParallelFor
   ThreadBudget* threads_;
-  int shared_ = 0;
+  const KinematicParameters* params_;  // null: no kinematic unknowns
+  MjModelPtr model_;                   // the corrected model, with params_
+  std::vector<Eigen::Vector3d> local_derivatives_;
+  std::vector<std::vector<int>> marker_params_;  // parameters moving each marker
+  int max_marker_columns_ = 9;
+  int shared_base_ = 0;  // transform and sites
+  int shared_ = 0;       // and the kinematic parameters
 };
 
 }  // namespace
@@ -293,7 +351,8 @@ absl::Status BundleOptions::Validate() const {
 
 absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SitePriors& priors,
                                           const BundleOptions& options, AlignmentFrames* frames,
-                                          SiteTransformState* state, ThreadBudget* threads) {
+                                          SiteTransformState* state, ThreadBudget* threads,
+                                          const KinematicParameters* kinematics) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   const int markers = kin.num_markers();
   const int n = kin.num_joints();
@@ -323,7 +382,23 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
 
   absl::StatusOr<std::vector<MjDataPtr>> data = MakeDataPerWorker(kin, threads);
   if (!data.ok()) return data.status();
-  Bundle bundle(kin, priors, options, *std::move(data), threads);
+  const int num_params = kinematics != nullptr ? static_cast<int>(kinematics->size()) : 0;
+  if (state->kinematic_values.size() == 0) state->kinematic_values.setZero(num_params);
+  if (state->kinematic_values.size() != num_params) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "state: %d kinematic values for %d parameters", state->kinematic_values.size(), num_params));
+  }
+  for (int i = 0; i < num_params; ++i) {
+    const KinematicParameter& p = (*kinematics)[i];
+    if (!(p.prior_sigma > 0) || p.joint < 0 || p.joint >= n ||
+        kin.composed().model.GetJointType(kin.composed().sensor_joint_ids[p.joint]) !=
+            JointType::kHinge) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "kinematic parameter %d: needs a hinge sensor joint and prior_sigma > 0", i));
+    }
+  }
+  Bundle bundle(kin, priors, options, *std::move(data), threads, kinematics);
+  if (absl::Status s = bundle.Init(); !s.ok()) return s;
   // The limits, widened so that joints resting at a stop scatter both ways
   // (a clamp makes their residuals one-sided, and the sites absorb that).
   std::vector<double> lower(n), upper(n);
@@ -355,16 +430,15 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
   std::vector<Eigen::VectorXd> frame_v(frames->size());
   Eigen::LDLT<Eigen::MatrixXd> ldlt;
   bool held_valid = false;
-  while (summary.iterations < options.max_iterations) {
-    if (options.keep_going && !options.keep_going(summary.iterations)) {
-      return absl::CancelledError("calibration cancelled during alignment");
-    }
-    ++summary.iterations;
-    // Per frame: hold joints on a bound whose gradient points outward, then
-    // eliminate the frame's angles (Schur complement onto the shared block).
-    Eigen::MatrixXd schur = hgg;
-    schur.diagonal() += lambda * hgg.diagonal();
-    Eigen::VectorXd rhs = gg;
+  // Per frame: hold joints on a bound whose gradient points outward, then
+  // eliminate the frame's angles: the Schur complement onto the shared block
+  // at damping `damping` and its right-hand side.
+  auto reduce = [&](double damping, Eigen::MatrixXd* schur_out, Eigen::VectorXd* rhs_out) {
+    Eigen::MatrixXd& schur = *schur_out;
+    Eigen::VectorXd& rhs = *rhs_out;
+    schur = hgg;
+    schur.diagonal() += damping * hgg.diagonal();
+    rhs = gg;
     const int64_t chunks = FrameChunks(frames->size());
     std::vector<Eigen::MatrixXd> schur_part(chunks);
     std::vector<Eigen::VectorXd> rhs_part(chunks);
@@ -386,7 +460,7 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
         }
         Eigen::MatrixXd a, hqg;
         Eigen::VectorXd gq;
-        DampedFrameSystem(b, lambda, &a, &hqg, &gq);
+        DampedFrameSystem(b, damping, &a, &hqg, &gq);
         // A_f is positive definite: J'WJ plus a positive diagonal.
         frame_llt.compute(a);
         frame_l[f] = frame_llt.matrixL();
@@ -405,6 +479,15 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
     }
     schur += reduction.selfadjointView<Eigen::Lower>();
     held_valid = true;
+  };
+  while (summary.iterations < options.max_iterations) {
+    if (options.keep_going && !options.keep_going(summary.iterations)) {
+      return absl::CancelledError("calibration cancelled during alignment");
+    }
+    ++summary.iterations;
+    Eigen::MatrixXd schur;
+    Eigen::VectorXd rhs;
+    reduce(lambda, &schur, &rhs);
     ldlt.compute(schur);
     const Eigen::VectorXd step_shared = ldlt.solve(-rhs);
     if (!step_shared.allFinite()) break;
@@ -428,10 +511,16 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
     // final pass anyway, and chasing their ill-conditioned valleys to the
     // last digit would cost iterations for nothing.
     double shared_step_m = 0.1 * step_shared.head<3>().norm();
-    for (int i = 3; i < shared; i += 3) {
+    for (int i = 3; i < bundle.shared_base(); i += 3) {
       shared_step_m = std::max(shared_step_m, step_shared.segment<3>(i).norm());
     }
+    for (int i = 0; i < num_params; ++i) {
+      const double lever_m =
+          (*kinematics)[i].kind == KinematicParameterKind::kAxisTilt ? 0.1 : 1.0;
+      shared_step_m = std::max(shared_step_m, lever_m * std::abs(step_shared[bundle.shared_base() + i]));
+    }
     SiteTransformState trial = internal::ApplySharedStep(*state, step_shared);
+    trial.kinematic_values += step_shared.tail(num_params);
     double trial_cost = bundle.Evaluate(trial, *frames, trial_angles, &trial_frame_costs,
                                         nullptr, nullptr, nullptr);
     // A few frames (a joint their markers barely see, far from its
@@ -477,6 +566,12 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
     }
   }
   summary.final_cost = cost;
+  if (num_params > 0) {
+    // At the solution (blocks, hgg and gg are always at *state), undamped.
+    held_valid = false;
+    Eigen::VectorXd unused;
+    reduce(0.0, &summary.information, &unused);
+  }
   return summary;
 }
 

@@ -40,6 +40,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "calib/pipeline/hand_kinematics.h"
+#include "calib/pipeline/kinematic_corrections.h"
 #include "calib/thread_budget.h"
 
 namespace calib::pipeline {
@@ -58,6 +59,9 @@ struct SiteTransformState {
   Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
   Eigen::Vector3d translation_m = Eigen::Vector3d::Zero();
   std::vector<Eigen::Vector3d> sites;  // in their bodies' frames, spec order
+  // Kinematic corrections (kinematic_corrections.h), one per parameter
+  // SolveBundle was given; empty when it was given none.
+  Eigen::VectorXd kinematic_values;
 };
 
 struct SitePriors {
@@ -102,9 +106,20 @@ struct BundleSummary {
   double final_cost = 0;
   std::vector<double> cost_history;  // after each accepted step
   bool converged = false;
+  // With kinematic parameters: the information (inverse covariance, in the
+  // objective's chi-square units) of the shared unknowns at the solution,
+  // the per-frame angles eliminated, undamped, priors included: rotation
+  // (3), translation (3), 3 per site, then one per kinematic parameter.
+  // Empty without kinematic parameters.
+  Eigen::MatrixXd information;
 };
 
 // Updates *state and frames->angles_rad (within the widened limits).
+// With `kinematics` non-null and non-empty, also estimates those kinematic
+// corrections (kinematic_corrections.h) with their priors
+// (value / prior_sigma)^2 as shared unknowns after the sites, starting from
+// state->kinematic_values (zeros when empty): the markers are then
+// predicted by the nominal model corrected by them.
 // Errors: INVALID_ARGUMENT for bad options or mismatched sizes;
 // FAILED_PRECONDITION when no marker is visible in any frame; CANCELLED when
 // keep_going returned false. The per-frame work (FK, Jacobians, the Schur
@@ -114,7 +129,8 @@ struct BundleSummary {
 absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SitePriors& priors,
                                           const BundleOptions& options, AlignmentFrames* frames,
                                           SiteTransformState* state,
-                                          ThreadBudget* threads = nullptr);
+                                          ThreadBudget* threads = nullptr,
+                                          const KinematicParameters* kinematics = nullptr);
 
 namespace internal {
 
@@ -124,6 +140,7 @@ namespace internal {
 Eigen::Matrix3d Skew(const Eigen::Vector3d& v);
 // `state` moved by the first 6 + 3 x sites entries of `step`: the rotation
 // increment applied on the left (R <- exp([theta]) R), the rest added.
+// Entries after those (the caller's own unknowns) are ignored.
 SiteTransformState ApplySharedStep(const SiteTransformState& state, const Eigen::VectorXd& step);
 
 }  // namespace internal
