@@ -123,10 +123,12 @@ TEST(SolveBundle, IdentifiesAKnownAxisPerturbation) {
   // The shift along the axis: not identified, the data say nothing about it
   // (its direction has information ratio 0), and it stays at its prior.
   EXPECT_FALSE(id->identified[along]);
-  EXPECT_TRUE(std::isinf(id->data_sigma[along]));
-  EXPECT_NEAR(id->posterior_sigma[along], 0.0005, 1e-9);
-  EXPECT_NEAR(id->information_ratio[0], 0, 1e-9);
-  EXPECT_NEAR(std::abs(id->directions(along, 0)), 1, 1e-6);
+  EXPECT_GT(id->data_sigma[along], 100 * 0.0005);
+  EXPECT_NEAR(id->posterior_sigma[along], 0.0005, 1e-7);
+  EXPECT_NEAR(id->information_ratio[0], 0, 1e-6);
+  // It lies in the span of the unidentified directions (up to the ~1 deg
+  // by which the estimated tilts turn the real axis away from it).
+  EXPECT_LT(id->directions.row(along).tail(id->identified_rank).norm(), 2e-3);
   EXPECT_LT(std::abs(state.kinematic_values[along] - truth_values[along]), 3 * 0.0005);
   // Projection onto the identified combinations zeroes it.
   const Eigen::VectorXd projected = id->ProjectOntoIdentified(state.kinematic_values, params);

@@ -67,7 +67,7 @@ absl::StatusOr<KinematicIdentifiability> AnalyseIdentifiability(
   out.information_ratio = eigen.eigenvalues().cwiseMax(0);
   // A ratio at round-off level counts as this small: the parameters its
   // direction touches only by round-off keep a finite data sigma.
-  constexpr double kRatioFloor = 1e-12;
+  constexpr double kRatioFloor = 1e-8;
   out.data_sigma.resize(p);
   out.identified.assign(p, 0);
   for (Eigen::Index i = 0; i < p; ++i) {
@@ -76,7 +76,7 @@ absl::StatusOr<KinematicIdentifiability> AnalyseIdentifiability(
       inverse += out.directions(i, j) * out.directions(i, j) /
                  std::max(out.information_ratio[j], kRatioFloor);
     }
-    out.data_sigma[i] = inverse < 1e12 ? sigma[i] * std::sqrt(inverse)
+    out.data_sigma[i] = inverse < 1e8 ? sigma[i] * std::sqrt(inverse)
                                        : std::numeric_limits<double>::infinity();
     out.identified[i] = inverse <= 1.0 / options.min_information_ratio;
   }
