@@ -15,6 +15,7 @@ add_library(calib_pipeline STATIC
   hand_kinematics.cc
   kinematic_corrections.cc
   kinematic_identifiability.cc
+  model_consistency.cc
   pose_solver.cc
   bundle_adjust.cc
   tracking_solve.cc

@@ -214,6 +214,67 @@ class Bundle {
     return cost;
   }
 
+  // Per marker, chi2 and dof (BundleSummary) at (state, frames) with the
+  // blocks of the last Evaluate there: each frame's leverages from its angle
+  // block (the shared unknowns are few against the samples, so they are
+  // left out of the count).
+  void MarkerConsistency(const SiteTransformState& state, const AlignmentFrames& frames,
+                         const std::vector<FrameBlocks>& blocks, std::vector<double>* chi2,
+                         std::vector<double>* dof) const {
+    const int markers = kin_.num_markers();
+    const int n = kin_.num_joints();
+    const double inv_noise2 = 1.0 / (options_.marker_noise_m * options_.marker_noise_m);
+    const double cut2 = 9 * options_.loss_scale_m * options_.loss_scale_m;
+    const int64_t chunks = FrameChunks(frames.size());
+    std::vector<Eigen::VectorXd> part_chi2(chunks), part_dof(chunks);
+    const mjModel& model = params_ != nullptr ? *model_ : kin_.composed().model.mj();
+    ParallelFor(threads_, chunks, [&](int worker, int64_t c) {
+      part_chi2[c].setZero(markers);
+      part_dof[c].setZero(markers);
+      mjData* data = data_[worker].get();
+      const size_t end = std::min(frames.size(), static_cast<size_t>((c + 1) * kFramesPerChunk));
+      for (size_t f = static_cast<size_t>(c * kFramesPerChunk); f < end; ++f) {
+        const Eigen::VectorXd& q = frames.angles_rad[f];
+        for (int k = 0; k < n; ++k) data->qpos[kin_.composed().sensor_qpos_addresses[k]] = q[k];
+        mj_kinematics(&model, data);
+        Eigen::MatrixXd a, hqg;
+        Eigen::VectorXd gq;
+        DampedFrameSystem(blocks[f], 0.0, &a, &hqg, &gq);
+        // A joint held on its bound is not fitted: no leverage.
+        Eigen::MatrixXd cov = a.llt().solve(Eigen::MatrixXd::Identity(n, n));
+        for (int k = 0; k < n; ++k) {
+          if (!blocks[f].held.empty() && blocks[f].held[k]) cov.row(k).setZero(), cov.col(k).setZero();
+        }
+        for (int m = 0; m < markers; ++m) {
+          if (!frames.visible[f][m]) continue;
+          const Eigen::Vector3d x = HandKinematics::Point(*data, kin_.marker_body(m), state.sites[m]);
+          const Eigen::Vector3d r =
+              state.rotation * frames.mocap_m[f].col(m) + state.translation_m - x;
+          if (r.squaredNorm() > cut2) continue;
+          double leverage = 0;
+          const std::vector<int>& joints = kin_.marker_joints(m);
+          Eigen::Matrix3Xd jq(3, joints.size());
+          for (size_t i = 0; i < joints.size(); ++i) {
+            jq.col(static_cast<Eigen::Index>(i)) = kin_.JacobianColumn(*data, joints[i], x);
+          }
+          for (size_t i = 0; i < joints.size(); ++i) {
+            for (size_t j = 0; j < joints.size(); ++j) {
+              leverage += inv_noise2 * cov(joints[i], joints[j]) *
+                          jq.col(static_cast<Eigen::Index>(i)).dot(jq.col(static_cast<Eigen::Index>(j)));
+            }
+          }
+          part_chi2[c][m] += inv_noise2 * r.squaredNorm();
+          part_dof[c][m] += 3 - std::min(leverage, 3.0);
+        }
+      }
+    });
+    chi2->assign(markers, 0.0);
+    dof->assign(markers, 0.0);
+    for (int64_t c = 0; c < chunks; ++c) {
+      for (int m = 0; m < markers; ++m) (*chi2)[m] += part_chi2[c][m], (*dof)[m] += part_dof[c][m];
+    }
+  }
+
  private:
   // Frame f's robust cost; with b non-null also its blocks, and its share of
   // the shared normal equations added to *hgg, *gg.
@@ -566,6 +627,7 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
     }
   }
   summary.final_cost = cost;
+  bundle.MarkerConsistency(*state, *frames, blocks, &summary.marker_chi2, &summary.marker_dof);
   if (num_params > 0) {
     // At the solution (blocks, hgg and gg are always at *state), undamped.
     held_valid = false;

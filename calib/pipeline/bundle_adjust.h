@@ -112,6 +112,14 @@ struct BundleSummary {
   // (3), translation (3), 3 per site, then one per kinematic parameter.
   // Empty without kinematic parameters.
   Eigen::MatrixXd information;
+  // Consistency at the solution, per marker (spec order): the sum of its
+  // squared residuals in noise units, chi2 = sum |r|^2 / marker_noise_m^2,
+  // and the degrees of freedom they have, sum (3 - leverage), over its
+  // samples with |r| below 3 x loss_scale_m (ghosts left out). With the
+  // model right and the noise as stated, chi2 / dof is 1 +- sqrt(2 / dof);
+  // a model the angles and sites cannot make fit raises it.
+  std::vector<double> marker_chi2;
+  std::vector<double> marker_dof;
 };
 
 // Updates *state and frames->angles_rad (within the widened limits).

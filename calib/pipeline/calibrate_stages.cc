@@ -205,6 +205,13 @@ absl::Status CalibrationRun::Alignment() {
       SolveTracking(*kin, inputs, priors, options.tracking, progress, options.threads);
   if (!solved.ok()) return solved.status();
   tracked.emplace(*std::move(solved));
+  // Every later stage (refinement, loop closure, the loop test) computes
+  // with the hand as identified.
+  if (tracked->kinematics.has_value()) {
+    absl::StatusOr<HandKinematics> corrected = HandKinematics::Create(*tracked->kinematics->corrected);
+    if (!corrected.ok()) return corrected.status();
+    kin.emplace(*std::move(corrected));
+  }
   if (!tracked->converged) {
     result.warnings.push_back(absl::StrFormat(
         "not_converged: alignment stopped at its cap of %d iterations "

@@ -149,6 +149,12 @@ absl::Status TrackingOptions::Validate() const {
     return absl::InvalidArgumentError(absl::StrFormat("%s = %g: %s", field, v, rule));
   };
   if (!(marker_noise_m > 0)) return bad("marker_noise_m", marker_noise_m, "must be > 0");
+  if (absl::Status s = model_tolerance.Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("model_tolerance.", s.message()));
+  }
+  if (absl::Status s = identifiability.Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("identifiability.", s.message()));
+  }
   if (!(loss_scale_m > 0)) return bad("loss_scale_m", loss_scale_m, "must be > 0");
   if (max_alternation_frames < 50) {
     return bad("max_alternation_frames", max_alternation_frames, "must be >= 50");
@@ -342,9 +348,38 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   if (!coarse.ok()) return coarse.status();
   if (progress && !progress(Stage::kAlignment, 0.5)) return StageCancelled(Stage::kAlignment);
   if (!solve_alignment_frames(frames)) return StageCancelled(Stage::kAlignment);
-  absl::StatusOr<BundleSummary> bundle =
-      SolveBundle(kin, priors, bundle_options, &frames, &result.state, threads);
+  const KinematicParameters params = options.identify_kinematics
+                                         ? DefaultKinematicParameters(kin.composed(), options.model_tolerance)
+                                         : KinematicParameters{};
+  absl::StatusOr<BundleSummary> bundle = SolveBundle(kin, priors, bundle_options, &frames,
+                                                     &result.state, threads, &params);
   if (!bundle.ok()) return bundle.status();
+  // The final pass (and the stages after it) see the hand as identified.
+  std::optional<HandKinematics> corrected_kin;
+  if (!params.empty()) {
+    absl::StatusOr<KinematicIdentifiability> analysis =
+        AnalyseIdentifiability(bundle->information, params, options.identifiability);
+    if (!analysis.ok()) return analysis.status();
+    KinematicEstimate estimate;
+    estimate.params = params;
+    estimate.unprojected_values = result.state.kinematic_values;
+    estimate.values = analysis->ProjectOntoIdentified(result.state.kinematic_values, params);
+    estimate.analysis = *std::move(analysis);
+    absl::StatusOr<ComposedModel> corrected =
+        CorrectedModel(kin.composed(), params, estimate.values);
+    if (!corrected.ok()) return corrected.status();
+    estimate.corrected = std::make_shared<const ComposedModel>(*std::move(corrected));
+    absl::StatusOr<HandKinematics> k = HandKinematics::Create(*estimate.corrected);
+    if (!k.ok()) return k.status();
+    corrected_kin.emplace(*std::move(k));
+    for (std::optional<PoseSolver>& solver : solvers) {
+      absl::StatusOr<PoseSolver> created = PoseSolver::Create(*corrected_kin, pose_options);
+      if (!created.ok()) return created.status();
+      solver.emplace(*std::move(created));
+    }
+    result.state.kinematic_values = estimate.values;
+    result.kinematics = std::move(estimate);
+  }
   result.rounds = coarse->iterations + bundle->iterations;
   result.converged = bundle->converged;
   result.cost_history = coarse->cost_history;

@@ -25,6 +25,8 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <functional>
+#include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -32,6 +34,8 @@
 #include "absl/status/statusor.h"
 #include "calib/pipeline/bundle_adjust.h"
 #include "calib/pipeline/hand_kinematics.h"
+#include "calib/pipeline/kinematic_corrections.h"
+#include "calib/pipeline/kinematic_identifiability.h"
 #include "calib/pipeline/pose_solver.h"
 #include "calib/pipeline/session_data.h"
 #include "calib/thread_budget.h"
@@ -92,6 +96,14 @@ struct TrackingOptions {
   PoseSolverOptions pose;
   // Limit margin of all solves (PoseSolverOptions::limit_margin, >= 0).
   double limit_margin_rad = 0.1;
+  // Kinematic identification: the fine joint solve also estimates every
+  // hinge sensor joint's axis tilt and shift (kinematic_corrections.h) with
+  // priors from model_tolerance; the combinations the identifiability
+  // analysis finds determined are kept, the rest set to nominal, and the
+  // final pass (and every later stage) uses the corrected model.
+  bool identify_kinematics = true;
+  ModelTolerance model_tolerance;
+  IdentifiabilityOptions identifiability;
   // OK, or INVALID_ARGUMENT naming the field, its value and the rule.
   absl::Status Validate() const;
 };
@@ -123,6 +135,19 @@ struct MarkerStats {
   double rms_m = 0;             // over the non-outlier samples
 };
 
+// What kinematic identification found (TrackingOptions::identify_kinematics).
+struct KinematicEstimate {
+  KinematicParameters params;
+  // The corrections kept (the identified combinations; the rest zero), and
+  // the joint solve's own estimate before that projection.
+  Eigen::VectorXd values;
+  Eigen::VectorXd unprojected_values;
+  KinematicIdentifiability analysis;
+  // The nominal model corrected by `values`; shared so that kinematics
+  // built on it (HandKinematics keeps a pointer) can outlive this result.
+  std::shared_ptr<const ComposedModel> corrected;
+};
+
 struct TrackingResult {
   SiteTransformState state;  // transform and sites
   // Median of (marker angle - manual angle) per joint over the alignment
@@ -134,6 +159,8 @@ struct TrackingResult {
   std::vector<double> cost_history;  // objective after each accepted iteration
   int alternation_frames = 0;
   std::vector<MarkerStats> markers;  // spec order
+  // Set when identify_kinematics was on; the final pass used its model.
+  std::optional<KinematicEstimate> kinematics;
   double residual_rms_m = 0;         // all non-outlier samples
   // Per-frame solve statistics of the final pass.
   int64_t final_frames = 0;
