@@ -35,3 +35,16 @@ calib_test(simulator_test DEPS calib_sim calib_test_hand)
 # These two use the composed built-in hand and its joint ranges.
 calib_test(sensors_test DEPS calib_sim calib_test_hand)
 calib_test(jig_test DEPS calib_sim calib_test_hand)
+
+# Model error: the true hand's kinematics differ from the nominal MJCF
+# (calib/sim/model_error.h); the simulator builds its sessions on it.
+add_library(calib_sim_model_error STATIC model_error.cc)
+target_link_libraries(calib_sim_model_error PUBLIC
+  calib_compose
+  Eigen3::Eigen
+  absl::flat_hash_set
+  absl::status
+  absl::statusor
+  absl::str_format)
+target_link_libraries(calib_sim PUBLIC calib_sim_model_error)
+calib_test(model_error_test DEPS calib_sim_model_error calib_test_hand)

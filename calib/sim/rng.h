@@ -24,6 +24,8 @@
 //   "motion.tracking/<joint>"  tracking motion schedule (motion.cc)
 //   "motion.loop/<thumb>-<finger>"  loop-closure poses (loop_closure.cc)
 //   "session/<id>"             a session's own seed (simulator.cc)
+//   "model.body/<body>", "model.axis/<joint>", "model.joint_pos/<joint>",
+//   "model.fingertip/<fingertip>"  the true hand's model error (model_error.cc)
 //
 // Example:
 //   std::mt19937_64 rng = calib::sim::MakeRng(seed, "jig/FFJ3");
