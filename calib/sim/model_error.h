@@ -65,7 +65,11 @@ struct ModelErrorOptions {
   // axis (0.71 deg rms tilt), joint anchors left in place (an anchor shift is
   // nearly a body shift at the angles a hand moves through, and the issue's
   // case has none). The nominal model then mispredicts the built-in hand's
-  // markers by ~1 mm rms, twice the 0.5 mm mocap noise.
+  // markers at the true angles and sites by 1.55 mm rms (3D; 0.9 mm per
+  // axis, against 0.5 mm of mocap noise per axis): 1.19 mm on the
+  // hand-placed markers, 2.5 mm on the extension tips 10 cm out (tracking
+  // sessions of 30 s, seeds 7 and 11-14; tilts alone give 1.14 mm, body
+  // offsets alone 1.07 mm).
   static ModelErrorOptions Reference();
 
   // True when any knob is non-zero.

@@ -1,7 +1,9 @@
 #include "calib/sim/simulator.h"
 
+#include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
+#include <tuple>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -29,8 +31,9 @@ Eigen::MatrixXd AnglesAtTimes(const JointTrajectory& trajectory, const std::vect
   return angles;
 }
 
-// Runs one session through clocks, sensors and the mocap observation model.
-absl::StatusOr<SimulatedSession> SimulateSession(const ComposedModel& composed,
+// Runs one session through clocks, sensors and the mocap observation model;
+// the markers are placed by the true hand's kinematics.
+absl::StatusOr<SimulatedSession> SimulateSession(const ComposedModel& true_hand,
                                                  const SimulatorOptions& options,
                                                  const SimulationTruth& truth,
                                                  const JointTrajectory& trajectory,
@@ -41,7 +44,7 @@ absl::StatusOr<SimulatedSession> SimulateSession(const ComposedModel& composed,
   if (!clocks.ok()) return clocks.status();
 
   // Sensors: the true curves read at the sensor stream's true times.
-  const RobotSpec& spec = composed.spec;
+  const RobotSpec& spec = true_hand.spec;
   for (const SensorSpec& s : spec.sensors) session.joints.push_back(s.joint);
   session.sensor_timestamps_s = clocks->sensor.stamp_s;
   const Eigen::MatrixXd sensor_angles = AnglesAtTimes(trajectory, clocks->sensor.true_time_s);
@@ -59,13 +62,13 @@ absl::StatusOr<SimulatedSession> SimulateSession(const ComposedModel& composed,
 
   // Mocap: true sites on the true pose, seen through the transform.
   session.true_angles_rad = AnglesAtTimes(trajectory, clocks->mocap.true_time_s);
-  absl::StatusOr<MjDataPtr> data = composed.model.MakeData();
+  absl::StatusOr<MjDataPtr> data = true_hand.model.MakeData();
   if (!data.ok()) return data.status();
   const Eigen::Index frames = session.true_angles_rad.cols();
   std::vector<Eigen::Matrix3Xd> model_positions(static_cast<size_t>(frames));
   for (Eigen::Index f = 0; f < frames; ++f) {
-    composed.MarkerPositions(session.true_angles_rad.col(f), truth.true_sites_in_body, data->get(),
-                             &model_positions[f]);
+    true_hand.MarkerPositions(session.true_angles_rad.col(f), truth.true_sites_in_body,
+                              data->get(), &model_positions[f]);
   }
   absl::StatusOr<MocapObservations> seen =
       ObserveMarkers(spec, model_positions, truth.mocap_to_model, options.mocap, seed);
@@ -93,6 +96,39 @@ absl::StatusOr<SimulatedSession> SimulateSession(const ComposedModel& composed,
 
 nlohmann::ordered_json Vector(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
+// "model_error": the options (sigmas; the tilt in degrees per component),
+// then per sensor joint its nominal and true axis line (body frame) and the
+// tilt between the axes, per moving body its body_pos offset, per fingertip
+// its site offset; all in metres, in spec order.
+nlohmann::ordered_json ModelErrorJson(const SimulationTruth& truth) {
+  const ModelErrorOptions& o = truth.model_error_options;
+  nlohmann::ordered_json out;
+  out["options"] = {{"body_position_sigma_m", o.body_position_sigma_m},
+                    {"axis_tilt_sigma_deg", o.axis_tilt_sigma_rad * kRadToDeg},
+                    {"joint_position_sigma_m", o.joint_position_sigma_m},
+                    {"fingertip_position_sigma_m", o.fingertip_position_sigma_m}};
+  nlohmann::ordered_json joints = nlohmann::ordered_json::array();
+  for (const JointAxisTruth& j : truth.model_error.joints) {
+    const double cos_tilt = std::clamp(j.nominal_axis.dot(j.true_axis), -1.0, 1.0);
+    joints.push_back({{"joint", j.joint},
+                      {"nominal_axis", Vector(j.nominal_axis)},
+                      {"true_axis", Vector(j.true_axis)},
+                      {"tilt_deg", std::acos(cos_tilt) * kRadToDeg},
+                      {"nominal_position_m", Vector(j.nominal_position_m)},
+                      {"true_position_m", Vector(j.true_position_m)}});
+  }
+  out["joints"] = joints;
+  for (const auto& [key, name_key, offsets] :
+       {std::tuple("bodies", "body", &truth.model_error.bodies),
+        std::tuple("fingertips", "fingertip", &truth.model_error.fingertips)}) {
+    nlohmann::ordered_json list = nlohmann::ordered_json::array();
+    for (const PositionOffset& p : *offsets)
+      list.push_back({{name_key, p.name}, {"offset_m", Vector(p.offset_m)}});
+    out[key] = list;
+  }
+  return out;
+}
+
 }  // namespace
 
 std::vector<JointInterval> SensorJointRanges(const ComposedModel& composed) {
@@ -107,7 +143,7 @@ std::vector<JointInterval> SensorJointRanges(const ComposedModel& composed) {
 absl::Status SimulatorOptions::Validate() const {
   for (const absl::Status& s :
        {motion.Validate(), loop.Validate(), sensors.Validate(), jig.Validate(), sites.Validate(),
-        transform.Validate(), mocap.Validate(), clocks.Validate()}) {
+        transform.Validate(), mocap.Validate(), clocks.Validate(), model_error.Validate()}) {
     if (!s.ok()) return s;
   }
   for (size_t i = 0; i < loop_pairs.size(); ++i) {
@@ -120,10 +156,10 @@ absl::Status SimulatorOptions::Validate() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<Simulation> Simulate(const ComposedModel& composed,
+absl::StatusOr<Simulation> Simulate(const ComposedModel& nominal,
                                     const SimulatorOptions& options) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
-  const RobotSpec& spec = composed.spec;
+  const RobotSpec& spec = nominal.spec;
   for (const auto& [thumb, finger] : options.loop_pairs) {
     for (const std::string& tip : {thumb, finger}) {
       if (spec.FingertipIndex(tip) < 0) {
@@ -133,18 +169,25 @@ absl::StatusOr<Simulation> Simulate(const ComposedModel& composed,
     }
   }
 
-  // The hand's hidden truth: sensor curves, jig tables, sites, transform.
+  // The hand's hidden truth: its kinematics, sensor curves, jig tables,
+  // sites, transform. Everything below computes kinematics on the true hand;
+  // with the knobs off it is a bit-for-bit copy of the nominal one.
   Simulation sim;
   sim.truth.seed = options.seed;
+  sim.truth.model_error_options = options.model_error;
+  absl::StatusOr<ComposedModel> made =
+      TrueHand(nominal, options.model_error, options.seed, &sim.truth.model_error);
+  if (!made.ok()) return made.status();
+  const ComposedModel& true_hand = *made;
   absl::StatusOr<std::vector<TrueSensor>> sensors =
-      MakeTrueSensors(spec, SensorJointRanges(composed), options.sensors, options.seed);
+      MakeTrueSensors(spec, SensorJointRanges(true_hand), options.sensors, options.seed);
   if (!sensors.ok()) return sensors.status();
   sim.truth.sensors = std::move(*sensors);
   absl::StatusOr<std::vector<JigCalibration>> jig =
       SimulateJigCalibration(sim.truth.sensors, options.jig, options.seed);
   if (!jig.ok()) return jig.status();
   sim.truth.jig = std::move(*jig);
-  sim.robot = spec;
+  sim.robot = spec;  // the nominal config: what a user brings
   if (absl::Status s = ApplyJigCalibration(sim.truth.jig, &sim.robot); !s.ok()) return s;
   absl::StatusOr<std::vector<Eigen::Vector3d>> sites =
       PerturbSites(spec, options.sites, options.seed);
@@ -155,26 +198,26 @@ absl::StatusOr<Simulation> Simulate(const ComposedModel& composed,
 
   // The tracking session, then one loop-closure session per pair.
   absl::StatusOr<JointTrajectory> tracking =
-      GenerateTrackingMotion(composed, options.motion, SessionSeed(options.seed, "tracking"));
+      GenerateTrackingMotion(true_hand, options.motion, SessionSeed(options.seed, "tracking"));
   if (!tracking.ok()) return tracking.status();
   SimulatedSession tracking_session;
   tracking_session.id = "tracking";
   absl::StatusOr<SimulatedSession> session =
-      SimulateSession(composed, options, sim.truth, *tracking, std::move(tracking_session));
+      SimulateSession(true_hand, options, sim.truth, *tracking, std::move(tracking_session));
   if (!session.ok()) return session.status();
   sim.sessions.push_back(std::move(*session));
 
   for (const auto& [thumb, finger] : options.loop_pairs) {
     const std::string id = absl::StrCat("loop-", thumb, "-", finger);
     absl::StatusOr<LoopClosureMotion> loop = GenerateLoopClosureMotion(
-        composed, thumb, finger, options.loop, SessionSeed(options.seed, id));
+        true_hand, thumb, finger, options.loop, SessionSeed(options.seed, id));
     if (!loop.ok()) return loop.status();
     SimulatedSession loop_session;
     loop_session.id = id;
     loop_session.loop_fingertips = {thumb, finger};
     loop_session.max_contact_error_m = loop->max_contact_error_m;
     session =
-        SimulateSession(composed, options, sim.truth, loop->trajectory, std::move(loop_session));
+        SimulateSession(true_hand, options, sim.truth, loop->trajectory, std::move(loop_session));
     if (!session.ok()) return session.status();
     sim.sessions.push_back(std::move(*session));
   }
@@ -202,6 +245,7 @@ std::string TruthToJson(const Simulation& sim) {
                      {"true_m", Vector(sim.truth.true_sites_in_body[i])}});
   }
   truth["sites"] = sites;
+  if (sim.truth.model_error_options.any()) truth["model_error"] = ModelErrorJson(sim.truth);
 
   // True curves as dense tables (raw, angle_deg), beside the jig's errors.
   nlohmann::ordered_json sensors = nlohmann::ordered_json::array();

@@ -7,7 +7,11 @@
 //   clocks (mocap.h)                  -> mocap and sensor stamps on their own clocks;
 //   true sensors (sensors.h)          -> raw counts (noise, 12-bit, spikes);
 //   jig (jig.h)                       -> the manual calibration a jig would give;
-//   true sites + transform (mocap.h)  -> what the mocap system reports, in mm.
+//   true sites + transform (mocap.h)  -> what the mocap system reports, in mm;
+//   model error (model_error.h)       -> the true hand all kinematics run on
+//                                        (markers, extension tips, loop contacts),
+//                                        while the returned robot config and the
+//                                        model the caller passed stay nominal.
 // Everything is deterministic for SimulatorOptions::seed: the same options
 // give byte-identical output.
 //
@@ -31,6 +35,7 @@
 #include "calib/sim/jig.h"
 #include "calib/sim/loop_closure.h"
 #include "calib/sim/mocap.h"
+#include "calib/sim/model_error.h"
 #include "calib/sim/motion.h"
 #include "calib/sim/sensors.h"
 
@@ -51,6 +56,8 @@ struct SimulatorOptions {
   TransformOptions transform;
   MocapOptions mocap;
   ClockOptions clocks;
+  // The true hand's deviation from the nominal MJCF; off by default.
+  ModelErrorOptions model_error;
 
   // OK, or INVALID_ARGUMENT naming the field, its value and the rule.
   absl::Status Validate() const;
@@ -87,6 +94,10 @@ struct SimulationTruth {
   std::vector<Eigen::Vector3d> true_sites_in_body;  // spec.markers order
   std::vector<TrueSensor> sensors;                  // spec.sensors order
   std::vector<JigCalibration> jig;                  // spec.sensors order
+  // The true hand (TrueHand with SimulatorOptions::model_error and the
+  // seed): its options, and what it changed (zeros when off).
+  ModelErrorOptions model_error_options;
+  ModelErrorTruth model_error;
 };
 
 struct Simulation {
@@ -100,13 +111,17 @@ struct Simulation {
 // The range of each sensor joint (spec.sensors order), from the model.
 std::vector<JointInterval> SensorJointRanges(const ComposedModel& composed);
 
+// Simulates the robot whose nominal model is `nominal` (the user's MJCF and
+// config, composed); the sessions come from its true hand (model_error.h).
 // INVALID_ARGUMENT for bad options or a loop pair naming an unknown
 // fingertip; the motion generators' errors otherwise.
-absl::StatusOr<Simulation> Simulate(const ComposedModel& composed, const SimulatorOptions& options);
+absl::StatusOr<Simulation> Simulate(const ComposedModel& nominal, const SimulatorOptions& options);
 
 // The truth record as JSON (documented in the body; stable key order, fixed
 // number formatting, so equal simulations give equal text). Per-frame angles
-// are not in it: see TrueAnglesCsv.
+// are not in it: see TrueAnglesCsv. The "model_error" object is written only
+// when a model-error knob is on, so files made with the knobs off are the
+// same bytes as before the knobs existed.
 std::string TruthToJson(const Simulation& simulation);
 
 // A session's true joint angles, one row per mocap frame:

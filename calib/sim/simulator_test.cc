@@ -3,7 +3,9 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "calib/testing/builtin_hand.h"
 
@@ -67,16 +69,22 @@ TEST(SimulatorTest, SessionsHaveTheConfiguredShape) {
   }
 }
 
-TEST(SimulatorTest, MarkersReprojectFromTheTruthUpToTheNoise) {
-  const Simulation& sim = ShortSimulation();
+// The tracking session's observed markers against `hand`'s predictions at
+// the true angles and true sites, through the true transform: the per-axis
+// rms in mm over inliers (a sample over 5 mm off is a ghost, 10 sigma).
+struct Reprojection {
+  double per_axis_rms_mm = 0;
+  int64_t inliers = 0, outliers = 0;
+};
+
+Reprojection ReprojectTracking(const Simulation& sim, const ComposedModel& hand) {
   const SimulatedSession& tracking = sim.sessions[0];
-  const ComposedModel& hand = Hand();
   absl::StatusOr<MjDataPtr> data = hand.model.MakeData();
-  ASSERT_TRUE(data.ok());
+  EXPECT_TRUE(data.ok());
   const RigidTransform model_to_mocap = sim.truth.mocap_to_model.Inverse();
   const size_t markers = hand.spec.markers.size();
   double sum_sq = 0;
-  int64_t inliers = 0, outliers = 0;
+  Reprojection out;
   Eigen::Matrix3Xd model_positions;
   for (Eigen::Index f = 0; f < tracking.true_angles_rad.cols(); f += 7) {
     hand.MarkerPositions(tracking.true_angles_rad.col(f), sim.truth.true_sites_in_body, data->get(),
@@ -87,20 +95,24 @@ TEST(SimulatorTest, MarkersReprojectFromTheTruthUpToTheNoise) {
       const Eigen::Vector3d expected_mm = 1e3 * model_to_mocap.Apply(model_positions.col(m));
       const Eigen::Vector3d seen_mm(tracking.positions_mm[3 * k], tracking.positions_mm[3 * k + 1],
                                     tracking.positions_mm[3 * k + 2]);
-      const double error_mm = (seen_mm - expected_mm).norm();
-      if (error_mm > 5) {  // 10 sigma: a ghost
-        ++outliers;
+      if ((seen_mm - expected_mm).norm() > 5) {
+        ++out.outliers;
         continue;
       }
       sum_sq += (seen_mm - expected_mm).squaredNorm();
-      ++inliers;
+      ++out.inliers;
     }
   }
-  ASSERT_GT(inliers, 10000);
-  const double per_axis_rms_mm = std::sqrt(sum_sq / (3.0 * inliers));
-  EXPECT_NEAR(per_axis_rms_mm, Short(11).mocap.noise_mm, 0.05);
+  out.per_axis_rms_mm = std::sqrt(sum_sq / (3.0 * std::max<int64_t>(1, out.inliers)));
+  return out;
+}
+
+TEST(SimulatorTest, MarkersReprojectFromTheTruthUpToTheNoise) {
+  const Reprojection r = ReprojectTracking(ShortSimulation(), Hand());
+  ASSERT_GT(r.inliers, 10000);
+  EXPECT_NEAR(r.per_axis_rms_mm, Short(11).mocap.noise_mm, 0.05);
   // Ghosts are rare (0.2% default): allow up to 1%.
-  EXPECT_LT(outliers, inliers / 100);
+  EXPECT_LT(r.outliers, r.inliers / 100);
 }
 
 TEST(SimulatorTest, LoopSessionsKeepTheFingertipsInContact) {
@@ -139,6 +151,126 @@ TEST(SimulatorTest, RejectsUnknownFingertips) {
   absl::StatusOr<Simulation> sim = Simulate(Hand(), options);
   EXPECT_EQ(sim.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(sim.status().message(), ::testing::HasSubstr("toe"));
+}
+
+// Issue 13's reference case: the short simulation again with the reference
+// model error (0.3 mm bodies and fingertips, 0.5 deg per axis component).
+SimulatorOptions WithModelError(uint64_t seed) {
+  SimulatorOptions options = Short(seed);
+  options.model_error = ModelErrorOptions::Reference();
+  return options;
+}
+
+const Simulation& ModelErrorSimulation() {
+  static const Simulation* sim = [] {
+    absl::StatusOr<Simulation> s = Simulate(Hand(), WithModelError(11));
+    EXPECT_TRUE(s.ok()) << s.status();
+    return new Simulation(std::move(*s));
+  }();
+  return *sim;
+}
+
+const ComposedModel& TrueHandOf11() {
+  static const ComposedModel* hand = [] {
+    absl::StatusOr<ComposedModel> h = TrueHand(Hand(), ModelErrorOptions::Reference(), 11, nullptr);
+    EXPECT_TRUE(h.ok()) << h.status();
+    return new ComposedModel(std::move(*h));
+  }();
+  return *hand;
+}
+
+TEST(SimulatorTest, ModelErrorOffWritesNoModelErrorAndOnRecordsIt) {
+  EXPECT_THAT(TruthToJson(ShortSimulation()), ::testing::Not(::testing::HasSubstr("model_error")));
+  const Simulation& on = ModelErrorSimulation();
+  const std::string json = TruthToJson(on);
+  EXPECT_THAT(json, ::testing::HasSubstr("\"model_error\""));
+  EXPECT_THAT(json, ::testing::HasSubstr("\"axis_tilt_sigma_deg\": 0.5"));
+  EXPECT_THAT(json, ::testing::HasSubstr("\"body\": \"wrist\""));
+  ASSERT_EQ(on.truth.model_error.joints.size(), Hand().spec.sensors.size());
+  EXPECT_NE(on.truth.model_error.joints[0].true_axis, on.truth.model_error.joints[0].nominal_axis);
+  // The truth is what TrueHand draws for the seed.
+  ModelErrorTruth expected;
+  ASSERT_TRUE(TrueHand(Hand(), ModelErrorOptions::Reference(), 11, &expected).ok());
+  EXPECT_EQ(on.truth.model_error.bodies[3].offset_m, expected.bodies[3].offset_m);
+}
+
+TEST(SimulatorTest, ModelErrorChangesOnlyTheKinematics) {
+  const Simulation& off = ShortSimulation();
+  const Simulation& on = ModelErrorSimulation();
+  // Sensors, jig, sites, transform and the tracking motion have their own
+  // streams: the same with the model error on.
+  EXPECT_EQ(on.truth.true_sites_in_body, off.truth.true_sites_in_body);
+  EXPECT_EQ(on.truth.mocap_to_model.rotation, off.truth.mocap_to_model.rotation);
+  EXPECT_TRUE(on.sessions[0].raw == off.sessions[0].raw);
+  EXPECT_TRUE(TrueAnglesCsv(on.sessions[0]) == TrueAnglesCsv(off.sessions[0]));
+  // The robot config is the nominal one a user brings.
+  ASSERT_EQ(on.robot.markers.size(), off.robot.markers.size());
+  for (size_t i = 0; i < on.robot.markers.size(); ++i) {
+    EXPECT_EQ(on.robot.markers[i].position_m, Hand().spec.markers[i].position_m);
+  }
+  EXPECT_EQ(on.robot.fingertips[0].position_m, Hand().spec.fingertips[0].position_m);
+  // The markers moved.
+  EXPECT_FALSE(on.sessions[0].positions_mm == off.sessions[0].positions_mm);
+}
+
+TEST(SimulatorTest, ModelErrorMakesTheNominalModelMispredictTheMarkers) {
+  const Simulation& sim = ModelErrorSimulation();
+  const ComposedModel& true_hand = TrueHandOf11();
+  // The misprediction itself, noise-free: the nominal model's markers at the
+  // true angles and true sites against the true hand's.
+  const SimulatedSession& tracking = sim.sessions[0];
+  absl::StatusOr<MjDataPtr> nominal_data = Hand().model.MakeData();
+  absl::StatusOr<MjDataPtr> true_data = true_hand.model.MakeData();
+  ASSERT_TRUE(nominal_data.ok() && true_data.ok());
+  Eigen::Matrix3Xd nominal_m, true_m;
+  double sum_sq = 0;
+  int64_t n = 0;
+  for (Eigen::Index f = 0; f < tracking.true_angles_rad.cols(); f += 7) {
+    Hand().MarkerPositions(tracking.true_angles_rad.col(f), sim.truth.true_sites_in_body,
+                           nominal_data->get(), &nominal_m);
+    true_hand.MarkerPositions(tracking.true_angles_rad.col(f), sim.truth.true_sites_in_body,
+                              true_data->get(), &true_m);
+    sum_sq += (nominal_m - true_m).colwise().squaredNorm().sum();
+    n += nominal_m.cols();
+  }
+  const double rms_mm = 1e3 * std::sqrt(sum_sq / n);
+  std::printf("nominal vs true hand marker misprediction, seed 11: %.3f mm rms (3D), %.3f mm per axis\n",
+              rms_mm, rms_mm / std::sqrt(3.0));
+  EXPECT_GT(rms_mm, 0.6);
+  EXPECT_LT(rms_mm, 2.0);
+
+  // The observed markers reproject from the true hand at the noise; from the
+  // nominal model they do not.
+  const Reprojection true_fit = ReprojectTracking(sim, true_hand);
+  const Reprojection nominal_fit = ReprojectTracking(sim, Hand());
+  EXPECT_NEAR(true_fit.per_axis_rms_mm, Short(11).mocap.noise_mm, 0.05);
+  EXPECT_GT(nominal_fit.per_axis_rms_mm, 1.2 * Short(11).mocap.noise_mm);
+}
+
+TEST(SimulatorTest, ModelErrorLoopContactsHoldOnTheTrueHand) {
+  const Simulation& sim = ModelErrorSimulation();
+  const ComposedModel& true_hand = TrueHandOf11();
+  absl::StatusOr<MjDataPtr> true_data = true_hand.model.MakeData();
+  absl::StatusOr<MjDataPtr> nominal_data = Hand().model.MakeData();
+  ASSERT_TRUE(true_data.ok() && nominal_data.ok());
+  double nominal_worst_m = 0;
+  for (size_t s = 1; s < sim.sessions.size(); ++s) {
+    const SimulatedSession& loop = sim.sessions[s];
+    const int thumb = Hand().spec.FingertipIndex(loop.loop_fingertips[0]);
+    const int finger = Hand().spec.FingertipIndex(loop.loop_fingertips[1]);
+    double worst_m = 0;
+    for (Eigen::Index f = 0; f < loop.true_angles_rad.cols(); f += 5) {
+      const Eigen::VectorXd q = loop.true_angles_rad.col(f);
+      worst_m = std::max(worst_m,
+                         std::abs(FingertipGap(true_hand, thumb, finger, q, true_data->get())));
+      nominal_worst_m = std::max(
+          nominal_worst_m, std::abs(FingertipGap(Hand(), thumb, finger, q, nominal_data->get())));
+    }
+    EXPECT_LT(worst_m, Short(11).loop.contact_tolerance_m) << loop.id;
+  }
+  // The control: the nominal model does not see the fingertips touching.
+  std::printf("loop contact gap on the nominal model: worst %.3f mm\n", 1e3 * nominal_worst_m);
+  EXPECT_GT(nominal_worst_m, Short(11).loop.contact_tolerance_m);
 }
 
 }  // namespace
