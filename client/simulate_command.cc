@@ -4,6 +4,7 @@
 #include <google/protobuf/util/json_util.h>
 
 #include <CLI/CLI.hpp>
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -39,6 +40,13 @@ struct SimulateFlags {
   sim::SimulatorOptions options;
   double clock_offset_ms = 8;
   double site_error_mm = 2.5;
+  // The true hand's model error (sim::ModelErrorOptions), in flag units.
+  // --model-error sets the reference sizes for the knobs not given.
+  bool model_error = false;
+  double body_error_mm = 0;
+  double axis_tilt_deg = 0;
+  double joint_position_error_mm = 0;
+  double fingertip_error_mm = 0;
 };
 
 // The file stem of a session's outputs: "<out>/<id>".
@@ -151,6 +159,11 @@ absl::Status RunSimulate(CommandContext& ctx, SimulateFlags flags) {
   }
   flags.options.clocks.sensor_offset_s = flags.clock_offset_ms / 1000.0;
   flags.options.sites.hand_placed_sigma_m = flags.site_error_mm / 1000.0;
+  sim::ModelErrorOptions& model_error = flags.options.model_error;
+  model_error.body_position_sigma_m = flags.body_error_mm / 1000.0;
+  model_error.axis_tilt_sigma_rad = flags.axis_tilt_deg * M_PI / 180.0;
+  model_error.joint_position_sigma_m = flags.joint_position_error_mm / 1000.0;
+  model_error.fingertip_position_sigma_m = flags.fingertip_error_mm / 1000.0;
 
   // The robot as a user brings it: an MJCF and its measured config.
   std::string mjcf_path = flags.mjcf_path;
@@ -177,12 +190,18 @@ absl::Status RunSimulate(CommandContext& ctx, SimulateFlags flags) {
   // 10-minute session takes a while.
   if (!ctx.flags.json) {
     std::cerr << absl::StrFormat(
-        "simulating %g s of tracking%s (seed %d)...\n", flags.options.motion.duration_s,
+        "simulating %g s of tracking%s (seed %d%s)...\n", flags.options.motion.duration_s,
         flags.options.loop_pairs.empty()
             ? ""
             : absl::StrFormat(" and %d loop-closure sessions of %g s",
                               flags.options.loop_pairs.size(), flags.options.loop.duration_s),
-        flags.options.seed);
+        flags.options.seed,
+        model_error.any()
+            ? absl::StrFormat("; model error: bodies %g mm, axes %g deg, joints %g mm, "
+                              "fingertips %g mm",
+                              flags.body_error_mm, flags.axis_tilt_deg,
+                              flags.joint_position_error_mm, flags.fingertip_error_mm)
+            : "");
   }
   const absl::Time start = absl::Now();
   absl::StatusOr<sim::Simulation> simulation = sim::Simulate(*composed, flags.options);
@@ -316,12 +335,43 @@ void AddSimulateCommand(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--fast-fraction", o.motion.fast_segment_fraction,
                   "share of the tracking session in fast segments")
       ->capture_default_str();
+  // Model error: the true hand differs from the MJCF (calib/sim/model_error.h).
+  CLI::Option* body_error = cmd->add_option(
+      "--body-error-mm", flags->body_error_mm,
+      "true hand: each moving body's origin off the MJCF's (sigma per axis)");
+  CLI::Option* axis_tilt = cmd->add_option(
+      "--axis-tilt-deg", flags->axis_tilt_deg,
+      "true hand: each hinge axis tilted off the MJCF's (sigma per perpendicular component)");
+  CLI::Option* joint_position = cmd->add_option(
+      "--joint-position-error-mm", flags->joint_position_error_mm,
+      "true hand: each hinge anchor off the MJCF's, across the axis (sigma per component)");
+  CLI::Option* fingertip_error = cmd->add_option(
+      "--fingertip-error-mm", flags->fingertip_error_mm,
+      "true hand: each fingertip centre off the config's (sigma per axis)");
+  for (CLI::Option* knob : {body_error, axis_tilt, joint_position, fingertip_error}) {
+    knob->capture_default_str();
+  }
+  cmd->add_flag("--model-error", flags->model_error,
+                "the reference model error: 0.3 mm bodies and fingertips, 0.5 deg axis tilt "
+                "(0.71 deg rms), 0 mm anchors; a knob flag given too overrides its size");
   cmd->add_option("--upload", flags->upload_robot,
                   "also create this robot on the server and upload every session (sealed)");
   SetExample(cmd,
              "  calibctl simulate --out sim --seed 7\n"
+             "  calibctl simulate --out sim --seed 7 --model-error\n"
              "  calibctl simulate --out sim --duration-s 60 --upload sim-hand-7");
-  cmd->callback([&ctx, flags] { ctx.action = [&ctx, flags] { return RunSimulate(ctx, *flags); }; });
+  cmd->callback([&ctx, flags, body_error, axis_tilt, joint_position, fingertip_error] {
+    if (flags->model_error) {
+      const sim::ModelErrorOptions reference = sim::ModelErrorOptions::Reference();
+      if (body_error->count() == 0) flags->body_error_mm = 1e3 * reference.body_position_sigma_m;
+      if (axis_tilt->count() == 0) flags->axis_tilt_deg = reference.axis_tilt_sigma_rad * 180 / M_PI;
+      if (joint_position->count() == 0)
+        flags->joint_position_error_mm = 1e3 * reference.joint_position_sigma_m;
+      if (fingertip_error->count() == 0)
+        flags->fingertip_error_mm = 1e3 * reference.fingertip_position_sigma_m;
+    }
+    ctx.action = [&ctx, flags] { return RunSimulate(ctx, *flags); };
+  });
 }
 
 }  // namespace calib::calibctl
