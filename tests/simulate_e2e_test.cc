@@ -5,6 +5,9 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <string>
+#include <vector>
 
 #include "tests/calibd_process.h"
 
@@ -69,6 +72,38 @@ TEST(SimulateE2eTest, WritesSessionsAndUploadsThem) {
       EXPECT_EQ(s.loop_fingertips(0), "th");
     }
   }
+}
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream in(path);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+TEST(SimulateE2eTest, ModelErrorFlagsReachTheTruth) {
+  if (Calibctl().empty()) GTEST_SKIP() << "CALIBCTL not set: run through ctest";
+  const std::string dir = TempDir("simulate-model-error");
+  std::string stdout_text;
+  const std::vector<std::string> base = {Calibctl(),          "simulate",    "--seed", "5",
+                                         "--duration-s",      "2",           "--loops", "th-ff",
+                                         "--loop-duration-s", "2"};
+  std::vector<std::string> off = base;
+  off.insert(off.end(), {"--out", dir + "/off"});
+  ASSERT_EQ(RunCommand(off, &stdout_text), 0) << stdout_text;
+  EXPECT_THAT(ReadAll(dir + "/off/truth.json"), ::testing::Not(::testing::HasSubstr("model_error")));
+
+  // --model-error's reference sizes, with the anchor knob given explicitly.
+  std::vector<std::string> on = base;
+  on.insert(on.end(),
+            {"--out", dir + "/on", "--model-error", "--joint-position-error-mm", "0.25"});
+  ASSERT_EQ(RunCommand(on, &stdout_text), 0) << stdout_text;
+  const std::string truth = ReadAll(dir + "/on/truth.json");
+  EXPECT_THAT(truth, ::testing::HasSubstr("\"body_position_sigma_m\": 0.0003,"));
+  EXPECT_THAT(truth, ::testing::HasSubstr("\"axis_tilt_sigma_deg\": 0.5,"));
+  EXPECT_THAT(truth, ::testing::HasSubstr("\"joint_position_sigma_m\": 0.00025,"));
+  EXPECT_THAT(truth, ::testing::HasSubstr("\"fingertip_position_sigma_m\": 0.0003"));
+  // The config the user brings is the same; the markers are not.
+  EXPECT_EQ(ReadAll(dir + "/on/robot.json"), ReadAll(dir + "/off/robot.json"));
+  EXPECT_NE(ReadAll(dir + "/on/tracking.mocap.csv"), ReadAll(dir + "/off/tracking.mocap.csv"));
 }
 
 }  // namespace
