@@ -13,10 +13,12 @@
 // server's default core budget); its CPU seconds show how much of it it used.
 //
 //   build/bench/engine_bench [--seed 7] [--minutes 10] [--threads 2] [--no-ablations]
-//       [--keep-s S] [--chunk-s C]
+//       [--keep-s S] [--chunk-s C] [--model-error]
 // --keep-s S gives the engine only what a calibration job loads of each
 // session (pipeline::KeepWindows with max_kept_s = S; default here 0: the
-// whole session), in chunks of C s (default the job's).
+// whole session), in chunks of C s (default the job's). --model-error
+// simulates a true hand off the MJCF by the reference sizes
+// (calib::sim::ModelErrorOptions::Reference()); the engine gets the MJCF.
 #include <mujoco/mujoco.h>
 #include <sys/resource.h>
 
@@ -45,6 +47,7 @@ namespace {
 using calib::pipeline::CalibrationResult;
 using calib::pipeline::JointCalibration;
 constexpr double kDeg = M_PI / 180;
+calib::sim::ModelErrorOptions model_error;  // --model-error: the reference sizes
 
 // CPU seconds of the whole process (every thread), user + system.
 double CpuSeconds() {
@@ -79,6 +82,7 @@ Outcome RunOne(const calib::ComposedModel& hand, uint64_t seed, double minutes,
   calib::sim::SimulatorOptions so;
   so.seed = seed;
   so.motion.duration_s = 60 * minutes;
+  so.model_error = model_error;
   auto t0 = std::chrono::steady_clock::now();
   absl::StatusOr<calib::sim::Simulation> sim = calib::sim::Simulate(hand, so);
   if (!sim.ok()) {
@@ -170,10 +174,12 @@ int main(int argc, char** argv) {
       keep_s = std::atof(argv[++i]);
     else if (!std::strcmp(argv[i], "--chunk-s") && i + 1 < argc)
       chunk_s = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--model-error"))
+      model_error = calib::sim::ModelErrorOptions::Reference();
     else {
       std::fprintf(stderr,
                    "usage: %s [--seed N] [--minutes M] [--threads N] [--no-ablations] [--keep-s S] "
-                   "[--chunk-s C]\n",
+                   "[--chunk-s C] [--model-error]\n",
                    argv[0]);
       return 2;
     }
@@ -201,10 +207,19 @@ int main(int argc, char** argv) {
 
   std::printf(
       "workload: seed %llu, %.0f-minute tracking session at 480 Hz + 4 loop sessions of 60 s; "
-      "engine given %s\n",
+      "engine given %s; %s\n",
       static_cast<unsigned long long>(seed), minutes,
       keep_s > 0 ? absl::StrFormat("%g s of each (chunks, as a job loads)", keep_s).c_str()
-                 : "whole sessions");
+                 : "whole sessions",
+      model_error.any()
+          ? absl::StrFormat(
+                "model error: bodies %g mm, axes %g deg per component, anchors %g mm, "
+                "fingertips %g mm",
+                1e3 * model_error.body_position_sigma_m, model_error.axis_tilt_sigma_rad / kDeg,
+                1e3 * model_error.joint_position_sigma_m,
+                1e3 * model_error.fingertip_position_sigma_m)
+                .c_str()
+          : "no model error");
   Outcome main = RunOne(hand, seed, minutes, options, keep_s, chunk_s);
   const CalibrationResult& r = main.result;
   std::printf("simulate %.1f s, calibrate %.2f s wall, %.2f s CPU (%.2f of %d threads)\n",
