@@ -212,12 +212,12 @@ int main(int argc, char** argv) {
       keep_s > 0 ? absl::StrFormat("%g s of each (chunks, as a job loads)", keep_s).c_str()
                  : "whole sessions",
       model_error.any()
-          ? absl::StrFormat(
-                "model error: bodies %g mm, axes %g deg per component, anchors %g mm, "
-                "fingertips %g mm",
-                1e3 * model_error.body_position_sigma_m, model_error.axis_tilt_sigma_rad / kDeg,
-                1e3 * model_error.joint_position_sigma_m,
-                1e3 * model_error.fingertip_position_sigma_m)
+          ? absl::StrFormat("model error: bodies %g mm, axes %g deg per component, anchors %g mm, "
+                            "fingertips %g mm",
+                            1e3 * model_error.body_position_sigma_m,
+                            model_error.axis_tilt_sigma_rad / kDeg,
+                            1e3 * model_error.joint_position_sigma_m,
+                            1e3 * model_error.fingertip_position_sigma_m)
                 .c_str()
           : "no model error");
   Outcome main = RunOne(hand, seed, minutes, options, keep_s, chunk_s);

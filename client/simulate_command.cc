@@ -336,18 +336,18 @@ void AddSimulateCommand(CLI::App& app, CommandContext& ctx) {
                   "share of the tracking session in fast segments")
       ->capture_default_str();
   // Model error: the true hand differs from the MJCF (calib/sim/model_error.h).
-  CLI::Option* body_error = cmd->add_option(
-      "--body-error-mm", flags->body_error_mm,
-      "true hand: each moving body's origin off the MJCF's (sigma per axis)");
+  CLI::Option* body_error =
+      cmd->add_option("--body-error-mm", flags->body_error_mm,
+                      "true hand: each moving body's origin off the MJCF's (sigma per axis)");
   CLI::Option* axis_tilt = cmd->add_option(
       "--axis-tilt-deg", flags->axis_tilt_deg,
       "true hand: each hinge axis tilted off the MJCF's (sigma per perpendicular component)");
   CLI::Option* joint_position = cmd->add_option(
       "--joint-position-error-mm", flags->joint_position_error_mm,
       "true hand: each hinge anchor off the MJCF's, across the axis (sigma per component)");
-  CLI::Option* fingertip_error = cmd->add_option(
-      "--fingertip-error-mm", flags->fingertip_error_mm,
-      "true hand: each fingertip centre off the config's (sigma per axis)");
+  CLI::Option* fingertip_error =
+      cmd->add_option("--fingertip-error-mm", flags->fingertip_error_mm,
+                      "true hand: each fingertip centre off the config's (sigma per axis)");
   for (CLI::Option* knob : {body_error, axis_tilt, joint_position, fingertip_error}) {
     knob->capture_default_str();
   }
@@ -364,7 +364,8 @@ void AddSimulateCommand(CLI::App& app, CommandContext& ctx) {
     if (flags->model_error) {
       const sim::ModelErrorOptions reference = sim::ModelErrorOptions::Reference();
       if (body_error->count() == 0) flags->body_error_mm = 1e3 * reference.body_position_sigma_m;
-      if (axis_tilt->count() == 0) flags->axis_tilt_deg = reference.axis_tilt_sigma_rad * 180 / M_PI;
+      if (axis_tilt->count() == 0)
+        flags->axis_tilt_deg = reference.axis_tilt_sigma_rad * 180 / M_PI;
       if (joint_position->count() == 0)
         flags->joint_position_error_mm = 1e3 * reference.joint_position_sigma_m;
       if (fingertip_error->count() == 0)

@@ -83,18 +83,18 @@ TEST(SimulateE2eTest, ModelErrorFlagsReachTheTruth) {
   if (Calibctl().empty()) GTEST_SKIP() << "CALIBCTL not set: run through ctest";
   const std::string dir = TempDir("simulate-model-error");
   std::string stdout_text;
-  const std::vector<std::string> base = {Calibctl(),          "simulate",    "--seed", "5",
-                                         "--duration-s",      "2",           "--loops", "th-ff",
+  const std::vector<std::string> base = {Calibctl(),          "simulate", "--seed",  "5",
+                                         "--duration-s",      "2",        "--loops", "th-ff",
                                          "--loop-duration-s", "2"};
   std::vector<std::string> off = base;
   off.insert(off.end(), {"--out", dir + "/off"});
   ASSERT_EQ(RunCommand(off, &stdout_text), 0) << stdout_text;
-  EXPECT_THAT(ReadAll(dir + "/off/truth.json"), ::testing::Not(::testing::HasSubstr("model_error")));
+  EXPECT_THAT(ReadAll(dir + "/off/truth.json"),
+              ::testing::Not(::testing::HasSubstr("model_error")));
 
   // --model-error's reference sizes, with the anchor knob given explicitly.
   std::vector<std::string> on = base;
-  on.insert(on.end(),
-            {"--out", dir + "/on", "--model-error", "--joint-position-error-mm", "0.25"});
+  on.insert(on.end(), {"--out", dir + "/on", "--model-error", "--joint-position-error-mm", "0.25"});
   ASSERT_EQ(RunCommand(on, &stdout_text), 0) << stdout_text;
   const std::string truth = ReadAll(dir + "/on/truth.json");
   EXPECT_THAT(truth, ::testing::HasSubstr("\"body_position_sigma_m\": 0.0003,"));

@@ -62,11 +62,11 @@ bool ModelErrorOptions::any() const {
 }
 
 absl::Status ModelErrorOptions::Validate() const {
-  for (const absl::Status& s : {CheckSigma("body_position_sigma_m", body_position_sigma_m, 0.01),
-                                CheckSigma("axis_tilt_sigma_rad", axis_tilt_sigma_rad, 0.1),
-                                CheckSigma("joint_position_sigma_m", joint_position_sigma_m, 0.01),
-                                CheckSigma("fingertip_position_sigma_m",
-                                           fingertip_position_sigma_m, 0.01)}) {
+  for (const absl::Status& s :
+       {CheckSigma("body_position_sigma_m", body_position_sigma_m, 0.01),
+        CheckSigma("axis_tilt_sigma_rad", axis_tilt_sigma_rad, 0.1),
+        CheckSigma("joint_position_sigma_m", joint_position_sigma_m, 0.01),
+        CheckSigma("fingertip_position_sigma_m", fingertip_position_sigma_m, 0.01)}) {
     if (!s.ok()) return s;
   }
   return absl::OkStatus();

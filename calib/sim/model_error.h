@@ -98,9 +98,9 @@ struct PositionOffset {
 };
 
 struct ModelErrorTruth {
-  std::vector<JointAxisTruth> joints;        // spec.sensors order
-  std::vector<PositionOffset> bodies;        // moving bodies, in sensor-joint order, once each
-  std::vector<PositionOffset> fingertips;    // spec.fingertips order
+  std::vector<JointAxisTruth> joints;      // spec.sensors order
+  std::vector<PositionOffset> bodies;      // moving bodies, in sensor-joint order, once each
+  std::vector<PositionOffset> fingertips;  // spec.fingertips order
 };
 
 // The true hand: a copy of `nominal` with the options' perturbations drawn

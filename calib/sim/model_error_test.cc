@@ -60,7 +60,8 @@ TEST(ModelErrorTest, ValidateNamesTheField) {
   options.joint_position_sigma_m = -0.001;
   absl::Status s = options.Validate();
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(s.message(), ::testing::HasSubstr("ModelErrorOptions.joint_position_sigma_m = -0.001"));
+  EXPECT_THAT(s.message(),
+              ::testing::HasSubstr("ModelErrorOptions.joint_position_sigma_m = -0.001"));
   options = {};
   options.axis_tilt_sigma_rad = 0.5;
   EXPECT_THAT(options.Validate().message(), ::testing::HasSubstr("axis_tilt_sigma_rad = 0.5"));
@@ -82,8 +83,8 @@ TEST(ModelErrorTest, AxesTiltByTheConfiguredAngleAndStayUnit) {
     const JointAxisTruth& j = truth.joints[i];
     const int id = hand.sensor_joint_ids[i];
     EXPECT_NEAR(j.true_axis.norm(), 1, 1e-12) << j.joint;
-    EXPECT_EQ(j.true_axis, Eigen::Vector3d(m.jnt_axis[3 * id], m.jnt_axis[3 * id + 1],
-                                           m.jnt_axis[3 * id + 2]))
+    EXPECT_EQ(j.true_axis,
+              Eigen::Vector3d(m.jnt_axis[3 * id], m.jnt_axis[3 * id + 1], m.jnt_axis[3 * id + 2]))
         << j.joint;
     const double tilt = std::acos(std::min(1.0, j.true_axis.dot(j.nominal_axis)));
     EXPECT_GT(tilt, 0) << j.joint;
@@ -157,9 +158,10 @@ TEST(ModelErrorTest, EachKnobHasItsOwnStreams) {
   const ComposedModel hand_b = Make(all, 9, &b);
   Make(all, 10, &c);
   ASSERT_EQ(a.bodies.size(), b.bodies.size());
-  for (size_t i = 0; i < a.bodies.size(); ++i) EXPECT_EQ(a.bodies[i].offset_m, b.bodies[i].offset_m);
-  EXPECT_TRUE(SameBits(hand_a.model.mj().body_pos, hand_b.model.mj().body_pos,
-                       hand_a.model.num_bodies()));
+  for (size_t i = 0; i < a.bodies.size(); ++i)
+    EXPECT_EQ(a.bodies[i].offset_m, b.bodies[i].offset_m);
+  EXPECT_TRUE(
+      SameBits(hand_a.model.mj().body_pos, hand_b.model.mj().body_pos, hand_a.model.num_bodies()));
   // Another seed, other draws.
   EXPECT_NE(b.bodies[0].offset_m, c.bodies[0].offset_m);
   EXPECT_NE(b.joints[0].true_axis, c.joints[0].true_axis);

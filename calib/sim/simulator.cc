@@ -67,8 +67,8 @@ absl::StatusOr<SimulatedSession> SimulateSession(const ComposedModel& true_hand,
   const Eigen::Index frames = session.true_angles_rad.cols();
   std::vector<Eigen::Matrix3Xd> model_positions(static_cast<size_t>(frames));
   for (Eigen::Index f = 0; f < frames; ++f) {
-    true_hand.MarkerPositions(session.true_angles_rad.col(f), truth.true_sites_in_body,
-                              data->get(), &model_positions[f]);
+    true_hand.MarkerPositions(session.true_angles_rad.col(f), truth.true_sites_in_body, data->get(),
+                              &model_positions[f]);
   }
   absl::StatusOr<MocapObservations> seen =
       ObserveMarkers(spec, model_positions, truth.mocap_to_model, options.mocap, seed);
@@ -156,8 +156,7 @@ absl::Status SimulatorOptions::Validate() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<Simulation> Simulate(const ComposedModel& nominal,
-                                    const SimulatorOptions& options) {
+absl::StatusOr<Simulation> Simulate(const ComposedModel& nominal, const SimulatorOptions& options) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   const RobotSpec& spec = nominal.spec;
   for (const auto& [thumb, finger] : options.loop_pairs) {

@@ -234,8 +234,9 @@ TEST(SimulatorTest, ModelErrorMakesTheNominalModelMispredictTheMarkers) {
     n += nominal_m.cols();
   }
   const double rms_mm = 1e3 * std::sqrt(sum_sq / n);
-  std::printf("nominal vs true hand marker misprediction, seed 11: %.3f mm rms (3D), %.3f mm per axis\n",
-              rms_mm, rms_mm / std::sqrt(3.0));
+  std::printf(
+      "nominal vs true hand marker misprediction, seed 11: %.3f mm rms (3D), %.3f mm per axis\n",
+      rms_mm, rms_mm / std::sqrt(3.0));
   EXPECT_GT(rms_mm, 0.6);
   EXPECT_LT(rms_mm, 2.0);
 
@@ -261,8 +262,8 @@ TEST(SimulatorTest, ModelErrorLoopContactsHoldOnTheTrueHand) {
     double worst_m = 0;
     for (Eigen::Index f = 0; f < loop.true_angles_rad.cols(); f += 5) {
       const Eigen::VectorXd q = loop.true_angles_rad.col(f);
-      worst_m = std::max(worst_m,
-                         std::abs(FingertipGap(true_hand, thumb, finger, q, true_data->get())));
+      worst_m =
+          std::max(worst_m, std::abs(FingertipGap(true_hand, thumb, finger, q, true_data->get())));
       nominal_worst_m = std::max(
           nominal_worst_m, std::abs(FingertipGap(Hand(), thumb, finger, q, nominal_data->get())));
     }
