@@ -13,7 +13,7 @@
 // server's default core budget); its CPU seconds show how much of it it used.
 //
 //   build/bench/engine_bench [--seed 7] [--minutes 10] [--threads 2] [--no-ablations]
-//       [--keep-s S] [--chunk-s C] [--model-error]
+//       [--keep-s S] [--chunk-s C] [--model-error] [--identify off|auto|always]
 // --keep-s S gives the engine only what a calibration job loads of each
 // session (pipeline::KeepWindows with max_kept_s = S; default here 0: the
 // whole session), in chunks of C s (default the job's). --model-error
@@ -38,6 +38,7 @@
 #include "calib/robot_spec_proto.h"
 #include "calib/sim/simulator.h"
 #include "calib/testing/builtin_hand.h"
+#include "calib/testing/kinematic_truth.h"
 #include "calib/testing/simulated_session.h"
 #include "calib/testing/truth_error.h"
 #include "calib/thread_budget.h"
@@ -48,6 +49,81 @@ using calib::pipeline::CalibrationResult;
 using calib::pipeline::JointCalibration;
 constexpr double kDeg = M_PI / 180;
 calib::sim::ModelErrorOptions model_error;  // --model-error: the reference sizes
+using calib::pipeline::KinematicIdentification;
+KinematicIdentification identification = KinematicIdentification::kAuto;  // --identify
+double id_ratio = 0;  // --id-ratio: IdentifiabilityOptions::min_information_ratio (0: default)
+
+bool ParseIdentification(const char* text, KinematicIdentification* out) {
+  if (!std::strcmp(text, "off")) return *out = KinematicIdentification::kOff, true;
+  if (!std::strcmp(text, "auto")) return *out = KinematicIdentification::kAuto, true;
+  if (!std::strcmp(text, "always")) return *out = KinematicIdentification::kAlways, true;
+  return false;
+}
+
+const char* IdentificationName(KinematicIdentification i) {
+  return i == KinematicIdentification::kOff    ? "off"
+         : i == KinematicIdentification::kAuto ? "auto"
+                                               : "always";
+}
+
+void PrintConsistency(const char* label, const calib::pipeline::ModelConsistency& c) {
+  std::printf("%s: reference chi2/dof %.3f (%s); mismatch %d\n  ", label, c.reference_ratio,
+              c.reference_from_markers ? "forearm markers" : "stated noise", c.mismatch);
+  for (const auto& b : c.bodies) {
+    std::printf(" %s %.3f (%+.1f%% +- %.1f%%)%s", b.name.c_str(), b.ratio, 100 * b.excess,
+                100 * b.excess_sigma, b.mismatch ? " MISMATCH" : "");
+  }
+  std::printf("\n");
+}
+
+// Identified corrections against the simulator's (equivalent) truth.
+void PrintIdentification(const calib::ComposedModel& hand, const calib::pipeline::TrackingResult& t,
+                         const calib::sim::Simulation& sim) {
+  if (!t.kinematics.has_value()) {
+    std::printf("kinematic identification: not run\n");
+    return;
+  }
+  const calib::pipeline::KinematicEstimate& k = *t.kinematics;
+  const Eigen::VectorXd truth = calib::testing::TrueKinematicValues(hand, k.params, sim.truth.model_error);
+  int identified = 0;
+  double worst_tilt = 0, worst_shift = 0, rms_tilt = 0, rms_shift = 0;
+  int tilts = 0, shifts = 0;
+  for (size_t i = 0; i < k.params.size(); ++i) {
+    const bool tilt = k.params[i].kind == calib::pipeline::KinematicParameterKind::kAxisTilt;
+    const double e = std::abs(k.values[i] - truth[i]) * (tilt ? 1 / kDeg : 1e3);
+    if (!k.analysis.identified[i]) continue;
+    ++identified;
+    (tilt ? worst_tilt : worst_shift) = std::max(tilt ? worst_tilt : worst_shift, e);
+    (tilt ? rms_tilt : rms_shift) += e * e;
+    ++(tilt ? tilts : shifts);
+  }
+  std::printf(
+      "kinematic identification: %zu parameters, rank %d identified combinations, %d parameters "
+      "identified on their own; those vs truth: tilts worst %.3f rms %.3f deg (%d), shifts worst "
+      "%.3f rms %.3f mm (%d)\n",
+      k.params.size(), k.analysis.identified_rank, identified, worst_tilt,
+      tilts ? std::sqrt(rms_tilt / tilts) : 0.0, tilts, worst_shift,
+      shifts ? std::sqrt(rms_shift / shifts) : 0.0, shifts);
+  double all_tilt = 0, all_shift = 0;
+  for (size_t i = 0; i < k.params.size(); ++i) {
+    const bool tilt = k.params[i].kind == calib::pipeline::KinematicParameterKind::kAxisTilt;
+    const double unit = tilt ? 1 / kDeg : 1e3;
+    (tilt ? all_tilt : all_shift) += std::pow((k.values[i] - truth[i]) * unit, 2);
+  }
+  if (std::getenv("CALIB_BENCH_VERBOSE") != nullptr) {
+    for (size_t i = 0; i < k.params.size(); ++i) {
+      const bool tilt = k.params[i].kind == calib::pipeline::KinematicParameterKind::kAxisTilt;
+      const double unit = tilt ? 1 / kDeg : 1e3;
+      std::printf("  %-20s est %7.3f raw %7.3f true %7.3f post %6.3f data %8.3f %s\n",
+                  calib::pipeline::KinematicParameterName(hand, k.params[i]).c_str(),
+                  k.values[i] * unit, k.unprojected_values[i] * unit, truth[i] * unit,
+                  k.analysis.posterior_sigma[i] * unit, k.analysis.data_sigma[i] * unit,
+                  k.analysis.identified[i] ? "ID" : "");
+    }
+  }
+  std::printf("  all parameters vs truth: tilt rms %.3f deg, shift rms %.3f mm\n",
+              std::sqrt(all_tilt / (k.params.size() / 2)), std::sqrt(all_shift / (k.params.size() / 2)));
+}
 
 // CPU seconds of the whole process (every thread), user + system.
 double CpuSeconds() {
@@ -174,12 +250,17 @@ int main(int argc, char** argv) {
       keep_s = std::atof(argv[++i]);
     else if (!std::strcmp(argv[i], "--chunk-s") && i + 1 < argc)
       chunk_s = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--identify") && i + 1 < argc &&
+             ParseIdentification(argv[i + 1], &identification))
+      ++i;
+    else if (!std::strcmp(argv[i], "--id-ratio") && i + 1 < argc)
+      id_ratio = std::atof(argv[++i]);
     else if (!std::strcmp(argv[i], "--model-error"))
       model_error = calib::sim::ModelErrorOptions::Reference();
     else {
       std::fprintf(stderr,
                    "usage: %s [--seed N] [--minutes M] [--threads N] [--no-ablations] [--keep-s S] "
-                   "[--chunk-s C] [--model-error]\n",
+                   "[--chunk-s C] [--model-error] [--identify off|auto|always]\n",
                    argv[0]);
       return 2;
     }
@@ -188,6 +269,8 @@ int main(int argc, char** argv) {
   calib::ThreadBudget budget(threads);
   calib::pipeline::CalibrationOptions options;
   options.threads = &budget;
+  options.tracking.identification = identification;
+  if (id_ratio > 0) options.tracking.identifiability.min_information_ratio = id_ratio;
 
   // The FK floor: mj_kinematics on the composed hand.
   double fk_s = 0;
@@ -308,6 +391,12 @@ int main(int argc, char** argv) {
               1e3 * r.clock_offset_s, 1e3 * main.sim.truth.sensor_clock_offset_s,
               1e3 * std::abs(r.clock_offset_s - main.sim.truth.sensor_clock_offset_s));
   std::printf("marker residual RMS %.3f mm\n", 1e3 * r.residual_rms_m);
+  std::printf("identification: %s\n", IdentificationName(identification));
+  PrintConsistency("nominal model consistency", r.tracking.consistency);
+  if (r.tracking.corrected_consistency.has_value()) {
+    PrintConsistency("corrected model consistency", *r.tracking.corrected_consistency);
+  }
+  PrintIdentification(hand, r.tracking, main.sim);
   for (const auto& v : r.loop_test) {
     std::printf(
         "loop test %-10s manual mean %.2f median %.2f p95 %.2f max %.2f mm | new mean %.2f "

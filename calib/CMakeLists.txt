@@ -52,3 +52,6 @@ add_subdirectory(io)
 
 # Fuzz harnesses (MJCF loading and composition) and their corpus replay.
 add_subdirectory(fuzz)
+
+# Test utilities (truth conversions) and their tests.
+add_subdirectory(testing)

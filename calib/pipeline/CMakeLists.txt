@@ -34,7 +34,8 @@ target_link_libraries(calib_pipeline PUBLIC
   absl::str_format)
 
 # Simulator output as pipeline input, for tests and benchmarks.
-add_library(calib_test_sessions STATIC ${CMAKE_SOURCE_DIR}/calib/testing/simulated_session.cc)
+add_library(calib_test_sessions STATIC ${CMAKE_SOURCE_DIR}/calib/testing/simulated_session.cc
+  ${CMAKE_SOURCE_DIR}/calib/testing/kinematic_truth.cc)
 target_link_libraries(calib_test_sessions PUBLIC calib_pipeline calib_sim calib_test_hand)
 
 calib_test(hand_kinematics_test DEPS calib_pipeline calib_test_hand)

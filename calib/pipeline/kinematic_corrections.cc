@@ -1,6 +1,7 @@
 #include "calib/pipeline/kinematic_corrections.h"
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 
 #include "absl/strings/str_format.h"
@@ -69,13 +70,17 @@ KinematicParameters DefaultKinematicParameters(const ComposedModel& composed,
     const int jid = composed.sensor_joint_ids[k];
     if (m.jnt_type[jid] != mjJNT_HINGE) continue;
     const auto [u1, u2] = PerpendicularBasis(LocalAxis(m, jid));
-    for (KinematicParameterKind kind :
-         {KinematicParameterKind::kAxisTilt, KinematicParameterKind::kAxisShift}) {
-      const double sigma = kind == KinematicParameterKind::kAxisTilt
-                               ? tolerance.axis_tilt_sigma_rad
-                               : tolerance.axis_position_sigma_m;
-      out.push_back({k, kind, u1, sigma, 1});
-      out.push_back({k, kind, u2, sigma, 2});
+    out.push_back({k, KinematicParameterKind::kAxisTilt, u1, tolerance.axis_tilt_sigma_rad, 1});
+    out.push_back({k, KinematicParameterKind::kAxisTilt, u2, tolerance.axis_tilt_sigma_rad, 2});
+    // The body's shift once, with its first sensor joint.
+    bool first_in_body = true;
+    for (int e = 0; e < k; ++e) {
+      first_in_body &= m.jnt_bodyid[composed.sensor_joint_ids[e]] != m.jnt_bodyid[jid];
+    }
+    if (!first_in_body) continue;
+    for (int axis = 0; axis < 3; ++axis) {
+      out.push_back({k, KinematicParameterKind::kBodyShift, Eigen::Vector3d::Unit(axis),
+                     tolerance.axis_position_sigma_m, axis + 1});
     }
   }
   return out;
@@ -90,18 +95,21 @@ std::vector<Eigen::Vector3d> ApplyKinematicCorrections(const ComposedModel& comp
   const int n = composed.num_sensors();
   // Per joint: the un-normalised axis and the anchor, summed over its
   // parameters.
-  std::vector<Eigen::Vector3d> axis(n), anchor(n);
+  std::vector<Eigen::Vector3d> axis(n), anchor(n), body_pos(n);
   std::vector<uint8_t> touched(n, 0);
   for (const KinematicParameter& p : params) {
     const int jid = composed.sensor_joint_ids[p.joint];
     axis[p.joint] = LocalAxis(nominal, jid);
     anchor[p.joint] = LocalAnchor(nominal, jid);
+    body_pos[p.joint] = Eigen::Map<const Eigen::Vector3d>(nominal.body_pos + 3 * nominal.jnt_bodyid[jid]);
     touched[p.joint] = 1;
   }
   for (size_t i = 0; i < params.size(); ++i) {
     const KinematicParameter& p = params[i];
-    (p.kind == KinematicParameterKind::kAxisTilt ? axis : anchor)[p.joint] +=
-        values[static_cast<Eigen::Index>(i)] * p.direction;
+    std::vector<Eigen::Vector3d>& target = p.kind == KinematicParameterKind::kAxisTilt    ? axis
+                                           : p.kind == KinematicParameterKind::kAxisShift ? anchor
+                                                                                          : body_pos;
+    target[p.joint] += values[static_cast<Eigen::Index>(i)] * p.direction;
   }
   for (int k = 0; k < n; ++k) {
     if (!touched[k]) continue;
@@ -109,10 +117,17 @@ std::vector<Eigen::Vector3d> ApplyKinematicCorrections(const ComposedModel& comp
     Eigen::Map<Eigen::Vector3d>(model->jnt_axis + 3 * jid) = axis[k].normalized();
     Eigen::Map<Eigen::Vector3d>(model->jnt_pos + 3 * jid) = anchor[k];
   }
+  // Body positions last: a body with several sensor joints carries its
+  // shift on the first, and the others must not overwrite it.
+  for (const KinematicParameter& p : params) {
+    if (p.kind != KinematicParameterKind::kBodyShift) continue;
+    const int body = nominal.jnt_bodyid[composed.sensor_joint_ids[p.joint]];
+    Eigen::Map<Eigen::Vector3d>(model->body_pos + 3 * body) = body_pos[p.joint];
+  }
   std::vector<Eigen::Vector3d> derivative(params.size());
   for (size_t i = 0; i < params.size(); ++i) {
     const KinematicParameter& p = params[i];
-    if (p.kind == KinematicParameterKind::kAxisShift) {
+    if (p.kind != KinematicParameterKind::kAxisTilt) {
       derivative[i] = p.direction;
       continue;
     }
@@ -127,6 +142,11 @@ std::vector<Eigen::Vector3d> ApplyKinematicCorrections(const ComposedModel& comp
 Eigen::Vector3d KinematicColumn(const mjModel& model, const mjData& data, int joint_id,
                                 KinematicParameterKind kind,
                                 const Eigen::Vector3d& local_derivative, const Eigen::Vector3d& x) {
+  if (kind == KinematicParameterKind::kBodyShift) {
+    const int parent = model.body_parentid[model.jnt_bodyid[joint_id]];
+    return Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(data.xmat + 9 * parent) *
+           local_derivative;
+  }
   const double q = HingeAngle(model, data, joint_id);
   const Eigen::Map<const Eigen::Vector3d> axis(data.xaxis + 3 * joint_id);
   const Eigen::Vector3d v = PreJointWorld(model, data, joint_id, local_derivative);
@@ -154,9 +174,20 @@ absl::StatusOr<ComposedModel> CorrectedModel(const ComposedModel& composed,
 
 std::string KinematicParameterName(const ComposedModel& composed,
                                    const KinematicParameter& param) {
-  return absl::StrFormat("%s axis %s %d", composed.spec.sensors[param.joint].joint,
-                         param.kind == KinematicParameterKind::kAxisTilt ? "tilt" : "shift",
-                         param.component);
+  const std::string& joint = composed.spec.sensors[param.joint].joint;
+  switch (param.kind) {
+    case KinematicParameterKind::kAxisTilt:
+      return absl::StrFormat("%s axis tilt %d", joint, param.component);
+    case KinematicParameterKind::kAxisShift:
+      return absl::StrFormat("%s axis shift %d", joint, param.component);
+    case KinematicParameterKind::kBodyShift: {
+      const mjModel& m = composed.model.mj();
+      const char* body = mj_id2name(&m, mjOBJ_BODY, m.jnt_bodyid[composed.sensor_joint_ids[param.joint]]);
+      return absl::StrFormat("%s position %c", body != nullptr ? body : joint.c_str(),
+                             "xyz"[std::clamp(param.component - 1, 0, 2)]);
+    }
+  }
+  return joint;
 }
 
 MjModelPtr CopyMjModel(const mjModel& model) {

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <random>
 
 #include "calib/pipeline/hand_kinematics.h"
@@ -30,8 +31,15 @@ TEST(KinematicCorrections, ColumnsMatchFiniteDifferences) {
   const ComposedModel& hand = testing::BuiltinHand();
   auto kin = HandKinematics::Create(hand);
   ASSERT_TRUE(kin.ok());
-  const KinematicParameters params = DefaultKinematicParameters(hand, {});
-  ASSERT_EQ(params.size(), 4u * hand.num_sensors());  // all hinges
+  KinematicParameters params = DefaultKinematicParameters(hand, {});
+  ASSERT_EQ(params.size(), 5u * hand.num_sensors());  // all hinges, one per body
+  // And anchor shifts (not among the defaults) of two joints.
+  for (int k : {1, 5}) {
+    params.push_back({k, KinematicParameterKind::kAxisShift, params[2 * 0].direction, 0.0005, 1});
+    const int jid = hand.sensor_joint_ids[k];
+    const Eigen::Map<const Eigen::Vector3d> a(hand.model.mj().jnt_axis + 3 * jid);
+    params.back().direction = a.unitOrthogonal();
+  }
   MjModelPtr model = CopyMjModel(hand.model.mj());
   ASSERT_NE(model, nullptr);
   auto data = hand.model.MakeData();
@@ -89,8 +97,8 @@ TEST(KinematicCorrections, CorrectedModelTiltsTheAxis) {
     EXPECT_NEAR(same->model.mj().jnt_axis[j], hand.model.mj().jnt_axis[j], 1e-15);
     EXPECT_EQ(same->model.mj().jnt_pos[j], hand.model.mj().jnt_pos[j]);
   }
-  values[0] = 0.01;  // the first joint's first tilt
-  values[2] = 0.0003;  // and its first shift
+  values[0] = 0.01;     // the first joint's first tilt
+  values[2] = 0.0003;   // and its body's x
   absl::StatusOr<ComposedModel> tilted = CorrectedModel(hand, params, values);
   ASSERT_TRUE(tilted.ok());
   const int jid = hand.sensor_joint_ids[params[0].joint];
@@ -98,12 +106,15 @@ TEST(KinematicCorrections, CorrectedModelTiltsTheAxis) {
   const Eigen::Map<const Eigen::Vector3d> a(tilted->model.mj().jnt_axis + 3 * jid);
   EXPECT_NEAR(a.norm(), 1, 1e-12);
   EXPECT_NEAR(std::acos(a.dot(a0)), std::atan(0.01), 1e-9);
-  const Eigen::Map<const Eigen::Vector3d> p0(hand.model.mj().jnt_pos + 3 * jid);
-  const Eigen::Map<const Eigen::Vector3d> p(tilted->model.mj().jnt_pos + 3 * jid);
-  EXPECT_NEAR((p - p0).norm(), 0.0003, 1e-12);
-  EXPECT_NEAR((p - p0).dot(a0), 0, 1e-12);
+  const int body = hand.model.mj().jnt_bodyid[jid];
+  const Eigen::Map<const Eigen::Vector3d> p0(hand.model.mj().body_pos + 3 * body);
+  const Eigen::Map<const Eigen::Vector3d> p(tilted->model.mj().body_pos + 3 * body);
+  EXPECT_NEAR(p.x() - p0.x(), 0.0003, 1e-12);
+  EXPECT_NEAR((p - p0).tail<2>().norm(), 0, 1e-15);
   EXPECT_EQ(KinematicParameterName(hand, params[0]),
             hand.spec.sensors[params[0].joint].joint + " axis tilt 1");
+  EXPECT_EQ(KinematicParameterName(hand, params[2]),
+            std::string(hand.model.BodyName(body)) + " position x");
   absl::StatusOr<ComposedModel> wrong = CorrectedModel(hand, params, Eigen::VectorXd(3));
   EXPECT_EQ(wrong.status().code(), absl::StatusCode::kInvalidArgument);
 }

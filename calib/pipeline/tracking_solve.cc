@@ -155,6 +155,9 @@ absl::Status TrackingOptions::Validate() const {
   if (absl::Status s = identifiability.Validate(); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("identifiability.", s.message()));
   }
+  if (absl::Status s = consistency.Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("consistency.", s.message()));
+  }
   if (!(loss_scale_m > 0)) return bad("loss_scale_m", loss_scale_m, "must be > 0");
   if (max_alternation_frames < 50) {
     return bad("max_alternation_frames", max_alternation_frames, "must be >= 50");
@@ -348,12 +351,34 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   if (!coarse.ok()) return coarse.status();
   if (progress && !progress(Stage::kAlignment, 0.5)) return StageCancelled(Stage::kAlignment);
   if (!solve_alignment_frames(frames)) return StageCancelled(Stage::kAlignment);
-  const KinematicParameters params = options.identify_kinematics
-                                         ? DefaultKinematicParameters(kin.composed(), options.model_tolerance)
-                                         : KinematicParameters{};
-  absl::StatusOr<BundleSummary> bundle = SolveBundle(kin, priors, bundle_options, &frames,
-                                                     &result.state, threads, &params);
+  absl::StatusOr<BundleSummary> bundle =
+      SolveBundle(kin, priors, bundle_options, &frames, &result.state, threads);
   if (!bundle.ok()) return bundle.status();
+  result.rounds = coarse->iterations + bundle->iterations;
+  result.converged = bundle->converged;
+  result.cost_history = coarse->cost_history;
+  result.cost_history.insert(result.cost_history.end(), bundle->cost_history.begin(),
+                             bundle->cost_history.end());
+  result.consistency = AssessMarkerConsistency(kin, bundle->marker_chi2, bundle->marker_dof,
+                                               options.consistency);
+  const bool identify =
+      options.identification == KinematicIdentification::kAlways ||
+      (options.identification == KinematicIdentification::kAuto && result.consistency.mismatch);
+  const KinematicParameters params =
+      identify ? DefaultKinematicParameters(kin.composed(), options.model_tolerance)
+               : KinematicParameters{};
+  if (!params.empty()) {
+    absl::StatusOr<BundleSummary> identified = SolveBundle(kin, priors, bundle_options, &frames,
+                                                           &result.state, threads, &params);
+    if (!identified.ok()) return identified.status();
+    result.rounds += identified->iterations;
+    result.converged = result.converged && identified->converged;
+    result.cost_history.insert(result.cost_history.end(), identified->cost_history.begin(),
+                               identified->cost_history.end());
+    result.corrected_consistency = AssessMarkerConsistency(
+        kin, identified->marker_chi2, identified->marker_dof, options.consistency);
+    bundle = std::move(identified);
+  }
   // The final pass (and the stages after it) see the hand as identified.
   std::optional<HandKinematics> corrected_kin;
   if (!params.empty()) {
@@ -380,11 +405,6 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
     result.state.kinematic_values = estimate.values;
     result.kinematics = std::move(estimate);
   }
-  result.rounds = coarse->iterations + bundle->iterations;
-  result.converged = bundle->converged;
-  result.cost_history = coarse->cost_history;
-  result.cost_history.insert(result.cost_history.end(), bundle->cost_history.begin(),
-                             bundle->cost_history.end());
 
   // How far the manual calibration's angles sit from the markers' (median
   // over the alignment frames): the final pass starts from it where it has

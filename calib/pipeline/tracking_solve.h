@@ -36,6 +36,7 @@
 #include "calib/pipeline/hand_kinematics.h"
 #include "calib/pipeline/kinematic_corrections.h"
 #include "calib/pipeline/kinematic_identifiability.h"
+#include "calib/pipeline/model_consistency.h"
 #include "calib/pipeline/pose_solver.h"
 #include "calib/pipeline/session_data.h"
 #include "calib/thread_budget.h"
@@ -45,6 +46,8 @@ namespace calib::pipeline {
 
 // Reports progress of a stage in [0, 1]; returning false cancels the run.
 using ProgressFn = std::function<bool(Stage stage, double fraction)>;
+
+enum class KinematicIdentification { kOff, kAuto, kAlways };
 
 struct TrackingOptions {
   // Mocap noise per axis, 1 sigma (> 0).
@@ -96,14 +99,18 @@ struct TrackingOptions {
   PoseSolverOptions pose;
   // Limit margin of all solves (PoseSolverOptions::limit_margin, >= 0).
   double limit_margin_rad = 0.1;
-  // Kinematic identification: the fine joint solve also estimates every
-  // hinge sensor joint's axis tilt and shift (kinematic_corrections.h) with
-  // priors from model_tolerance; the combinations the identifiability
+  // Kinematic identification: a second joint solve that also estimates
+  // every hinge sensor joint's axis tilt and shift (kinematic_corrections.h)
+  // with priors from model_tolerance; the combinations the identifiability
   // analysis finds determined are kept, the rest set to nominal, and the
-  // final pass (and every later stage) uses the corrected model.
-  bool identify_kinematics = true;
+  // final pass (and every later stage) uses the corrected model. kAuto runs
+  // it only when the nominal model does not fit the markers
+  // (model_consistency.h): on a hand that matches its MJCF, corrections
+  // would only add their own noise.
+  KinematicIdentification identification = KinematicIdentification::kAuto;
   ModelTolerance model_tolerance;
   IdentifiabilityOptions identifiability;
+  ConsistencyOptions consistency;
   // OK, or INVALID_ARGUMENT naming the field, its value and the rule.
   absl::Status Validate() const;
 };
@@ -159,7 +166,11 @@ struct TrackingResult {
   std::vector<double> cost_history;  // objective after each accepted iteration
   int alternation_frames = 0;
   std::vector<MarkerStats> markers;  // spec order
-  // Set when identify_kinematics was on; the final pass used its model.
+  // The nominal model's consistency with the markers (after the fine joint
+  // solve), and the corrected model's when identification ran.
+  ModelConsistency consistency;
+  std::optional<ModelConsistency> corrected_consistency;
+  // Set when identification ran; the final pass used its model.
   std::optional<KinematicEstimate> kinematics;
   double residual_rms_m = 0;         // all non-outlier samples
   // Per-frame solve statistics of the final pass.
