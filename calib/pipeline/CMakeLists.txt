@@ -16,6 +16,7 @@ add_library(calib_pipeline STATIC
   kinematic_corrections.cc
   kinematic_identifiability.cc
   model_consistency.cc
+  model_mismatch.cc
   pose_solver.cc
   bundle_adjust.cc
   tracking_solve.cc

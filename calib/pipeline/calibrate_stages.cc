@@ -14,6 +14,7 @@
 #include "absl/strings/str_join.h"
 #include "calib/align/resample.h"
 #include "calib/pipeline/direct_refine.h"
+#include "calib/pipeline/model_mismatch.h"
 
 namespace calib::pipeline {
 namespace {
@@ -217,6 +218,10 @@ absl::Status CalibrationRun::Alignment() {
         "not_converged: alignment stopped at its cap of %d iterations "
         "(tracking.max_alternation_rounds) before its tolerance; sites and transform may be off",
         options.tracking.max_alternation_rounds));
+  }
+  if (std::optional<std::string> w = ModelMismatchWarning(*tracked, composed, priors,
+                                                         options.tracking.identification)) {
+    result.warnings.push_back(*std::move(w));
   }
   result.rotation = tracked->state.rotation;
   result.translation_m = tracked->state.translation_m;
