@@ -405,8 +405,14 @@ int main(int argc, char** argv) {
         1e3 * v.manual.max_m, 1e3 * v.calibrated.mean_m, 1e3 * v.calibrated.median_m,
         1e3 * v.calibrated.p95_m, 1e3 * v.calibrated.max_m);
   }
-  std::printf("zero 1-sigma from the site priors (deg):");
+  std::printf("zero 1-sigma from the priors (sites; with identification also the model tolerance) "
+              "(deg):");
   for (const auto& j : r.joints) std::printf(" %s %.2f", j.joint.c_str(), j.zero_gauge_sigma_deg);
+  std::printf("\nerror / 1-sigma band rms per joint:");
+  for (size_t k = 0; k < r.joints.size(); ++k) {
+    std::printf(" %s %.2f", r.joints[k].joint.c_str(),
+                r.joints[k].sigma_rms_deg > 0 ? main.new_deg[k] / r.joints[k].sigma_rms_deg : 0.0);
+  }
   std::printf("\n");
   for (const std::string& w : r.warnings) std::printf("warning: %s\n", w.c_str());
   for (const auto& j : r.joints) {

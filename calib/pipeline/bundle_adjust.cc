@@ -633,6 +633,16 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
     held_valid = false;
     Eigen::VectorXd unused;
     reduce(0.0, &summary.information, &unused);
+    // d q_f / d x = -A_f^-1 hqg_f = -L_f'^-1 W_f, averaged over the frames.
+    summary.mean_angle_sensitivity.setZero(n, shared);
+    for (size_t f = 0; f < frames->size(); ++f) {
+      const size_t c = f / kFramesPerChunk;
+      const auto wf =
+          chunk_w[c].middleRows(static_cast<Eigen::Index>(f - c * kFramesPerChunk) * n, n);
+      summary.mean_angle_sensitivity.noalias() -=
+          frame_l[f].triangularView<Eigen::Lower>().transpose().solve(wf);
+    }
+    summary.mean_angle_sensitivity /= static_cast<double>(std::max<size_t>(frames->size(), 1));
   }
   return summary;
 }

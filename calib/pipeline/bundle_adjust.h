@@ -112,6 +112,11 @@ struct BundleSummary {
   // (3), translation (3), 3 per site, then one per kinematic parameter.
   // Empty without kinematic parameters.
   Eigen::MatrixXd information;
+  // With kinematic parameters: the mean over the frames of d q_f / d x, how
+  // the per-frame angles (joints x shared unknowns) follow the shared
+  // unknowns; a joint's systematic angle error (its zero, for the sensor
+  // fit) from their uncertainty is row_k S^-1 row_k', S the information.
+  Eigen::MatrixXd mean_angle_sensitivity;
   // Consistency at the solution, per marker (spec order): the sum of its
   // squared residuals in noise units, chi2 = sum |r|^2 / marker_noise_m^2,
   // and the degrees of freedom they have, sum (3 - leverage), over its

@@ -319,7 +319,33 @@ absl::Status CalibrationRun::SensorFit() {
   }
   result.calibration = manual;
   result.joints.assign(n, {});
-  const std::vector<ZeroSigma> zero_sigma = ZeroSigmas(*kin, priors);
+  std::vector<ZeroSigma> zero_sigma = ZeroSigmas(*kin, priors);
+  // With identification, the zero's uncertainty from everything the
+  // alignment estimated, the model tolerance included, when it is larger.
+  std::vector<uint8_t> zero_from_model(n, 0);
+  if (tracked->kinematics.has_value()) {
+    for (int k = 0; k < n; ++k) {
+      const double s = tracked->kinematics->zero_sigma_rad[k];
+      if (s > zero_sigma[k].sigma_rad) zero_sigma[k].sigma_rad = s, zero_from_model[k] = 1;
+    }
+  }
+  std::vector<std::string> weak_model_zeros;
+  for (int k = 0; k < n; ++k) {
+    if (zero_from_model[k] && zero_sigma[k].sigma_rad / kDeg > options.max_zero_sigma_deg) {
+      weak_model_zeros.push_back(
+          absl::StrFormat("%s %.2f", spec.sensors[k].joint, zero_sigma[k].sigma_rad / kDeg));
+    }
+  }
+  if (!weak_model_zeros.empty()) {
+    result.warnings.push_back(absl::StrFormat(
+        "weak_zero: with the kinematics identified, the markers cannot tell these joints' zeros "
+        "from link positions or axes within the model tolerance (%.2f mm, %.2f deg), 1 sigma in "
+        "deg: %s; tighten tracking.model_tolerance if the links are known better, or check these "
+        "zeros on the jig",
+        1e3 * options.tracking.model_tolerance.axis_position_sigma_m,
+        options.tracking.model_tolerance.axis_tilt_sigma_rad / kDeg,
+        absl::StrJoin(weak_model_zeros, ", ")));
+  }
   zero_gauge_sigma_rad.clear();
   for (const ZeroSigma& z : zero_sigma) zero_gauge_sigma_rad.push_back(z.sigma_rad);
   // The joints' fits are independent: in parallel, one joint per chunk.
@@ -336,7 +362,7 @@ absl::Status CalibrationRun::SensorFit() {
     j.joint = spec.sensors[k].joint;
     j.kind = spec.sensors[k].kind;
     j.zero_sigma_deg = j.zero_gauge_sigma_deg = zero_sigma[k].sigma_rad / kDeg;
-    if (j.zero_gauge_sigma_deg > options.max_zero_sigma_deg) {
+    if (j.zero_gauge_sigma_deg > options.max_zero_sigma_deg && !zero_from_model[k]) {
       j.warnings.push_back(absl::StrFormat(
           "weak_zero: markers cannot tell this joint's zero from a shift of their sites, and "
           "the priors of %s fix it only to %.2f deg (1 sigma); measure those more precisely",

@@ -1,5 +1,6 @@
 #include "calib/pipeline/tracking_solve.h"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -390,6 +391,11 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
     estimate.unprojected_values = result.state.kinematic_values;
     estimate.values = analysis->ProjectOntoIdentified(result.state.kinematic_values, params);
     estimate.analysis = *std::move(analysis);
+    {
+      const Eigen::MatrixXd& m = bundle->mean_angle_sensitivity;
+      const Eigen::MatrixXd cov_mt = bundle->information.ldlt().solve(m.transpose());
+      estimate.zero_sigma_rad = (m * cov_mt).diagonal().cwiseMax(0).cwiseSqrt();
+    }
     absl::StatusOr<ComposedModel> corrected =
         CorrectedModel(kin.composed(), params, estimate.values);
     if (!corrected.ok()) return corrected.status();

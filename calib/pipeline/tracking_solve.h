@@ -150,6 +150,13 @@ struct KinematicEstimate {
   Eigen::VectorXd values;
   Eigen::VectorXd unprojected_values;
   KinematicIdentifiability analysis;
+  // Per joint (spec.sensors order), the 1-sigma of its angles' common offset
+  // (what the sensor fit takes as the zero) from the uncertainty of the
+  // transform, the sites and the corrections, the model tolerance included:
+  // a combination the markers cannot see (e.g. a middle link's position
+  // across the finger, which trades the PIP and DIP zeros) is as uncertain
+  // as the tolerance says.
+  Eigen::VectorXd zero_sigma_rad;
   // The nominal model corrected by `values`; shared so that kinematics
   // built on it (HandKinematics keeps a pointer) can outlive this result.
   std::shared_ptr<const ComposedModel> corrected;
