@@ -51,6 +51,7 @@ constexpr double kDeg = M_PI / 180;
 calib::sim::ModelErrorOptions model_error;  // --model-error: the reference sizes
 using calib::pipeline::KinematicIdentification;
 KinematicIdentification identification = KinematicIdentification::kAuto;  // --identify
+int id_frames = 0;    // --id-frames: TrackingOptions::identification_frames (0: default)
 double id_ratio = 0;  // --id-ratio: IdentifiabilityOptions::min_information_ratio (0: default)
 
 bool ParseIdentification(const char* text, KinematicIdentification* out) {
@@ -253,6 +254,8 @@ int main(int argc, char** argv) {
     else if (!std::strcmp(argv[i], "--identify") && i + 1 < argc &&
              ParseIdentification(argv[i + 1], &identification))
       ++i;
+    else if (!std::strcmp(argv[i], "--id-frames") && i + 1 < argc)
+      id_frames = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--id-ratio") && i + 1 < argc)
       id_ratio = std::atof(argv[++i]);
     else if (!std::strcmp(argv[i], "--model-error"))
@@ -271,6 +274,7 @@ int main(int argc, char** argv) {
   options.threads = &budget;
   options.tracking.identification = identification;
   if (id_ratio > 0) options.tracking.identifiability.min_information_ratio = id_ratio;
+  if (id_frames > 0) options.tracking.identification_frames = id_frames;
 
   // The FK floor: mj_kinematics on the composed hand.
   double fk_s = 0;

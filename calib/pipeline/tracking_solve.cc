@@ -160,6 +160,10 @@ absl::Status TrackingOptions::Validate() const {
     return absl::InvalidArgumentError(absl::StrCat("consistency.", s.message()));
   }
   if (!(loss_scale_m > 0)) return bad("loss_scale_m", loss_scale_m, "must be > 0");
+  if (identification_frames < 50) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "identification_frames = %d: must be >= 50", identification_frames));
+  }
   if (max_alternation_frames < 50) {
     return bad("max_alternation_frames", max_alternation_frames, "must be >= 50");
   }
@@ -369,7 +373,15 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
       identify ? DefaultKinematicParameters(kin.composed(), options.model_tolerance)
                : KinematicParameters{};
   if (!params.empty()) {
-    absl::StatusOr<BundleSummary> identified = SolveBundle(kin, priors, bundle_options, &frames,
+    AlignmentFrames id_frames;
+    const size_t id_stride = (frames.size() + options.identification_frames - 1) /
+                             static_cast<size_t>(options.identification_frames);
+    for (size_t f = 0; f < frames.size(); f += std::max<size_t>(id_stride, 1)) {
+      id_frames.mocap_m.push_back(frames.mocap_m[f]);
+      id_frames.visible.push_back(frames.visible[f]);
+      id_frames.angles_rad.push_back(frames.angles_rad[f]);
+    }
+    absl::StatusOr<BundleSummary> identified = SolveBundle(kin, priors, bundle_options, &id_frames,
                                                            &result.state, threads, &params);
     if (!identified.ok()) return identified.status();
     result.rounds += identified->iterations;

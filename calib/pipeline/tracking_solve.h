@@ -108,6 +108,10 @@ struct TrackingOptions {
   // (model_consistency.h): on a hand that matches its MJCF, corrections
   // would only add their own noise.
   KinematicIdentification identification = KinematicIdentification::kAuto;
+  // Frames of the identification solve (>= 50): every k-th alignment frame
+  // (tracking_solve.cc). The solve has ~120 more shared unknowns than the
+  // fine one, and its cost grows with frames x unknowns^2.
+  int identification_frames = 1500;
   ModelTolerance model_tolerance;
   IdentifiabilityOptions identifiability;
   ConsistencyOptions consistency;
