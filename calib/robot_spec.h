@@ -60,11 +60,18 @@ struct FingertipSpec {
   double radius_m = 0;
 };
 
+// The robot config's model tolerance; 0 means the engine's default.
+struct ModelToleranceSpec {
+  double axis_tilt_sigma_rad = 0;
+  double link_position_sigma_m = 0;
+};
+
 struct RobotSpec {
   std::vector<SensorSpec> sensors;
   std::vector<MarkerSpec> markers;
   std::vector<ExtensionSpec> extensions;
   std::vector<FingertipSpec> fingertips;
+  ModelToleranceSpec model_tolerance;
 
   // Index lookups by name; -1 when absent.
   int SensorIndex(const std::string& joint) const;

@@ -57,6 +57,9 @@ absl::StatusOr<RobotSpec> RobotSpecFromProto(const v1::RobotConfig& config) {
   for (const auto& f : config.fingertips()) {
     spec.fingertips.push_back({f.name(), f.body(), ToVector(f.position_m()), f.radius_m()});
   }
+  spec.model_tolerance.axis_tilt_sigma_rad =
+      config.model_tolerance().axis_tilt_sigma_deg() * 3.14159265358979323846 / 180;
+  spec.model_tolerance.link_position_sigma_m = 1e-3 * config.model_tolerance().link_position_sigma_mm();
   return spec;
 }
 
@@ -97,6 +100,12 @@ v1::RobotConfig RobotSpecToProto(const RobotSpec& spec) {
     tip->set_body(f.body);
     FromVector(f.position_m, tip->mutable_position_m());
     tip->set_radius_m(f.radius_m);
+  }
+  if (spec.model_tolerance.axis_tilt_sigma_rad > 0 || spec.model_tolerance.link_position_sigma_m > 0) {
+    config.mutable_model_tolerance()->set_axis_tilt_sigma_deg(
+        spec.model_tolerance.axis_tilt_sigma_rad * 180 / 3.14159265358979323846);
+    config.mutable_model_tolerance()->set_link_position_sigma_mm(
+        1e3 * spec.model_tolerance.link_position_sigma_m);
   }
   return config;
 }

@@ -3,6 +3,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 namespace calib {
 namespace {
 
@@ -42,6 +44,20 @@ TEST(RobotSpecProtoTest, BuiltinConfigConvertsAndRoundTrips) {
   EXPECT_TRUE(RobotSpecToProto(*again).SerializeAsString() == once.SerializeAsString());
   EXPECT_EQ(once.sensors_size(), config->sensors_size());
   EXPECT_EQ(once.markers(0).body(), config->markers(0).body());
+}
+
+TEST(RobotSpecProtoTest, ModelToleranceConvertsUnitsAndRoundTrips) {
+  v1::RobotConfig config;
+  EXPECT_EQ(RobotSpecFromProto(config)->model_tolerance.link_position_sigma_m, 0);  // default
+  config.mutable_model_tolerance()->set_axis_tilt_sigma_deg(0.5);
+  config.mutable_model_tolerance()->set_link_position_sigma_mm(0.2);
+  absl::StatusOr<RobotSpec> spec = RobotSpecFromProto(config);
+  ASSERT_TRUE(spec.ok());
+  EXPECT_NEAR(spec->model_tolerance.axis_tilt_sigma_rad, 0.5 * M_PI / 180, 1e-15);
+  EXPECT_NEAR(spec->model_tolerance.link_position_sigma_m, 0.0002, 1e-15);
+  const v1::RobotConfig back = RobotSpecToProto(*spec);
+  EXPECT_NEAR(back.model_tolerance().axis_tilt_sigma_deg(), 0.5, 1e-12);
+  EXPECT_NEAR(back.model_tolerance().link_position_sigma_mm(), 0.2, 1e-12);
 }
 
 TEST(RobotSpecProtoTest, UnknownExtensionIsAnError) {

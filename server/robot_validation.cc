@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <tuple>
 #include <numeric>
 #include <string>
 #include <utility>
@@ -361,6 +362,15 @@ void CheckInputBounds(const RobotConfig& config, Problems& problems) {
   if (!std::isfinite(radius_m) || radius_m < 0) {
     problems.Add(absl::StrCat("config.mocap_workspace: radius_m is ", radius_m,
                               "; need a finite value > 0 (0 = the default 10 m)"));
+  }
+  for (auto [field, value, max] :
+       {std::tuple<const char*, double, double>{"axis_tilt_sigma_deg",
+                                                config.model_tolerance().axis_tilt_sigma_deg(), 10},
+        {"link_position_sigma_mm", config.model_tolerance().link_position_sigma_mm(), 10}}) {
+    if (!std::isfinite(value) || value < 0 || value > max) {
+      problems.Add(absl::StrCat("config.model_tolerance: ", field, " is ", value,
+                                "; need a value in [0, ", max, "] (0 = the default)"));
+    }
   }
   if (config.has_timestamp_bounds()) {
     const double lo = config.timestamp_bounds().min_s(), hi = config.timestamp_bounds().max_s();

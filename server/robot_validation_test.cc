@@ -420,6 +420,14 @@ TEST_F(RobotValidationTest, MocapWorkspaceCentreAndRadius) {
   ExpectProblem("config.mocap_workspace: radius_m is nan");
 }
 
+TEST_F(RobotValidationTest, ModelToleranceMustBeInRange) {
+  config_.mutable_model_tolerance()->set_axis_tilt_sigma_deg(20);
+  ExpectProblem("config.model_tolerance: axis_tilt_sigma_deg is 20; need a value in [0, 10]");
+  config_.mutable_model_tolerance()->set_axis_tilt_sigma_deg(0.5);
+  config_.mutable_model_tolerance()->set_link_position_sigma_mm(-1);
+  ExpectProblem("config.model_tolerance: link_position_sigma_mm is -1");
+}
+
 TEST_F(RobotValidationTest, TimestampBoundsFiniteAndOrdered) {
   config_.mutable_timestamp_bounds()->set_min_s(1.7e9);
   config_.mutable_timestamp_bounds()->set_max_s(1.8e9);

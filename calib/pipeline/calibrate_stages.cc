@@ -337,13 +337,13 @@ absl::Status CalibrationRun::SensorFit() {
     }
   }
   if (!weak_model_zeros.empty()) {
+    const ModelTolerance tolerance = EffectiveTolerance(spec, options.tracking.model_tolerance);
     result.warnings.push_back(absl::StrFormat(
         "weak_zero: with the kinematics identified, the markers cannot tell these joints' zeros "
         "from link positions or axes within the model tolerance (%.2f mm, %.2f deg), 1 sigma in "
-        "deg: %s; tighten tracking.model_tolerance if the links are known better, or check these "
-        "zeros on the jig",
-        1e3 * options.tracking.model_tolerance.axis_position_sigma_m,
-        options.tracking.model_tolerance.axis_tilt_sigma_rad / kDeg,
+        "deg: %s; tighten the robot config's model_tolerance if the links are known better, or "
+        "check these zeros on the jig",
+        1e3 * tolerance.axis_position_sigma_m, tolerance.axis_tilt_sigma_rad / kDeg,
         absl::StrJoin(weak_model_zeros, ", ")));
   }
   zero_gauge_sigma_rad.clear();

@@ -62,6 +62,17 @@ absl::Status ModelTolerance::Validate() const {
   return absl::OkStatus();
 }
 
+ModelTolerance EffectiveTolerance(const RobotSpec& spec, const ModelTolerance& defaults) {
+  ModelTolerance out = defaults;
+  if (spec.model_tolerance.axis_tilt_sigma_rad > 0) {
+    out.axis_tilt_sigma_rad = spec.model_tolerance.axis_tilt_sigma_rad;
+  }
+  if (spec.model_tolerance.link_position_sigma_m > 0) {
+    out.axis_position_sigma_m = spec.model_tolerance.link_position_sigma_m;
+  }
+  return out;
+}
+
 KinematicParameters DefaultKinematicParameters(const ComposedModel& composed,
                                                const ModelTolerance& tolerance) {
   const mjModel& m = composed.model.mj();

@@ -81,6 +81,10 @@ struct ModelTolerance {
   absl::Status Validate() const;
 };
 
+// `defaults` with the robot config's model tolerance where it sets one
+// (a value > 0).
+ModelTolerance EffectiveTolerance(const RobotSpec& spec, const ModelTolerance& defaults);
+
 // Per hinge sensor joint, in spec.sensors order: two tilts along u1, u2
 // perpendicular to the nominal axis (u1 = the unit vector of a0 x e with e
 // the local coordinate axis least parallel to a0, u2 = a0 x u1), then three

@@ -370,7 +370,8 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
       options.identification == KinematicIdentification::kAlways ||
       (options.identification == KinematicIdentification::kAuto && result.consistency.mismatch);
   const KinematicParameters params =
-      identify ? DefaultKinematicParameters(kin.composed(), options.model_tolerance)
+      identify ? DefaultKinematicParameters(kin.composed(), EffectiveTolerance(kin.composed().spec,
+                                                                               options.model_tolerance))
                : KinematicParameters{};
   if (!params.empty()) {
     AlignmentFrames id_frames;
