@@ -95,8 +95,12 @@ Outcome RunOne(const calib::ComposedModel& hand, uint64_t seed, double minutes,
     wo.max_kept_s = keep_s;
     if (chunk_s > 0) wo.chunk_s = chunk_s;
     for (calib::pipeline::SessionData& s : sessions) {
+      // As the job's loader: the frame stride for tracking sessions only.
+      wo.max_frames = s.kind == calib::pipeline::SessionKind::kTracking
+                          ? options.tracking.max_fit_frames_per_session
+                          : 0;
       const calib::pipeline::SessionWindows w = calib::pipeline::SessionWindows::Plan(
-          s.mocap_timestamps_s.front(), s.mocap_timestamps_s.back(), wo);
+          s.mocap_timestamps_s.front(), s.mocap_timestamps_s.back(), wo, s.num_frames());
       s = calib::pipeline::KeepWindows(s, w);
     }
   }

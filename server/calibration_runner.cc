@@ -71,6 +71,7 @@ absl::StatusOr<ComposedModel> ComposeRobot(const v1::Robot& robot, const std::st
 
 pipeline::SessionWindowOptions JobSessionWindows(const v1::CalibrationOptions& options) {
   pipeline::SessionWindowOptions w;
+  w.max_frames = pipeline::TrackingOptions().max_fit_frames_per_session;
   if (options.has_clock_offset_s()) {
     w.min_offset_s = w.max_offset_s = options.clock_offset_s();
   } else {
@@ -91,15 +92,17 @@ absl::StatusOr<pipeline::SessionData> LoadSessionData(
   if (!meta.ParseFromString(row->body)) {
     return absl::InternalError(absl::StrCat("session ", session_id, ": stored record is corrupt"));
   }
-  // The mocap span from the batch summaries (small), so that the windows are
-  // known before the first frame is stored. Without summaries (none carries
-  // mocap frames) the session is loaded whole.
+  // The mocap span and frame count from the batch summaries (small), so
+  // that the windows and the frame stride are known before the first frame
+  // is stored. Without summaries (none carries mocap frames) the session is
+  // loaded whole. The frame stride is for TRACKING sessions only (the
+  // tracking solve's budget); loop sessions keep their windows' frames.
   pipeline::SessionWindows windows;
-  if (window_options.max_kept_s > 0) {
+  if (window_options.max_kept_s > 0 || window_options.max_frames > 0) {
     absl::StatusOr<std::vector<std::string>> summaries = db.BatchSummaries(robot_id, session_id);
     if (!summaries.ok()) return summaries.status();
     double first_s = 0, last_s = 0;
-    bool any = false;
+    int64_t frames = 0;
     for (size_t i = 0; i < summaries->size(); ++i) {
       internal::BatchSummary summary;
       if (!summary.ParseFromString((*summaries)[i])) {
@@ -107,11 +110,15 @@ absl::StatusOr<pipeline::SessionData> LoadSessionData(
             absl::StrFormat("session %s: stored summary of batch %d does not parse", session_id, i));
       }
       if (summary.mocap_frames() == 0) continue;
-      if (!any) first_s = summary.mocap_first_s();
+      if (frames == 0) first_s = summary.mocap_first_s();
       last_s = std::max(last_s, summary.mocap_last_s());
-      any = true;
+      frames += summary.mocap_frames();
     }
-    if (any) windows = pipeline::SessionWindows::Plan(first_s, last_s, window_options);
+    if (frames > 0) {
+      pipeline::SessionWindowOptions o = window_options;
+      if (meta.kind() != v1::Session::TRACKING) o.max_frames = 0;
+      windows = pipeline::SessionWindows::Plan(first_s, last_s, o, frames);
+    }
   }
   pipeline::SessionData out;
   out.id = SessionResourceName(robot_id, session_id);
@@ -168,7 +175,7 @@ absl::StatusOr<pipeline::SessionData> LoadSessionData(
     const int width = out.num_markers();
     const int block = mocap.marker_ids_size();
     for (int f = 0; f < mocap.timestamps_s_size(); ++f) {
-      if (!windows.KeepFrame(mocap.timestamps_s(f))) continue;
+      if (!windows.KeepNextFrame(mocap.timestamps_s(f))) continue;
       out.mocap_timestamps_s.push_back(mocap.timestamps_s(f));
       out.positions_m.resize(out.positions_m.size() + 3 * width, 0.0f);
       out.visible.resize(out.visible.size() + width, 0);

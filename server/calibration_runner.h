@@ -44,17 +44,20 @@ absl::StatusOr<ComposedModel> ComposeRobot(const v1::Robot& robot, const std::st
 // One stored session as engine input. NOT_FOUND naming the session when
 // absent; INTERNAL when a stored batch does not parse. The batches are read
 // one at a time and only what `windows` keeps is stored (SessionWindows:
-// evenly spaced chunks of a long session and the sensor samples near them),
-// so the memory is bounded whatever the session's length; the default
-// (max_kept_s = 0) keeps everything. Calibration jobs pass
-// JobSessionWindows.
+// evenly spaced chunks of a long session and the sensor samples near them;
+// of a TRACKING session's frames in them an even stride of at most
+// max_frames), so the memory is bounded whatever the session's length; the
+// default (max_kept_s = 0, max_frames = 0) keeps everything. Calibration
+// jobs pass JobSessionWindows.
 absl::StatusOr<pipeline::SessionData> LoadSessionData(
     storage::Database& db, const std::string& robot_id, const std::string& session_id,
     const pipeline::SessionWindowOptions& windows = {.max_kept_s = 0});
 
 // The windows a calibration job loads its sessions with: the defaults, the
-// sensor reads at the clock-offset search window of the engine's defaults,
-// or at the given offset when the request has one.
+// frames the engine's final pass takes (max_frames =
+// TrackingOptions::max_fit_frames_per_session), the sensor reads at the
+// clock-offset search window of the engine's defaults, or at the given
+// offset when the request has one.
 pipeline::SessionWindowOptions JobSessionWindows(const v1::CalibrationOptions& options);
 
 // Checks a CreateCalibration's content against storage before it is queued:

@@ -81,8 +81,7 @@ TEST_F(LoadSessionDataTest, LongSessionKeepsOnlyThePlannedWindows) {
   absl::StatusOr<pipeline::SessionData> s = LoadSessionData(*db_, "h", "long", wo);
   ASSERT_TRUE(s.ok()) << s.status();
   ASSERT_TRUE(s->Validate().ok()) << s->Validate();
-  const pipeline::SessionWindows w =
-      pipeline::SessionWindows::Plan(0, 100 - 1 / kMocapHz, wo);
+  const pipeline::SessionWindows w = pipeline::SessionWindows::Plan(0, 100 - 1 / kMocapHz, wo);
   ASSERT_EQ(w.chunks().size(), 4u);
   // Every kept frame and sample is one the plan keeps, with its own values,
   // and none the plan keeps is missing.
@@ -112,6 +111,24 @@ TEST_F(LoadSessionDataTest, ShortSessionAndDefaultLoadEverything) {
   absl::StatusOr<pipeline::SessionData> all = LoadSessionData(*db_, "h", "s");
   ASSERT_TRUE(all.ok()) << all.status();
   EXPECT_EQ(all->num_samples(), 10 * kSensorHz);
+}
+
+// A TRACKING session's frames beyond max_frames: an even stride from frame
+// 0 (500 frames, at most 100: every 5th), every sensor sample kept.
+TEST_F(LoadSessionDataTest, FrameStrideKeepsEveryKthFrameAndAllSamples) {
+  Store("s", 10);
+  absl::StatusOr<pipeline::SessionData> s = LoadSessionData(*db_, "h", "s", {.max_frames = 100});
+  ASSERT_TRUE(s.ok()) << s.status();
+  ASSERT_TRUE(s->Validate().ok()) << s->Validate();
+  ASSERT_EQ(s->num_frames(), 100);
+  EXPECT_EQ(s->num_samples(), 10 * kSensorHz);
+  for (int64_t f = 0; f < s->num_frames(); ++f) {
+    EXPECT_DOUBLE_EQ(s->mocap_timestamps_s[f], 5 * f / kMocapHz) << f;
+    EXPECT_FLOAT_EQ(s->positions_m[3 * f], static_cast<float>(s->mocap_timestamps_s[f]));
+  }
+  // The job's windows stride at the final pass's budget.
+  EXPECT_EQ(JobSessionWindows({}).max_frames,
+            pipeline::TrackingOptions().max_fit_frames_per_session);
 }
 
 TEST_F(LoadSessionDataTest, JobWindowsFollowTheRequest) {

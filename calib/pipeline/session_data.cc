@@ -100,14 +100,26 @@ absl::Status SessionWindowOptions::Validate() const {
     return bad("max_offset_s", max_offset_s, "must be finite and >= min_offset_s");
   if (!(margin_s >= 0) || !std::isfinite(margin_s))
     return bad("margin_s", margin_s, "must be finite and >= 0");
+  if (max_frames < 0) return bad("max_frames", static_cast<double>(max_frames), "must be >= 0");
   return absl::OkStatus();
 }
 
 SessionWindows SessionWindows::Plan(double first_s, double last_s,
-                                    const SessionWindowOptions& options) {
+                                    const SessionWindowOptions& options, int64_t frames) {
   SessionWindows w;
   const double span_s = last_s - first_s;
-  if (options.max_kept_s == 0 || !(span_s > options.max_kept_s)) return w;
+  // The frames the chunks keep: all, or their share of the span, rounded up
+  // with one per chunk for its ends (an overestimate only makes the stride
+  // coarser by one, never leaves more than max_frames).
+  auto set_step = [&](int64_t in_chunks) {
+    if (options.max_frames > 0 && in_chunks > options.max_frames) {
+      w.frame_step_ = (in_chunks + options.max_frames - 1) / options.max_frames;
+    }
+  };
+  if (options.max_kept_s == 0 || !(span_s > options.max_kept_s)) {
+    set_step(frames);
+    return w;
+  }
   // Chunks centred in equal slots of the span: the first and last slots'
   // halves outside their chunks are what an even spread leaves at the ends.
   const int n = static_cast<int>(std::ceil(options.max_kept_s / options.chunk_s - 1e-9));
@@ -119,11 +131,12 @@ SessionWindows SessionWindows::Plan(double first_s, double last_s,
   }
   w.before_s_ = options.min_offset_s - options.margin_s;
   w.after_s_ = options.max_offset_s + options.margin_s;
+  set_step(static_cast<int64_t>(std::ceil(frames * (options.max_kept_s / span_s))) + n);
   return w;
 }
 
 bool SessionWindows::KeepFrame(double t_s) const {
-  if (whole()) return true;
+  if (chunks_.empty()) return true;
   // The last chunk beginning at or before t.
   auto it = std::upper_bound(chunks_.begin(), chunks_.end(), t_s,
                              [](double t, const auto& c) { return t < c.first; });
@@ -131,7 +144,7 @@ bool SessionWindows::KeepFrame(double t_s) const {
 }
 
 bool SessionWindows::KeepSample(double t_s) const {
-  if (whole()) return true;
+  if (chunks_.empty()) return true;
   // Every chunk's sensor window is widened alike, so windows ordered by
   // begin are ordered by end too: if the last one beginning at or before t
   // ends before t, so do all earlier ones.
@@ -140,7 +153,7 @@ bool SessionWindows::KeepSample(double t_s) const {
   return it != chunks_.begin() && t_s <= std::prev(it)->second + after_s_;
 }
 
-SessionData KeepWindows(const SessionData& s, const SessionWindows& windows) {
+SessionData KeepWindows(const SessionData& s, SessionWindows windows) {
   if (windows.whole()) return s;
   SessionData out;
   out.id = s.id;
@@ -150,7 +163,7 @@ SessionData KeepWindows(const SessionData& s, const SessionWindows& windows) {
   out.joints = s.joints;
   const size_t markers = s.marker_ids.size(), joints = s.joints.size();
   for (size_t f = 0; f < s.mocap_timestamps_s.size(); ++f) {
-    if (!windows.KeepFrame(s.mocap_timestamps_s[f])) continue;
+    if (!windows.KeepNextFrame(s.mocap_timestamps_s[f])) continue;
     out.mocap_timestamps_s.push_back(s.mocap_timestamps_s[f]);
     out.positions_m.insert(out.positions_m.end(), s.positions_m.begin() + 3 * f * markers,
                            s.positions_m.begin() + 3 * (f + 1) * markers);

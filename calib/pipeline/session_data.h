@@ -78,8 +78,8 @@ struct SessionData {
 // still be needed.
 //
 // Example (the server's loader, streaming):
-//   SessionWindows w = SessionWindows::Plan(first_frame_s, last_frame_s, {});
-//   if (w.KeepFrame(t)) ...;  if (w.KeepSample(sensor_t)) ...;
+//   SessionWindows w = SessionWindows::Plan(first_frame_s, last_frame_s, {}, frames);
+//   if (w.KeepNextFrame(t)) ...;  if (w.KeepSample(sensor_t)) ...;
 struct SessionWindowOptions {
   // Mocap time kept per session (s, >= 0; 0 keeps every session whole). A
   // session no longer than this is kept whole. 600 s keeps the 10-minute
@@ -107,6 +107,17 @@ struct SessionWindowOptions {
   // is 10 samples at 1 kHz, above the median window's half (<= 7) plus the
   // bracketing sample.
   double margin_s = 0.010;
+  // Mocap frames kept per session (>= 0; 0 keeps every frame the windows
+  // keep): of more, an even stride, the smallest that leaves at most this
+  // many. The engine's final pass takes an even stride of
+  // TrackingOptions::max_fit_frames_per_session frames of each session (the
+  // alignment ~1500 of all): with that value here the loader keeps the very
+  // frames the final pass would take of a whole session (same stride from
+  // frame 0), and the ~19 in 20 frames between them of a 10-minute 480 Hz
+  // session (~140 MB with their initial angles) are never stored. Only
+  // mocap frames: the sensor samples around them are all kept (frames 42 ms
+  // apart and the clock-offset search's 200 ms window need every one).
+  int64_t max_frames = 0;
 
   // OK, or INVALID_ARGUMENT naming the field, its value and the rule.
   absl::Status Validate() const;
@@ -117,14 +128,27 @@ class SessionWindows {
   // Every frame and sample kept.
   SessionWindows() = default;
   // The plan for a session whose mocap stream spans [first_s, last_s]
-  // (mocap clock); options must be valid.
-  static SessionWindows Plan(double first_s, double last_s, const SessionWindowOptions& options);
+  // (mocap clock) with `frames` frames (0: unknown, no frame stride);
+  // options must be valid.
+  static SessionWindows Plan(double first_s, double last_s, const SessionWindowOptions& options,
+                             int64_t frames = 0);
 
-  bool whole() const { return chunks_.empty(); }
-  // Mocap chunks [begin, end] on the mocap clock, increasing; empty if whole.
+  // Every frame and sample kept (no chunks, no frame stride).
+  bool whole() const { return chunks_.empty() && frame_step_ == 1; }
+  // Mocap chunks [begin, end] on the mocap clock, increasing; empty when
+  // the whole span is kept.
   const std::vector<std::pair<double, double>>& chunks() const { return chunks_; }
-  // Whether the mocap frame at t_s (mocap clock) is kept.
+  // Whether the mocap frame at t_s (mocap clock) lies in a chunk (the
+  // frame stride aside).
   bool KeepFrame(double t_s) const;
+  // Every frame_step()-th frame in the chunks is kept (1: all of them).
+  int64_t frame_step() const { return frame_step_; }
+  // Whether the session's next mocap frame, at t_s, is kept: in a chunk and
+  // on the frame stride. Offer every frame of the session once, in order.
+  bool KeepNextFrame(double t_s) {
+    if (!KeepFrame(t_s)) return false;
+    return in_chunks_++ % frame_step_ == 0;
+  }
   // Whether the sensor sample at t_s (sensor clock) is kept.
   bool KeepSample(double t_s) const;
 
@@ -132,12 +156,14 @@ class SessionWindows {
   std::vector<std::pair<double, double>> chunks_;
   double before_s_ = 0;  // sensor window: [begin + before_s_, end + after_s_]
   double after_s_ = 0;
+  int64_t frame_step_ = 1;
+  int64_t in_chunks_ = 0;  // frames offered to KeepNextFrame inside the chunks
 };
 
-// `s` restricted to the frames and samples `windows` keeps (a copy; all of
-// `s` when whole). The engine benchmark uses it to measure what the server's
-// loader does.
-SessionData KeepWindows(const SessionData& s, const SessionWindows& windows);
+// `s` restricted to the frames and samples `windows` (fresh: no frame
+// offered yet) keeps (a copy; all of `s` when whole). The engine benchmark
+// uses it to measure what the server's loader does.
+SessionData KeepWindows(const SessionData& s, SessionWindows windows);
 
 }  // namespace calib::pipeline
 

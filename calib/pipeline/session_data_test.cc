@@ -21,6 +21,31 @@ TEST(SessionWindowOptionsTest, ValidateNamesTheField) {
   o = {};
   o.max_kept_s = -1;
   EXPECT_THAT(o.Validate().message(), HasSubstr("max_kept_s = -1"));
+  o = {};
+  o.max_frames = -1;
+  EXPECT_THAT(o.Validate().message(), HasSubstr("max_frames = -1"));
+}
+
+// The stride the engine's final pass would take of the whole session
+// (TrackingOptions::max_fit_frames_per_session of 15000): a 10-minute 480 Hz
+// session's 288000 frames give every 20th, which the final pass then takes
+// one by one.
+TEST(SessionWindowsTest, FrameStrideIsTheFinalPassStride) {
+  SessionWindows w = SessionWindows::Plan(0, 600, {.max_kept_s = 600, .max_frames = 15000}, 288000);
+  EXPECT_FALSE(w.whole());
+  EXPECT_TRUE(w.chunks().empty());
+  EXPECT_EQ(w.frame_step(), 20);
+  for (int64_t f = 0; f < 200; ++f) EXPECT_EQ(w.KeepNextFrame(f / 480.0), f % 20 == 0) << f;
+  EXPECT_TRUE(w.KeepSample(0.001));  // every sensor sample
+  // At most max_frames: no stride; unknown frame count: none either.
+  EXPECT_TRUE(SessionWindows::Plan(0, 600, {.max_frames = 15000}, 15000).whole());
+  EXPECT_TRUE(SessionWindows::Plan(0, 600, {.max_frames = 15000}).whole());
+  // In chunks: the stride over the frames the chunks keep (a third of
+  // 864000, with one spare per chunk), so at most max_frames are left.
+  const SessionWindows c =
+      SessionWindows::Plan(0, 1800, {.max_kept_s = 600, .max_frames = 15000}, 864000);
+  ASSERT_EQ(c.chunks().size(), 30u);
+  EXPECT_EQ(c.frame_step(), 20);  // ceil((288000 + 30) / 15000)
 }
 
 TEST(SessionWindowsTest, ShortSessionIsKeptWhole) {
@@ -105,6 +130,18 @@ TEST(KeepWindowsTest, CopiesTheKeptFramesAndSamples) {
   const SessionData all = KeepWindows(s, SessionWindows());
   EXPECT_EQ(all.raw, s.raw);
   EXPECT_EQ(all.positions_m, s.positions_m);
+  // A frame stride: every 4th frame (1000 -> 250), each with its own
+  // values, and every sensor sample.
+  const SessionData strided =
+      KeepWindows(s, SessionWindows::Plan(0, 99.9, {.max_frames = 250}, 1000));
+  ASSERT_TRUE(strided.Validate().ok()) << strided.Validate();
+  ASSERT_EQ(strided.num_frames(), 250);
+  EXPECT_EQ(strided.num_samples(), s.num_samples());
+  for (int64_t f = 0; f < strided.num_frames(); ++f) {
+    EXPECT_EQ(strided.mocap_timestamps_s[f], s.mocap_timestamps_s[4 * f]);
+    EXPECT_EQ(strided.positions_m[6 * f + 3], s.positions_m[6 * 4 * f + 3]);
+    EXPECT_EQ(strided.visible[2 * f + 1], s.visible[2 * 4 * f + 1]);
+  }
 }
 
 }  // namespace
