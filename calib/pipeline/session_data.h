@@ -86,7 +86,7 @@ struct SessionWindowOptions {
   // reference (and anything shorter) whole, so its calibration is exactly
   // that of the whole session, and bounds what a longer one costs. Measured
   // on the built-in hand (bench/job_memory_bench.sh), a job's peak memory is
-  // ~150 MB + ~0.93 MB per kept second. A smaller budget is cheaper but
+  // ~170 MB + ~0.5 MB per kept second (with max_frames). A smaller budget is cheaper but
   // worse (engine_bench --keep-s 240 against whole sessions): the worst
   // finger joint 0.252 vs 0.233 deg (seed 7), and the clock-offset estimate
   // on 240 s is unreliable: 0.84 vs 0.24 ms off (seed 7), 1.08 vs 0.37 ms
