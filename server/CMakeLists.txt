@@ -41,8 +41,10 @@ calib_test(server_test DEPS calib_server)
 add_subdirectory(fuzz)
 
 # Exporting a calibration result as files: JSON, Shadow calibration.yaml, paper form.
-add_library(calib_export STATIC calibration_export.cc)
+add_library(calib_export STATIC calibration_export.cc calibration_export_model.cc)
 target_link_libraries(calib_export PUBLIC
   calib_messages calib_fit calib_curve_proto calib_stage_proto nlohmann_json::nlohmann_json
+  tinyxml2::tinyxml2
   absl::status absl::statusor absl::strings absl::str_format absl::flat_hash_set)
 calib_test(calibration_export_test DEPS calib_export yaml-cpp)
+calib_test(calibration_export_model_test DEPS calib_server calib_test_hand)

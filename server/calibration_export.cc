@@ -14,6 +14,7 @@
 #include "calib/fit/curve_proto.h"
 #include "calib/fit/manual_calibration.h"
 #include "calib/pipeline/stage_proto.h"
+#include "server/calibration_export_internal.h"
 
 namespace calib::server {
 namespace {
@@ -369,12 +370,7 @@ Json SigmaBandJson(const google::protobuf::RepeatedPtrField<v1::SigmaPoint>& ban
   return out;
 }
 
-template <typename Repeated>
-Json ArrayJson(const Repeated& values) {
-  Json out = Json::array();
-  for (const auto& v : values) out.push_back(v);
-  return out;
-}
+using internal::ArrayJson;
 
 Json LoopStatsJson(const v1::LoopTestStats& s) {
   return Json{{"frames", s.frames()},
@@ -494,7 +490,8 @@ absl::StatusOr<std::string> ExportJson(const calib::v1::CalibrationResult& resul
                  {"clock_offset_estimated", result.clock_offset_estimated()},
                  {"sites", sites},
                  {"loop_test", loops},
-                 {"warnings", ArrayJson(result.warnings())}};
+                 {"warnings", ArrayJson(result.warnings())},
+                 {"model_fidelity", internal::ModelFidelityJson(result.model())}};
   return doc.dump(2, ' ', false, Json::error_handler_t::replace) + "\n";
 }
 

@@ -1,6 +1,7 @@
 // Exporting a calibration result as files: calib's own JSON (schema
-// "calib.calibration/1"), Shadow's calibration.yaml (docs/formats.md §2) and the
-// paper's parameter form. The layouts are documented field by field in
+// "calib.calibration/1"), Shadow's calibration.yaml (docs/formats.md §2), the
+// paper's parameter form, and the robot's MJCF with the identified kinematic
+// corrections (calibration_export_model.cc). The layouts are documented field by field in
 // docs/export.md.
 //
 // Purpose: a calibration is only useful once the robot's driver (or a person)
@@ -44,6 +45,7 @@
 
 #include <map>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -146,6 +148,30 @@ absl::StatusOr<ShadowYamlExport> ExportShadowYaml(const calib::v1::CalibrationRe
 absl::StatusOr<std::string> ExportPaperForm(const calib::v1::CalibrationResult& result,
                                             const calib::v1::Robot& robot,
                                             const ExportContext& context = {});
+
+// The robot's MJCF (`mjcf`, the whole document the robot was created with)
+// with result.model's corrected geometry written in: for each
+// CorrectedBody its body's `pos` (found through the body's sensor joint),
+// for each CorrectedJoint its `axis`, set explicitly so that no default
+// class overrides it, and its `pos` when the anchor moved (AXIS_SHIFT);
+// numbers in the shortest %g form, at least 9 digits, that reads back as the
+// exact stored double. Everything else is byte-for-byte the input: the edits are
+// made in the original text (found with tinyxml2, checked by re-parsing), so
+// names, structure, comments and layout are kept; a comment before the root
+// element says what was corrected. Without identification
+// (!result.model().identification_ran()) the document is returned unchanged
+// but for that comment, which says so: a driver pipeline always gets a valid
+// file.
+// Errors: INVALID_ARGUMENT for malformed XML or a corrected value that is
+// not 3 finite numbers (or a zero axis); FAILED_PRECONDITION for an MJCF
+// using <compiler coordinate="global"> (positions would be world
+// coordinates) or <include>, or one that lacks a corrected joint or whose
+// body there has another name or another nominal pos (not the model the
+// calibration was computed with).
+absl::StatusOr<std::string> ExportCorrectedMjcf(const calib::v1::CalibrationResult& result,
+                                                std::string_view mjcf,
+                                                const calib::v1::Robot& robot,
+                                                const ExportContext& context = {});
 
 }  // namespace calib::server
 

@@ -327,7 +327,7 @@ TEST(ExportJson, ParsesBackWithTheDocumentedKeysAndExactNumbers) {
   EXPECT_EQ(keys(doc),
             (std::vector<std::string>{"schema", "robot", "calibration", "created", "joints",
                                       "transform", "residual_rms_m", "clock_offset_s",
-                                      "clock_offset_estimated", "sites", "loop_test", "warnings"}));
+                                      "clock_offset_estimated", "sites", "loop_test", "warnings", "model_fidelity"}));
   EXPECT_EQ(doc["schema"], "calib.calibration/1");
   EXPECT_EQ(doc["robot"]["name"], "robots/hand-1");
   EXPECT_EQ(doc["robot"]["model"], "shadow_hand");

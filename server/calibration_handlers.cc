@@ -457,9 +457,32 @@ absl::StatusOr<v1::ExportCalibrationResponse> CalibServiceImpl::DoExport(
       out.set_file_name(absl::StrCat(name->calibration_id, ".paper.yaml"));
       return out;
     }
+    case v1::ExportCalibrationRequest::MJCF: {
+      // The document the robot was created with: uploaded, or the built-in
+      // model's file (read from trusted local storage).
+      std::string mjcf;
+      if (robot->model_case() == v1::Robot::kMjcf) {
+        mjcf = robot->mjcf();
+      } else if (robot->model_case() == v1::Robot::kBuiltinModel) {
+        absl::StatusOr<BuiltinModelPaths> paths =
+            FindBuiltinModel(options_.models_dir, robot->builtin_model());
+        if (!paths.ok()) return paths.status();
+        absl::StatusOr<std::string> text = ReadFileToString(paths->mjcf_path);
+        if (!text.ok()) return text.status();
+        mjcf = *std::move(text);
+      } else {
+        return absl::FailedPreconditionError(absl::StrCat(robot->name(), ": the robot has no model"));
+      }
+      absl::StatusOr<std::string> corrected =
+          ExportCorrectedMjcf(*result, mjcf, *robot, context_info);
+      if (!corrected.ok()) return corrected.status();
+      out.set_content(*std::move(corrected));
+      out.set_file_name(absl::StrCat(name->robot_id, "_corrected.xml"));
+      return out;
+    }
     default:
       return absl::InvalidArgumentError(
-          "format: choose JSON, SHADOW_YAML or PAPER (FORMAT_UNSPECIFIED is not a format)");
+          "format: choose JSON, SHADOW_YAML, PAPER or MJCF (FORMAT_UNSPECIFIED is not a format)");
   }
 }
 

@@ -1,5 +1,6 @@
 // The engine's CalibrationResult as the wire's calib.v1.CalibrationResult
 // (declared in calibration_runner.h).
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -18,7 +19,115 @@ v1::SensorKind KindToProto(SensorKind kind) {
   return kind == SensorKind::kHall ? v1::HALL : v1::POTENTIOMETER;
 }
 
+void ConsistencyToProto(const pipeline::ModelConsistency& c, const RobotSpec& spec,
+                        v1::ModelConsistency* out) {
+  out->set_reference_chi2_per_dof(c.reference_ratio);
+  out->set_reference_from_markers(c.reference_from_markers);
+  out->set_mismatch(c.mismatch);
+  for (const pipeline::BodyConsistency& b : c.bodies) {
+    v1::BodyConsistency* p = out->add_bodies();
+    p->set_body(b.name);
+    for (int m : b.markers) p->add_markers(spec.markers[m].id);
+    p->set_chi2(b.chi2);
+    p->set_dof(b.dof);
+    p->set_chi2_per_dof(b.ratio);
+    p->set_excess(b.excess);
+    p->set_excess_sigma(b.excess_sigma);
+    p->set_reference(b.reference);
+    p->set_mismatch(b.mismatch);
+  }
+}
+
+v1::KinematicCorrectionKind CorrectionKindToProto(pipeline::KinematicParameterKind kind) {
+  switch (kind) {
+    case pipeline::KinematicParameterKind::kAxisTilt:
+      return v1::AXIS_TILT;
+    case pipeline::KinematicParameterKind::kBodyShift:
+      return v1::BODY_SHIFT;
+    case pipeline::KinematicParameterKind::kAxisShift:
+      return v1::AXIS_SHIFT;
+  }
+  return v1::KINEMATIC_CORRECTION_KIND_UNSPECIFIED;
+}
+
+std::string BodyName(const mjModel& m, int body) {
+  const char* name = mj_id2name(&m, mjOBJ_BODY, body);
+  return name != nullptr ? name : "";
+}
+
+std::string JointName(const mjModel& m, int joint) {
+  const char* name = mj_id2name(&m, mjOBJ_JOINT, joint);
+  return name != nullptr ? name : "";
+}
+
+template <typename Repeated>
+void AddVec3(const mjtNum* v, Repeated* out) {
+  for (int a = 0; a < 3; ++a) out->Add(v[a]);
+}
+
 }  // namespace
+
+void ModelFidelityToProto(const pipeline::TrackingResult& tracking, const ComposedModel& composed,
+                          v1::ModelFidelity* out) {
+  const RobotSpec& spec = composed.spec;
+  ConsistencyToProto(tracking.consistency, spec, out->mutable_nominal());
+  if (!tracking.kinematics.has_value()) return;
+  const pipeline::KinematicEstimate& k = *tracking.kinematics;
+  out->set_identification_ran(true);
+  if (tracking.corrected_consistency.has_value()) {
+    ConsistencyToProto(*tracking.corrected_consistency, spec, out->mutable_corrected());
+  }
+  const mjModel& nominal = composed.model.mj();
+  const mjModel& corrected = k.corrected->model.mj();
+  // MuJoCo ids in order of first mention; per body the joint that named it.
+  std::vector<int> joints;
+  std::vector<std::pair<int, int>> bodies;
+
+  for (size_t i = 0; i < k.params.size(); ++i) {
+    const pipeline::KinematicParameter& param = k.params[i];
+    const int jid = composed.sensor_joint_ids[param.joint];
+    const int body = nominal.jnt_bodyid[jid];
+    const bool tilt = param.kind == pipeline::KinematicParameterKind::kAxisTilt;
+    // Tilts in degrees, shifts in millimetres: the sizes people read.
+    const double scale = tilt ? 1 / kDeg : 1e3;
+    v1::KinematicCorrection* p = out->add_corrections();
+    p->set_name(pipeline::KinematicParameterName(composed, param));
+    p->set_joint(spec.sensors[param.joint].joint);
+    p->set_body(BodyName(nominal, body));
+    p->set_kind(CorrectionKindToProto(param.kind));
+    p->set_component(param.component);
+    for (int a = 0; a < 3; ++a) p->add_direction(param.direction[a]);
+    p->set_unit(tilt ? v1::DEG : v1::MM);
+    p->set_value(k.values[i] * scale);
+    p->set_unprojected_value(k.unprojected_values[i] * scale);
+    p->set_prior_sigma(param.prior_sigma * scale);
+    p->set_posterior_sigma(k.analysis.posterior_sigma[i] * scale);
+    p->set_data_sigma(k.analysis.data_sigma[i] * scale);
+    p->set_identified(k.analysis.identified[i] != 0);
+    if (std::find(joints.begin(), joints.end(), jid) == joints.end()) joints.push_back(jid);
+    if (param.kind == pipeline::KinematicParameterKind::kBodyShift &&
+        std::none_of(bodies.begin(), bodies.end(), [&](const std::pair<int, int>& b) { return b.first == body; })) {
+      bodies.emplace_back(body, jid);
+    }
+  }
+  out->set_identified_rank(k.analysis.identified_rank);
+  for (const auto& [body, jid] : bodies) {
+    v1::CorrectedBody* p = out->add_bodies();
+    p->set_body(BodyName(nominal, body));
+    p->set_joint(JointName(nominal, jid));
+    AddVec3(corrected.body_pos + 3 * body, p->mutable_pos_m());
+    AddVec3(nominal.body_pos + 3 * body, p->mutable_nominal_pos_m());
+  }
+  for (int jid : joints) {
+    v1::CorrectedJoint* p = out->add_joints();
+    p->set_joint(JointName(nominal, jid));
+    p->set_body(BodyName(nominal, nominal.jnt_bodyid[jid]));
+    AddVec3(corrected.jnt_axis + 3 * jid, p->mutable_axis());
+    AddVec3(nominal.jnt_axis + 3 * jid, p->mutable_nominal_axis());
+    AddVec3(corrected.jnt_pos + 3 * jid, p->mutable_pos_m());
+    AddVec3(nominal.jnt_pos + 3 * jid, p->mutable_nominal_pos_m());
+  }
+}
 
 void LoopStatsToProto(const pipeline::LoopTestStats& s, v1::LoopTestStats* out) {
   out->set_frames(s.frames);
@@ -125,6 +234,7 @@ v1::CalibrationResult ResultToProto(const pipeline::CalibrationResult& result,
     p->set_seconds(t.seconds);
   }
   out.set_alignment_iterations(result.tracking.rounds);
+  ModelFidelityToProto(result.tracking, composed, out.mutable_model());
   // Per-frame angles of the final pass, NaN where not valid.
   for (size_t si = 0; si < result.tracking.sessions.size() && si < tracking.size(); ++si) {
     const pipeline::TrackedSession& t = result.tracking.sessions[si];

@@ -84,6 +84,13 @@ v1::CalibrationResult ResultToProto(const pipeline::CalibrationResult& result,
                                     const std::vector<std::string>& tracking_session_names,
                                     const std::vector<const pipeline::SessionData*>& tracking);
 
+// The tracking stage's model consistency and kinematic identification as
+// the wire's ModelFidelity (the `model` field ResultToProto fills):
+// `composed` is the nominal model the result was computed with; the
+// corrected geometry is read from tracking.kinematics->corrected.
+void ModelFidelityToProto(const pipeline::TrackingResult& tracking, const ComposedModel& composed,
+                          v1::ModelFidelity* out);
+
 // One loop test's figures as the wire's.
 void LoopStatsToProto(const pipeline::LoopTestStats& stats, v1::LoopTestStats* out);
 
