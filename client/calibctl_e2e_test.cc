@@ -179,6 +179,8 @@ TEST_F(CalibctlTest, CalibrateShowExportValidate) {
   EXPECT_THAT(run.out, HasSubstr("robots/hand-1/sessions/loop-th-ff  th-ff  manual"));
   EXPECT_THAT(run.out, HasSubstr("transform (mocap -> model"));
   EXPECT_THAT(run.out, HasSubstr("marker residual: "));
+  EXPECT_THAT(run.out, HasSubstr("\nmodel fidelity: "));
+  EXPECT_THAT(run.out, HasSubstr("  kinematic identification: "));
 
   run = Admin({"--json", "calibration", "show", "robots/hand-1/calibrations/cal-1"});
   ASSERT_EQ(run.exit_code, 0) << run.err;
@@ -208,6 +210,10 @@ TEST_F(CalibctlTest, CalibrateShowExportValidate) {
   run = Admin({"calibration", "export", "hand-1/cal-1", "--format", "json", "--out", "-"});
   ASSERT_EQ(run.exit_code, 0) << run.err;
   EXPECT_EQ(nlohmann::json::parse(run.out)["schema"], "calib.calibration/1");
+  const std::string mjcf = dir_ + "/corrected.xml";
+  run = Admin({"calibration", "export", "hand-1/cal-1", "--format", "mjcf", "--out", mjcf});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_THAT(ReadAll(mjcf), HasSubstr("<mujoco model=\"shadow_hand\">"));
   // --max-error-deg belongs to shadow-yaml only.
   EXPECT_EQ(Admin({"calibration", "export", "hand-1/cal-1", "--format", "paper", "--max-error-deg",
                    "0.1"})

@@ -140,8 +140,73 @@ void AddLoopRows(Table& table, const calib::v1::LoopTestResult& loop, const std:
                        loop.calibrated()));
 }
 
+// How well the MJCF fits the markers: the mismatching bodies, whether
+// kinematic identification ran, and its largest corrections.
+void PrintModelFidelity(const calib::v1::ModelFidelity& m) {
+  constexpr size_t kLargest = 5;
+  std::cout << "\nmodel fidelity: ";
+  std::vector<const calib::v1::BodyConsistency*> mismatching;
+  for (const calib::v1::BodyConsistency& b : m.nominal().bodies()) {
+    if (b.mismatch()) mismatching.push_back(&b);
+  }
+  if (mismatching.empty()) {
+    std::cout << "the model is consistent with the markers (" << m.nominal().bodies_size()
+              << " bodies)\n";
+  } else {
+    // The most significant first.
+    auto sigmas = [](const calib::v1::BodyConsistency* b) {
+      return b->excess_sigma() > 0 ? b->excess() / b->excess_sigma() : 0.0;
+    };
+    std::sort(mismatching.begin(), mismatching.end(),
+              [&](const auto* a, const auto* b) { return sigmas(a) > sigmas(b); });
+    std::vector<std::string> parts;
+    for (size_t i = 0; i < mismatching.size() && i < kLargest; ++i) {
+      const calib::v1::BodyConsistency* b = mismatching[i];
+      parts.push_back(absl::StrFormat("%s +%.0f%% (%.1f sigma)", b->body(), b->excess() * 100,
+                                      sigmas(b)));
+    }
+    if (mismatching.size() > kLargest) {
+      parts.push_back(absl::StrFormat("%d more", mismatching.size() - kLargest));
+    }
+    std::cout << mismatching.size() << " of " << m.nominal().bodies_size()
+              << " bodies mismatch (marker chi2/dof above the reference): "
+              << absl::StrJoin(parts, ", ") << "\n";
+  }
+  if (!m.identification_ran()) {
+    std::cout << "  kinematic identification: not run (the export --format mjcf is the MJCF "
+                 "unchanged)\n";
+    return;
+  }
+  int identified = 0, corrected_mismatch = 0;
+  for (const calib::v1::KinematicCorrection& c : m.corrections()) identified += c.identified();
+  for (const calib::v1::BodyConsistency& b : m.corrected().bodies()) corrected_mismatch += b.mismatch();
+  std::cout << absl::StrFormat(
+      "  kinematic identification: %d corrections, rank %d identified, %d on their own; "
+      "after it %d bodies mismatch\n",
+      m.corrections_size(), m.identified_rank(), identified, corrected_mismatch);
+  // Largest by size in prior sigmas, so tilts and shifts compare.
+  std::vector<const calib::v1::KinematicCorrection*> largest;
+  for (const calib::v1::KinematicCorrection& c : m.corrections()) {
+    if (c.value() != 0 && c.prior_sigma() > 0) largest.push_back(&c);
+  }
+  std::sort(largest.begin(), largest.end(), [](const auto* a, const auto* b) {
+    return std::abs(a->value() / a->prior_sigma()) > std::abs(b->value() / b->prior_sigma());
+  });
+  if (largest.size() > kLargest) largest.resize(kLargest);
+  if (largest.empty()) return;
+  Table table({"  CORRECTION", "VALUE", "1-SIGMA", "IDENTIFIED"});
+  for (const calib::v1::KinematicCorrection* c : largest) {
+    const char* unit = c->unit() == calib::v1::DEG ? " deg" : " mm";
+    table.AddRow({"  " + c->name(), absl::StrFormat("%.3f%s", c->value(), unit),
+                  absl::StrFormat("%.3f%s", c->posterior_sigma(), unit),
+                  c->identified() ? "yes" : "combined"});
+  }
+  table.Print(std::cout);
+}
+
 void PrintResult(const CalibrationResult& result) {
   PrintJoints(result);
+  if (result.has_model()) PrintModelFidelity(result.model());
   if (result.loop_test_size() > 0) {
     std::cout << "\nloop test (fingertip contact error, mm):\n";
     Table table({"  SESSION", "TIPS", "TABLES", "FRAMES", "MEAN", "MEDIAN", "P95", "MAX"});
@@ -330,6 +395,8 @@ absl::Status RunExport(CommandContext& ctx, const ExportFlags& flags) {
   } else if (flags.format == "shadow-yaml") {
     request.set_format(calib::v1::ExportCalibrationRequest::SHADOW_YAML);
     request.set_max_interpolation_error_deg(flags.max_error_deg);
+  } else if (flags.format == "mjcf") {
+    request.set_format(calib::v1::ExportCalibrationRequest::MJCF);
   } else {
     request.set_format(calib::v1::ExportCalibrationRequest::PAPER);
   }
@@ -527,16 +594,18 @@ void AddCalibrationCommands(CLI::App& app, CommandContext& ctx) {
   CLI::App* exp = group->add_subcommand(
       "export",
       "Write a succeeded calibration to a file: calib JSON, Shadow calibration.yaml, "
-      "or the paper's parameter form.");
+      "the paper's parameter form, or the robot's MJCF with the identified kinematic "
+      "corrections.");
   exp->add_option("CALIBRATION", ex->calibration, kCalibrationHelp)->required();
   exp->add_option("--format", ex->format,
                   "json: calib's schema (docs/export.md); shadow-yaml: Shadow calibration.yaml "
-                  "tables; paper: curve coefficients and corrections")
+                  "tables; paper: curve coefficients and corrections; mjcf: the robot's MJCF with "
+                  "the corrected body positions and joint axes")
       ->required()
-      ->check(CLI::IsMember({"json", "shadow-yaml", "paper"}));
+      ->check(CLI::IsMember({"json", "shadow-yaml", "paper", "mjcf"}));
   exp->add_option("--out", ex->out,
                   "file to write; default: the server's name (CAL.json, calibration.yaml, "
-                  "CAL.paper.yaml) in the current directory; '-': stdout");
+                  "CAL.paper.yaml, ROBOT_corrected.xml) in the current directory; '-': stdout");
   exp->add_option_function<double>(
          "--max-error-deg",
          [ex](double value) {
@@ -548,7 +617,8 @@ void AddCalibrationCommands(CLI::App& app, CommandContext& ctx) {
   SetExample(
       exp,
       "  calibctl calibration export hand-1/cal-1 --format shadow-yaml --max-error-deg 0.02\n"
-      "  calibctl calibration export hand-1/cal-1 --format json --out cal-1.json");
+      "  calibctl calibration export hand-1/cal-1 --format json --out cal-1.json\n"
+      "  calibctl calibration export hand-1/cal-1 --format mjcf");
   exp->callback([&ctx, ex] { ctx.action = [&ctx, ex] { return RunExport(ctx, *ex); }; });
 
   auto va = std::make_shared<ValidateFlags>();

@@ -195,6 +195,22 @@ TEST_F(CalibrationE2eTest, SucceedsAndMatchesTruth) {
   v1::ExportCalibrationResponse again;
   ASSERT_TRUE(stub->ExportCalibration(&again_context, export_request, &again).ok());
   EXPECT_EQ(again.content(), yaml.content());
+
+  // The model-fidelity figures reach the wire, and the MJCF export is the
+  // built-in hand's MJCF (corrected, or unchanged with a comment saying so).
+  EXPECT_GT(result.model().nominal().bodies_size(), 0);
+  grpc::ClientContext mjcf_context;
+  calibd.Authorize(mjcf_context);
+  export_request.set_format(v1::ExportCalibrationRequest::MJCF);
+  v1::ExportCalibrationResponse mjcf;
+  const grpc::Status mjcf_status = stub->ExportCalibration(&mjcf_context, export_request, &mjcf);
+  ASSERT_TRUE(mjcf_status.ok()) << mjcf_status.error_message();
+  EXPECT_EQ(mjcf.file_name(), "hand_corrected.xml");
+  EXPECT_NE(mjcf.content().find("<mujoco model=\"shadow_hand\">"), std::string::npos);
+  EXPECT_NE(mjcf.content().find(result.model().identification_ran()
+                                    ? "Kinematic identification:"
+                                    : "No kinematic identification ran"),
+            std::string::npos);
 }
 
 // Cancel stops a running job within a few seconds, and the job ends
