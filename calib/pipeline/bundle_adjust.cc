@@ -219,12 +219,15 @@ class Bundle {
   // block (the shared unknowns are few against the samples, so they are
   // left out of the count).
   void MarkerConsistency(const SiteTransformState& state, const AlignmentFrames& frames,
-                         const std::vector<FrameBlocks>& blocks, std::vector<double>* chi2,
+                         const std::vector<FrameBlocks>& blocks, const std::vector<double>& lower,
+                         const std::vector<double>& upper, std::vector<double>* chi2,
                          std::vector<double>* dof) const {
     const int markers = kin_.num_markers();
     const int n = kin_.num_joints();
     const double inv_noise2 = 1.0 / (options_.marker_noise_m * options_.marker_noise_m);
-    const double cut2 = 9 * options_.loss_scale_m * options_.loss_scale_m;
+    // Samples beyond chi2(3) = 30 (p = 1e-6 under the noise model) are
+    // outliers, not model error: a ghost a few millimetres off counts ~100.
+    const double cut2 = 30 * options_.marker_noise_m * options_.marker_noise_m;
     const int64_t chunks = FrameChunks(frames.size());
     std::vector<Eigen::VectorXd> part_chi2(chunks), part_dof(chunks);
     const mjModel& model = params_ != nullptr ? *model_ : kin_.composed().model.mj();
@@ -237,13 +240,19 @@ class Bundle {
         const Eigen::VectorXd& q = frames.angles_rad[f];
         for (int k = 0; k < n; ++k) data->qpos[kin_.composed().sensor_qpos_addresses[k]] = q[k];
         mj_kinematics(&model, data);
-        Eigen::MatrixXd a, hqg;
-        Eigen::VectorXd gq;
-        DampedFrameSystem(blocks[f], 0.0, &a, &hqg, &gq);
-        // A joint held on its bound is not fitted: no leverage.
+        // The frame's angle block at these angles, a joint on its bound not
+        // free to fit (no leverage), whatever the last step's held flags
+        // (they are from the point before).
+        Eigen::MatrixXd a = blocks[f].hqq;
+        std::vector<uint8_t> bound(n, 0);
+        for (int k = 0; k < n; ++k) {
+          bound[k] = q[k] <= lower[k] || q[k] >= upper[k];
+          if (bound[k]) a.row(k).setZero(), a.col(k).setZero(), a(k, k) = 1;
+          a(k, k) += kAngleDamping;
+        }
         Eigen::MatrixXd cov = a.llt().solve(Eigen::MatrixXd::Identity(n, n));
         for (int k = 0; k < n; ++k) {
-          if (!blocks[f].held.empty() && blocks[f].held[k]) cov.row(k).setZero(), cov.col(k).setZero();
+          if (bound[k]) cov.row(k).setZero(), cov.col(k).setZero();
         }
         for (int m = 0; m < markers; ++m) {
           if (!frames.visible[f][m]) continue;
@@ -627,7 +636,8 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
     }
   }
   summary.final_cost = cost;
-  bundle.MarkerConsistency(*state, *frames, blocks, &summary.marker_chi2, &summary.marker_dof);
+  bundle.MarkerConsistency(*state, *frames, blocks, lower, upper, &summary.marker_chi2,
+                           &summary.marker_dof);
   if (num_params > 0) {
     // At the solution (blocks, hgg and gg are always at *state), undamped.
     held_valid = false;

@@ -120,7 +120,8 @@ struct BundleSummary {
   // Consistency at the solution, per marker (spec order): the sum of its
   // squared residuals in noise units, chi2 = sum |r|^2 / marker_noise_m^2,
   // and the degrees of freedom they have, sum (3 - leverage), over its
-  // samples with |r| below 3 x loss_scale_m (ghosts left out). With the
+  // samples with |r|^2 below 30 marker_noise_m^2 (chi2(3) p = 1e-6: ghosts
+  // and other outliers left out). With the
   // model right and the noise as stated, chi2 / dof is 1 +- sqrt(2 / dof);
   // a model the angles and sites cannot make fit raises it.
   std::vector<double> marker_chi2;

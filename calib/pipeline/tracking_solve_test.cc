@@ -99,6 +99,12 @@ TEST(SolveTracking, RecoversAnglesSitesAndTransform) {
       r->rounds, r->converged, r->alternation_frames, static_cast<long long>(r->final_frames),
       r->mean_iterations, r->mean_fk_evaluations, 1e6 * r->final_pass_seconds / r->final_frames,
       1e3 * r->residual_rms_m);
+  std::printf("consistency: reference %.3f, mismatch %d:", r->consistency.reference_ratio,
+              r->consistency.mismatch);
+  for (const BodyConsistency& b : r->consistency.bodies) {
+    std::printf(" %s %+.1f%% (%.1f%%)", b.name.c_str(), 100 * b.excess, 100 * b.excess_sigma);
+  }
+  std::printf("\n");
   const AngleErrors e = Compare(fx, *r);
   for (size_t k = 0; k < e.rms_deg.size(); ++k) {
     std::printf("%-5s rms %.3f mean %+.3f deg, %lld valid of %zu\n",
