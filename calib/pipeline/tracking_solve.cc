@@ -160,6 +160,10 @@ absl::Status TrackingOptions::Validate() const {
     return absl::InvalidArgumentError(absl::StrCat("consistency.", s.message()));
   }
   if (!(loss_scale_m > 0)) return bad("loss_scale_m", loss_scale_m, "must be > 0");
+  if (!(identification_step_tolerance_sigma >= 0)) {
+    return bad("identification_step_tolerance_sigma", identification_step_tolerance_sigma,
+               "must be >= 0");
+  }
   if (identification_frames < 50) {
     return absl::InvalidArgumentError(absl::StrFormat(
         "identification_frames = %d: must be >= 50", identification_frames));
@@ -382,7 +386,9 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
       id_frames.visible.push_back(frames.visible[f]);
       id_frames.angles_rad.push_back(frames.angles_rad[f]);
     }
-    absl::StatusOr<BundleSummary> identified = SolveBundle(kin, priors, bundle_options, &id_frames,
+    BundleOptions id_options = bundle_options;
+    id_options.step_tolerance_sigma = options.identification_step_tolerance_sigma;
+    absl::StatusOr<BundleSummary> identified = SolveBundle(kin, priors, id_options, &id_frames,
                                                            &result.state, threads, &params);
     if (!identified.ok()) return identified.status();
     result.rounds += identified->iterations;

@@ -112,6 +112,10 @@ struct TrackingOptions {
   // (tracking_solve.cc). The solve has ~120 more shared unknowns than the
   // fine one, and its cost grows with frames x unknowns^2.
   int identification_frames = 1500;
+  // Step tolerance of the identification solve (BundleOptions::
+  // step_tolerance_sigma, >= 0): its ~200 shared unknowns crawl for several
+  // steps below a sigma each.
+  double identification_step_tolerance_sigma = 1.0;
   ModelTolerance model_tolerance;
   IdentifiabilityOptions identifiability;
   ConsistencyOptions consistency;
