@@ -78,6 +78,7 @@ int main(int argc, char** argv) {
   // rational family's floor but the fit's shortfall from it (uncertainty.h).
   std::vector<std::vector<double>> floor_deg;
   int unavailable = 0;
+  int mismatches = 0;  // seeds whose clean hand raised model_mismatch
   const auto start = std::chrono::steady_clock::now();
   for (int s = 0; s < seeds; ++s) {
     calib::sim::SimulatorOptions so;
@@ -101,7 +102,10 @@ int main(int argc, char** argv) {
       z_zero.resize(names.size());
       floor_deg.resize(names.size());
     }
-    std::printf("seed %llu:", static_cast<unsigned long long>(so.seed));
+    // The clean hand must not look mismatched (model_consistency.h).
+    mismatches += r->tracking.consistency.mismatch ? 1 : 0;
+    std::printf("seed %llu%s:", static_cast<unsigned long long>(so.seed),
+                r->tracking.consistency.mismatch ? " (model_mismatch raised)" : "");
     for (size_t k = 0; k < r->joints.size(); ++k) {
       const auto& j = r->joints[k];
       if (!j.fitted) continue;
@@ -149,6 +153,8 @@ int main(int argc, char** argv) {
               "sigma %.1f%%; median z %.2f; zero within 2 sigma %.1f%%; band unavailable %d\n",
               100 * Share(all_curve, 2), all_curve.size(), 100 * Share(all_curve, 1),
               Median(all_curve), 100 * Share(all_zero, 2), unavailable);
+  std::printf("model_mismatch raised on %d of %d clean seeds (each would run identification)\n",
+              mismatches, seeds);
   std::printf("wall %.0f s\n", std::chrono::duration<double>(std::chrono::steady_clock::now() -
                                                              start).count());
   return 0;
