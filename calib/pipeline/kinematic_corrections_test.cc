@@ -119,6 +119,20 @@ TEST(KinematicCorrections, CorrectedModelTiltsTheAxis) {
   EXPECT_EQ(wrong.status().code(), absl::StatusCode::kInvalidArgument);
 }
 
+TEST(ModelTolerance, TheRobotConfigOverridesTheDefaultsItSets) {
+  RobotSpec spec;
+  ModelTolerance defaults;
+  spec.model_tolerance.link_position_sigma_m = 0.0002;  // the tilt left at 0: default
+  const ModelTolerance t = EffectiveTolerance(spec, defaults);
+  EXPECT_EQ(t.axis_position_sigma_m, 0.0002);
+  EXPECT_EQ(t.axis_tilt_sigma_rad, defaults.axis_tilt_sigma_rad);
+  const KinematicParameters params = DefaultKinematicParameters(testing::BuiltinHand(), t);
+  for (const KinematicParameter& p : params) {
+    EXPECT_EQ(p.prior_sigma, p.kind == KinematicParameterKind::kAxisTilt ? t.axis_tilt_sigma_rad
+                                                                         : 0.0002);
+  }
+}
+
 TEST(ModelTolerance, ValidateNamesTheField) {
   ModelTolerance t;
   EXPECT_TRUE(t.Validate().ok());

@@ -132,6 +132,9 @@ TEST(SolveTracking, RecoversAnglesSitesAndTransform) {
   // at least half of the frames give every joint a valid estimate.
   EXPECT_LT(worst_site_mm, 1.0);
   EXPECT_LT(rot_err_deg, 0.2);
+  // A hand that matches its MJCF: consistent, nothing identified.
+  EXPECT_FALSE(r->consistency.mismatch);
+  EXPECT_FALSE(r->kinematics.has_value());
   for (size_t k = 0; k < e.rms_deg.size(); ++k) {
     EXPECT_LT(std::abs(e.mean_deg[k]), 0.6) << fx.sim.robot.sensors[k].joint;
     EXPECT_LT(e.rms_deg[k], 4.0) << fx.sim.robot.sensors[k].joint;
