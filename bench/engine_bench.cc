@@ -14,6 +14,7 @@
 //
 //   build/bench/engine_bench [--seed 7] [--minutes 10] [--threads 2] [--no-ablations]
 //       [--keep-s S] [--chunk-s C] [--model-error] [--identify off|auto|always]
+//       [--tolerance DEG MM]
 // --keep-s S gives the engine only what a calibration job loads of each
 // session (pipeline::KeepWindows with max_kept_s = S; default here 0: the
 // whole session), in chunks of C s (default the job's). --model-error
@@ -51,6 +52,7 @@ constexpr double kDeg = M_PI / 180;
 calib::sim::ModelErrorOptions model_error;  // --model-error: the reference sizes
 using calib::pipeline::KinematicIdentification;
 KinematicIdentification identification = KinematicIdentification::kAuto;  // --identify
+double tolerance_deg = 0, tolerance_mm = 0;  // --tolerance DEG MM: the model tolerance
 int id_frames = 0;    // --id-frames: TrackingOptions::identification_frames (0: default)
 double id_ratio = 0;  // --id-ratio: IdentifiabilityOptions::min_information_ratio (0: default)
 
@@ -258,7 +260,10 @@ int main(int argc, char** argv) {
     else if (!std::strcmp(argv[i], "--identify") && i + 1 < argc &&
              ParseIdentification(argv[i + 1], &identification))
       ++i;
-    else if (!std::strcmp(argv[i], "--id-frames") && i + 1 < argc)
+    else if (!std::strcmp(argv[i], "--tolerance") && i + 2 < argc) {
+      tolerance_deg = std::atof(argv[++i]);
+      tolerance_mm = std::atof(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--id-frames") && i + 1 < argc)
       id_frames = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--id-ratio") && i + 1 < argc)
       id_ratio = std::atof(argv[++i]);
@@ -267,7 +272,7 @@ int main(int argc, char** argv) {
     else {
       std::fprintf(stderr,
                    "usage: %s [--seed N] [--minutes M] [--threads N] [--no-ablations] [--keep-s S] "
-                   "[--chunk-s C] [--model-error] [--identify off|auto|always]\n",
+                   "[--chunk-s C] [--model-error] [--identify off|auto|always] [--tolerance DEG MM]\n",
                    argv[0]);
       return 2;
     }
@@ -279,6 +284,8 @@ int main(int argc, char** argv) {
   options.tracking.identification = identification;
   if (id_ratio > 0) options.tracking.identifiability.min_information_ratio = id_ratio;
   if (id_frames > 0) options.tracking.identification_frames = id_frames;
+  if (tolerance_deg > 0) options.tracking.model_tolerance.axis_tilt_sigma_rad = tolerance_deg * kDeg;
+  if (tolerance_mm > 0) options.tracking.model_tolerance.axis_position_sigma_m = 1e-3 * tolerance_mm;
 
   // The FK floor: mj_kinematics on the composed hand.
   double fk_s = 0;

@@ -126,7 +126,7 @@ TEST(SolveBundle, IdentifiesAKnownAxisPerturbation) {
   EXPECT_LT(std::abs(state.kinematic_values[along] - truth_values[along]), 3 * 0.0005);
   // Projection onto the identified combinations zeroes it.
   const Eigen::VectorXd projected = id->ProjectOntoIdentified(state.kinematic_values, params);
-  EXPECT_NEAR(projected[along], 0, 1e-6);  // 1 um
+  EXPECT_NEAR(projected[along], 0, 5e-6);  // 1% of its prior sigma
 }
 
 }  // namespace

@@ -33,9 +33,13 @@ namespace calib::pipeline {
 
 struct IdentifiabilityOptions {
   // A combination of corrections is identified when the data's information
-  // on it is at least this many times the prior's (> 0). 9: its data-only
-  // 1-sigma is at most a third of the model tolerance.
-  double min_information_ratio = 9.0;
+  // on it is at least this many times the prior's (> 0). 3: its data-only
+  // 1-sigma is at most 0.58 of the model tolerance. On engine_bench
+  // --model-error seeds 7, 11, 12 the mean joint error was 0.38 / 0.33 /
+  // 0.32 deg at 3, 0.41 / 0.39 / 0.33 at 9, and 0.38 on seed 7 with no
+  // projection at all (the plain MAP estimate; worst joint 1.44 against
+  // 1.09 at 3).
+  double min_information_ratio = 3.0;
   // OK, or INVALID_ARGUMENT naming the field, its value and the rule.
   absl::Status Validate() const;
 };
