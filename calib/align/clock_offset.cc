@@ -34,6 +34,18 @@ class SensorReader {
         sensor_(median_window > 1 ? absl::Span<const double>(filtered_) : sensor_values),
         joints_(joints),
         base_s_(std::move(query_base_s)) {}
+  // The same for a float stream (filtered, when it is, into doubles).
+  SensorReader(absl::Span<const double> sensor_t_s, absl::Span<const float> sensor_values,
+               int median_window, int joints, std::vector<double> query_base_s)
+      : sensor_t_s_(sensor_t_s),
+        filtered_(median_window > 1
+                      ? MedianPrefilter(std::vector<double>(sensor_values.begin(), sensor_values.end()),
+                                        joints, median_window)
+                      : std::vector<double>()),
+        sensor_(filtered_),
+        sensor_float_(median_window > 1 ? absl::Span<const float>() : sensor_values),
+        joints_(joints),
+        base_s_(std::move(query_base_s)) {}
 
   // Per-thread buffers of Read.
   struct Scratch {
@@ -47,8 +59,14 @@ class SensorReader {
     scratch->query_s.resize(base_s_.size());
     scratch->read.resize(base_s_.size() * static_cast<size_t>(joints_));
     for (size_t g = 0; g < base_s_.size(); ++g) scratch->query_s[g] = base_s_[g] + d;
-    internal::InterpolateSorted(sensor_t_s_, sensor_.data(), joints_, scratch->query_s.data(),
-                                scratch->query_s.size(), scratch->read.data(), nullptr);
+    if (!sensor_float_.empty()) {
+      internal::InterpolateSorted(sensor_t_s_, sensor_float_.data(), joints_,
+                                  scratch->query_s.data(), scratch->query_s.size(),
+                                  scratch->read.data(), nullptr);
+    } else {
+      internal::InterpolateSorted(sensor_t_s_, sensor_.data(), joints_, scratch->query_s.data(),
+                                  scratch->query_s.size(), scratch->read.data(), nullptr);
+    }
     return scratch->read;
   }
 
@@ -58,6 +76,7 @@ class SensorReader {
   absl::Span<const double> sensor_t_s_;
   std::vector<double> filtered_;
   absl::Span<const double> sensor_;
+  absl::Span<const float> sensor_float_;  // when set, read instead of sensor_
   int joints_;
   std::vector<double> base_s_;
 };
@@ -90,10 +109,15 @@ absl::Status ClockOffsetOptions::Validate() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
-    absl::Span<const double> mocap_timestamps_s, const Eigen::MatrixXd& marker_angles_rad,
-    absl::Span<const double> sensor_timestamps_s, absl::Span<const double> sensor_angles_rad,
-    const ClockOffsetOptions& options, ThreadBudget* threads) {
+namespace {
+
+template <typename T>
+absl::StatusOr<ClockOffsetEstimate> Estimate(absl::Span<const double> mocap_timestamps_s,
+                                             const Eigen::MatrixXd& marker_angles_rad,
+                                             absl::Span<const double> sensor_timestamps_s,
+                                             absl::Span<const T> sensor_angles_rad,
+                                             const ClockOffsetOptions& options,
+                                             ThreadBudget* threads) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   const int J = static_cast<int>(marker_angles_rad.rows());
   const size_t F = mocap_timestamps_s.size();
@@ -311,6 +335,24 @@ absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
         e.residual_fraction, e.offset_s, options.max_residual_fraction));
   }
   return e;
+}
+
+}  // namespace
+
+absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
+    absl::Span<const double> mocap_timestamps_s, const Eigen::MatrixXd& marker_angles_rad,
+    absl::Span<const double> sensor_timestamps_s, absl::Span<const double> sensor_angles_rad,
+    const ClockOffsetOptions& options, ThreadBudget* threads) {
+  return Estimate(mocap_timestamps_s, marker_angles_rad, sensor_timestamps_s, sensor_angles_rad,
+                  options, threads);
+}
+
+absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
+    absl::Span<const double> mocap_timestamps_s, const Eigen::MatrixXd& marker_angles_rad,
+    absl::Span<const double> sensor_timestamps_s, absl::Span<const float> sensor_angles_rad,
+    const ClockOffsetOptions& options, ThreadBudget* threads) {
+  return Estimate(mocap_timestamps_s, marker_angles_rad, sensor_timestamps_s, sensor_angles_rad,
+                  options, threads);
 }
 
 }  // namespace calib::align

@@ -120,6 +120,13 @@ absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
     absl::Span<const double> mocap_timestamps_s, const Eigen::MatrixXd& marker_angles_rad,
     absl::Span<const double> sensor_timestamps_s, absl::Span<const double> sensor_angles_rad,
     const ClockOffsetOptions& options = {}, ThreadBudget* threads = nullptr);
+// The same with the sensor angles stored as float: half the memory for a
+// session-long stream (a 10-minute one is 115 MB as doubles); float's 1e-7
+// relative precision is far below any sensor's resolution.
+absl::StatusOr<ClockOffsetEstimate> EstimateClockOffset(
+    absl::Span<const double> mocap_timestamps_s, const Eigen::MatrixXd& marker_angles_rad,
+    absl::Span<const double> sensor_timestamps_s, absl::Span<const float> sensor_angles_rad,
+    const ClockOffsetOptions& options = {}, ThreadBudget* threads = nullptr);
 
 }  // namespace calib::align
 

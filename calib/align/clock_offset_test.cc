@@ -103,6 +103,23 @@ INSTANTIATE_TEST_SUITE_P(Offsets, ClockOffsetRecoveryTest,
                                            std::pair<double, uint64_t>{-0.020, 12},
                                            std::pair<double, uint64_t>{0.035, 13}));
 
+// Sensor angles stored as float (the pipeline's form) give the double
+// stream's estimate to well below a microsecond.
+TEST(ClockOffsetTest, FloatStreamGivesTheDoubleStreamsEstimate) {
+  const Inputs in = MakeInputs(0.008, /*seed=*/11);
+  const sim::SimulatedSession& session = in.sim.sessions.front();
+  const std::vector<float> as_float(in.sensor_angles_rad.begin(), in.sensor_angles_rad.end());
+  absl::StatusOr<ClockOffsetEstimate> d =
+      EstimateClockOffset(session.mocap_timestamps_s, in.marker_angles_rad,
+                          session.sensor_timestamps_s, in.sensor_angles_rad);
+  absl::StatusOr<ClockOffsetEstimate> f = EstimateClockOffset(
+      session.mocap_timestamps_s, in.marker_angles_rad, session.sensor_timestamps_s,
+      absl::Span<const float>(as_float));
+  ASSERT_TRUE(d.ok() && f.ok());
+  EXPECT_NEAR(f->offset_s, d->offset_s, 1e-7);
+  EXPECT_EQ(f->joints_used, d->joints_used);
+}
+
 // A calibration with another offset and gain gives the same estimate: the
 // per-joint polynomial absorbs any affine change of the sensor angles.
 TEST(ClockOffsetTest, InsensitiveToCalibrationOffsetAndGain) {
@@ -171,13 +188,13 @@ TEST(ClockOffsetTest, ValidationNamesFieldAndRule) {
 
   const std::vector<double> t = {0, 1, 2};
   Eigen::MatrixXd marker = Eigen::MatrixXd::Zero(1, 2);
-  EXPECT_THAT(EstimateClockOffset(t, marker, t, {0, 0, 0}).status().message(),
+  EXPECT_THAT(EstimateClockOffset(t, marker, t, std::vector<double>{0, 0, 0}).status().message(),
               HasSubstr("marker_angles_rad.cols() = 2"));
   const std::vector<double> unsorted = {0, 2, 1};
   marker = Eigen::MatrixXd::Zero(1, 3);
-  EXPECT_THAT(EstimateClockOffset(unsorted, marker, t, {0, 0, 0}).status().message(),
+  EXPECT_THAT(EstimateClockOffset(unsorted, marker, t, std::vector<double>{0, 0, 0}).status().message(),
               HasSubstr("mocap_timestamps_s[2]"));
-  EXPECT_THAT(EstimateClockOffset(t, marker, t, {0, NAN, 0}).status().message(),
+  EXPECT_THAT(EstimateClockOffset(t, marker, t, std::vector<double>{0, NAN, 0}).status().message(),
               HasSubstr("sensor_angles_rad[1][0]"));
 }
 

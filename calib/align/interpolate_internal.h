@@ -15,7 +15,10 @@ namespace calib::align::internal {
 // non-decreasing query times q (already on the stream's clock), writes
 // out[k*channels + c] and in_span[k]. Targets outside [t_s.front(),
 // t_s.back()] get NaN and in_span 0. One forward sweep: O(n + queries).
-inline void InterpolateSorted(absl::Span<const double> t_s, const double* values, int channels,
+// `values` may be float (a large stream stored at half the size) or double;
+// the interpolation is in double either way.
+template <typename T>
+inline void InterpolateSorted(absl::Span<const double> t_s, const T* values, int channels,
                               const double* q, size_t num_queries, double* out, uint8_t* in_span) {
   const size_t n = t_s.size();
   const size_t ch = static_cast<size_t>(channels);
@@ -37,9 +40,11 @@ inline void InterpolateSorted(absl::Span<const double> t_s, const double* values
       continue;
     }
     const double w = (t - t_s[i]) / (t_s[i + 1] - t_s[i]);  // t_s[i+1] > t >= t_s[i]
-    const double* a = values + i * ch;
-    const double* b = a + ch;
-    for (size_t c = 0; c < ch; ++c) o[c] = a[c] + w * (b[c] - a[c]);
+    const T* a = values + i * ch;
+    const T* b = a + ch;
+    for (size_t c = 0; c < ch; ++c) {
+      o[c] = static_cast<double>(a[c]) + w * (static_cast<double>(b[c]) - static_cast<double>(a[c]));
+    }
   }
 }
 

@@ -1,6 +1,7 @@
 #include "calib/align/resample.h"
 
 #include <algorithm>
+#include <type_traits>
 #include <cmath>
 #include <string>
 
@@ -24,7 +25,8 @@ double Median3(double a, double b, double c) {
 
 // In sample blocks on `threads`; the first non-finite value overall is named
 // (each block finds its first, the lowest block's wins), whatever the split.
-absl::Status CheckValues(absl::Span<const double> values, int num_channels, ThreadBudget* threads) {
+template <typename T>
+absl::Status CheckValues(absl::Span<const T> values, int num_channels, ThreadBudget* threads) {
   const size_t ch = static_cast<size_t>(num_channels);
   const int64_t n = static_cast<int64_t>(values.size() / ch);
   const int64_t chunks = NumChunks(n, kPrefilterChunkSamples);
@@ -48,8 +50,9 @@ absl::Status CheckValues(absl::Span<const double> values, int num_channels, Thre
   return absl::OkStatus();
 }
 
+template <typename T>
 absl::StatusOr<ResampledStream> ResampleChecked(absl::Span<const double> sensor_timestamps_s,
-                                                absl::Span<const double> values, int num_channels,
+                                                absl::Span<const T> values, int num_channels,
                                                 absl::Span<const double> target_timestamps_s,
                                                 double offset_s, const ResampleOptions& options,
                                                 ThreadBudget* threads) {
@@ -60,11 +63,15 @@ absl::StatusOr<ResampledStream> ResampleChecked(absl::Span<const double> sensor_
     return absl::InvalidArgumentError(absl::StrFormat("offset_s = %g: must be finite", offset_s));
   }
   // Window 1 reads `values` as they are (no copy of the stream).
-  const std::vector<double> filtered =
-      options.median_window > 1
-          ? MedianPrefilter(values, num_channels, options.median_window, threads)
-          : std::vector<double>();
-  const double* sensor = options.median_window > 1 ? filtered.data() : values.data();
+  std::vector<double> filtered;
+  if (options.median_window > 1) {
+    if constexpr (std::is_same_v<T, double>) {
+      filtered = MedianPrefilter(values, num_channels, options.median_window, threads);
+    } else {
+      filtered = MedianPrefilter(std::vector<double>(values.begin(), values.end()), num_channels,
+                                 options.median_window, threads);
+    }
+  }
   std::vector<double> q(target_timestamps_s.size());
   for (size_t k = 0; k < q.size(); ++k) q[k] = target_timestamps_s[k] + offset_s;
   ResampledStream r;
@@ -87,9 +94,15 @@ absl::StatusOr<ResampledStream> ResampleChecked(absl::Span<const double> sensor_
     const size_t first = after == sensor_timestamps_s.begin()
                              ? 0
                              : static_cast<size_t>(after - sensor_timestamps_s.begin()) - 1;
-    internal::InterpolateSorted(sensor_timestamps_s.subspan(first), sensor + first * ch,
-                                num_channels, q.data() + begin, end - begin,
-                                r.values.data() + begin * ch, r.in_span.data() + begin);
+    if (options.median_window > 1) {
+      internal::InterpolateSorted(sensor_timestamps_s.subspan(first), filtered.data() + first * ch,
+                                  num_channels, q.data() + begin, end - begin,
+                                  r.values.data() + begin * ch, r.in_span.data() + begin);
+    } else {
+      internal::InterpolateSorted(sensor_timestamps_s.subspan(first), values.data() + first * ch,
+                                  num_channels, q.data() + begin, end - begin,
+                                  r.values.data() + begin * ch, r.in_span.data() + begin);
+    }
   });
   r.num_in_span = std::count(r.in_span.begin(), r.in_span.end(), uint8_t{1});
   return r;
@@ -201,6 +214,20 @@ absl::StatusOr<ResampledStream> ResampleStream(absl::Span<const double> sensor_t
     return s;
   }
   const std::vector<double> values(raw.begin(), raw.end());
+  return ResampleChecked(sensor_timestamps_s, absl::Span<const double>(values), num_channels,
+                         target_timestamps_s, offset_s, options, threads);
+}
+
+absl::StatusOr<ResampledStream> ResampleStream(absl::Span<const double> sensor_timestamps_s,
+                                               absl::Span<const float> values, int num_channels,
+                                               absl::Span<const double> target_timestamps_s,
+                                               double offset_s, const ResampleOptions& options,
+                                               ThreadBudget* threads) {
+  if (absl::Status s = CheckShape(sensor_timestamps_s, values.size(), num_channels, options);
+      !s.ok()) {
+    return s;
+  }
+  if (absl::Status s = CheckValues(values, num_channels, threads); !s.ok()) return s;
   return ResampleChecked(sensor_timestamps_s, values, num_channels, target_timestamps_s, offset_s,
                          options, threads);
 }

@@ -92,6 +92,15 @@ absl::StatusOr<ResampledStream> ResampleStream(absl::Span<const double> sensor_t
                                                const ResampleOptions& options = {},
                                                ThreadBudget* threads = nullptr);
 
+// The same for a stream stored as float (half the memory; float holds ADC
+// counts and their medians exactly).
+absl::StatusOr<ResampledStream> ResampleStream(absl::Span<const double> sensor_timestamps_s,
+                                               absl::Span<const float> values, int num_channels,
+                                               absl::Span<const double> target_timestamps_s,
+                                               double offset_s,
+                                               const ResampleOptions& options = {},
+                                               ThreadBudget* threads = nullptr);
+
 // The same for raw ADC counts (SimulatedSession::raw, uploads).
 absl::StatusOr<ResampledStream> ResampleStream(absl::Span<const double> sensor_timestamps_s,
                                                absl::Span<const uint16_t> raw, int num_channels,

@@ -43,7 +43,7 @@ double Median(std::vector<double> v) {
 // offset: joints x frames, NaN where the session has no stream for the joint
 // or the frame is out of the stream's span.
 absl::StatusOr<Eigen::MatrixXd> ResampledRaw(const SessionData& s,
-                                             const std::vector<double>& filtered,
+                                             const std::vector<float>& filtered,
                                              const RobotSpec& spec, double offset_s,
                                              const std::vector<int64_t>& frames,
                                              ThreadBudget* threads = nullptr) {
@@ -59,8 +59,9 @@ absl::StatusOr<Eigen::MatrixXd> ResampledRaw(const SessionData& s,
   if (s.num_samples() == 0 || s.num_joints() == 0) return out;
   align::ResampleOptions no_filter;
   no_filter.median_window = 1;  // `filtered` is already
-  absl::StatusOr<align::ResampledStream> r = align::ResampleStream(
-      s.sensor_timestamps_s, filtered, s.num_joints(), times, offset_s, no_filter, threads);
+  absl::StatusOr<align::ResampledStream> r =
+      align::ResampleStream(s.sensor_timestamps_s, absl::Span<const float>(filtered),
+                            s.num_joints(), times, offset_s, no_filter, threads);
   if (!r.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("session ", s.id, ": ", r.status().message()));
   }
@@ -156,11 +157,15 @@ absl::Status CalibrationRun::TimeAlignment() {
   const double seed_offset_s = options.clock_offset_s.value_or(0.0);
   // Each session's sensor stream is median-filtered once (align/resample.h:
   // it removes single-sample spikes); every later read uses the result.
+  // Kept as float: medians of ADC counts are counts, which float holds
+  // exactly, at half the size of a session-long stream.
   for (const SessionData* s : tracking) {
-    filtered.push_back(s->num_joints() > 0 ? align::MedianPrefilter(s->raw, s->num_joints(),
-                                                                    options.median_window,
-                                                                    options.threads)
-                                           : std::vector<double>());
+    filtered.emplace_back();
+    if (s->num_joints() > 0) {
+      const std::vector<double> median =
+          align::MedianPrefilter(s->raw, s->num_joints(), options.median_window, options.threads);
+      filtered.back().assign(median.begin(), median.end());
+    }
   }
   for (const SessionData* s : tracking) {
     TrackingInput in;
@@ -258,7 +263,9 @@ absl::Status CalibrationRun::ClockOffset() {
                           : std::numeric_limits<double>::quiet_NaN();
       }
     }
-    std::vector<double> sensor_angles(static_cast<size_t>(s.num_samples()) * n, 0.0);
+    // As float: this third session-long copy of the sensor stream (raw,
+    // filtered, angles) is the job's peak memory.
+    std::vector<float> sensor_angles(static_cast<size_t>(s.num_samples()) * n, 0.0F);
     for (int k = 0; k < n; ++k) {
       const int c = ColumnOf(s.joints, spec.sensors[k].joint);
       if (c < 0) {
@@ -268,8 +275,8 @@ absl::Status CalibrationRun::ClockOffset() {
       // The manual table is monotonic, so the angles of the median-filtered
       // raw values are the median-filtered angles.
       for (int64_t i = 0; i < s.num_samples(); ++i) {
-        sensor_angles[i * n + k] = manual[k].AngleRadFromRaw(
-            filtered.front()[static_cast<size_t>(i) * s.num_joints() + c]);
+        sensor_angles[i * n + k] = static_cast<float>(manual[k].AngleRadFromRaw(
+            filtered.front()[static_cast<size_t>(i) * s.num_joints() + c]));
       }
     }
     align::ClockOffsetOptions clock_options = options.clock;

@@ -58,7 +58,7 @@ struct CalibrationRun {
 
   // Time alignment: each tracking session's median-filtered raw stream, the
   // tracking inputs (initial angles at the seed offset) and the site priors.
-  std::vector<std::vector<double>> filtered;
+  std::vector<std::vector<float>> filtered;
   std::vector<TrackingInput> inputs;
   SitePriors priors;
   // Alignment: sites, transform and the final pass's per-frame angles.
