@@ -19,6 +19,8 @@ add_library(calib_pipeline STATIC
   model_mismatch.cc
   pose_solver.cc
   bundle_adjust.cc
+  bundle_frame_step.cc
+  kabsch.cc
   tracking_solve.cc
   direct_refine.cc
   gross_outliers.cc

@@ -9,22 +9,19 @@
 
 #include "absl/strings/str_format.h"
 #include "calib/check.h"
+#include "calib/pipeline/bundle_frame_step.h"
 
 namespace calib::pipeline {
 namespace {
 
+using internal::BoundedFrameStep;
+using internal::DampedFrameSystem;
+using internal::FrameBlocks;
+using internal::kAngleDamping;
 using internal::Skew;
 
 // Shared unknowns: rotation increment, translation, then 3 per site.
 int SiteColumn(int m) { return 6 + 3 * m; }
-
-// One frame's normal-equation blocks (undamped) at the current point.
-struct FrameBlocks {
-  Eigen::MatrixXd hqq;        // n x n
-  Eigen::MatrixXd hqg;        // n x G
-  Eigen::VectorXd gq;         // n
-  std::vector<uint8_t> held;  // joints held at a bound this step
-};
 
 // Frames per chunk of the per-frame loops: the unit of parallel work. The
 // chunks' partial sums are added in chunk order, so the result does not
@@ -33,75 +30,8 @@ constexpr int64_t kFramesPerChunk = 64;
 // A frame whose cost rises by more than this in a trial step (chi-square
 // units, i.e. beyond what its noise explains) is line-searched on its own.
 constexpr double kFrameRiseChi2 = 0.5;
-// Absolute LM damping of every free angle (chi-square units per rad^2):
-// negligible against a seen joint's curvature (~1e4), it bounds the step of
-// a joint the frame's markers barely see, which otherwise took 2-7 rad
-// steps on the reference session.
-constexpr double kAngleDamping = 1.0;
-
 int64_t FrameChunks(size_t frames) {
   return NumChunks(static_cast<int64_t>(frames), kFramesPerChunk);
-}
-
-// A frame's damped system for its angle step dq, A dq = -(gq + hqg x):
-// joints held at a bound get an identity row (dq = 0), the others LM damping
-// relative to their curvature plus kAngleDamping, which bounds the step of a
-// joint the frame's markers barely see.
-void DampedFrameSystem(const FrameBlocks& b, double lambda, Eigen::MatrixXd* a,
-                       Eigen::MatrixXd* hqg, Eigen::VectorXd* gq) {
-  *a = b.hqq;
-  *hqg = b.hqg;
-  *gq = b.gq;
-  const double max_diag = std::max(a->diagonal().maxCoeff(), 1e-300);
-  for (int k = 0; k < a->rows(); ++k) {
-    if (b.held[k]) {
-      a->row(k).setZero(), a->col(k).setZero(), hqg->row(k).setZero(), (*gq)[k] = 0;
-      (*a)(k, k) = 1;
-    } else {
-      (*a)(k, k) += lambda * (*a)(k, k) + 1e-12 * max_diag + kAngleDamping;
-    }
-  }
-}
-
-// The frame's angles after the shared step x when its unconstrained step
-// leaves the limits: joints that would cross are fixed on their bound and
-// the others re-solved given them (the minimiser of the frame's damped model
-// on that face), until no free joint crosses. Clamping the unconstrained
-// step instead moves the frame off its model, and on the reference session
-// most rejected steps were those with clamped joints.
-Eigen::VectorXd BoundedFrameStep(const FrameBlocks& b, double lambda, const Eigen::VectorXd& x,
-                                 const Eigen::VectorXd& q, const std::vector<double>& lower,
-                                 const std::vector<double>& upper) {
-  const int n = static_cast<int>(q.size());
-  Eigen::MatrixXd a, hqg;
-  Eigen::VectorXd gq;
-  DampedFrameSystem(b, lambda, &a, &hqg, &gq);
-  const Eigen::VectorXd rhs = -(gq + hqg * x);
-  std::vector<uint8_t> fixed(n, 0);
-  Eigen::VectorXd dq_fixed = Eigen::VectorXd::Zero(n);
-  Eigen::VectorXd out = q;
-  for (int round = 0; round <= n; ++round) {
-    Eigen::MatrixXd m = a;
-    Eigen::VectorXd r = rhs;
-    for (int k = 0; k < n; ++k) {
-      if (!fixed[k]) continue;
-      r -= m.col(k) * dq_fixed[k];
-      m.row(k).setZero(), m.col(k).setZero();
-      m(k, k) = 1;
-      r[k] = dq_fixed[k];
-    }
-    out = q + m.ldlt().solve(r);
-    bool crossed = false;
-    for (int k = 0; k < n; ++k) {
-      if (fixed[k] || (out[k] >= lower[k] && out[k] <= upper[k])) continue;
-      fixed[k] = 1;
-      dq_fixed[k] = (out[k] < lower[k] ? lower[k] : upper[k]) - q[k];
-      crossed = true;
-    }
-    if (!crossed) break;
-  }
-  for (int k = 0; k < n; ++k) out[k] = std::min(std::max(out[k], lower[k]), upper[k]);
-  return out;
 }
 
 class Bundle {
@@ -657,33 +587,5 @@ absl::StatusOr<BundleSummary> SolveBundle(const HandKinematics& kin, const SiteP
   return summary;
 }
 
-absl::Status Kabsch(const Eigen::Matrix3Xd& a, const Eigen::Matrix3Xd& b, const Eigen::VectorXd& w,
-                    Eigen::Matrix3d* rotation, Eigen::Vector3d* translation) {
-  CALIB_CHECK(a.cols() == b.cols() && a.cols() == w.size()) << "Kabsch: size mismatch";
-  const double total = w.sum();
-  int used = 0;
-  for (Eigen::Index i = 0; i < w.size(); ++i) used += w[i] > 0 ? 1 : 0;
-  if (used < 3 || !(total > 0)) {
-    return absl::FailedPreconditionError(
-        absl::StrFormat("Procrustes needs 3 weighted point pairs, got %d", used));
-  }
-  const Eigen::Vector3d ca = (a * w) / total;
-  const Eigen::Vector3d cb = (b * w) / total;
-  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-  for (Eigen::Index i = 0; i < w.size(); ++i) {
-    cov += w[i] * (b.col(i) - cb) * (a.col(i) - ca).transpose();
-  }
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(cov, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  const Eigen::Vector3d sv = svd.singularValues();
-  if (!(sv[1] > 1e-12 * std::max(sv[0], 1e-300))) {
-    return absl::FailedPreconditionError(
-        "Procrustes: the markers are collinear, the rotation is undetermined");
-  }
-  Eigen::Matrix3d fix = Eigen::Matrix3d::Identity();
-  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) fix(2, 2) = -1;
-  *rotation = svd.matrixU() * fix * svd.matrixV().transpose();
-  *translation = cb - *rotation * ca;
-  return absl::OkStatus();
-}
 
 }  // namespace calib::pipeline
