@@ -190,8 +190,13 @@ std::vector<double> MedianPrefilter(absl::Span<const double> values, int num_cha
   return out;
 }
 
-absl::StatusOr<ResampledStream> ResampleStream(absl::Span<const double> sensor_timestamps_s,
-                                               absl::Span<const double> values, int num_channels,
+namespace {
+
+// ResampleStream for a double or float stream: shape and values checked,
+// then resampled.
+template <typename T>
+absl::StatusOr<ResampledStream> ResampleValues(absl::Span<const double> sensor_timestamps_s,
+                                               absl::Span<const T> values, int num_channels,
                                                absl::Span<const double> target_timestamps_s,
                                                double offset_s, const ResampleOptions& options,
                                                ThreadBudget* threads) {
@@ -202,6 +207,17 @@ absl::StatusOr<ResampledStream> ResampleStream(absl::Span<const double> sensor_t
   if (absl::Status s = CheckValues(values, num_channels, threads); !s.ok()) return s;
   return ResampleChecked(sensor_timestamps_s, values, num_channels, target_timestamps_s, offset_s,
                          options, threads);
+}
+
+}  // namespace
+
+absl::StatusOr<ResampledStream> ResampleStream(absl::Span<const double> sensor_timestamps_s,
+                                               absl::Span<const double> values, int num_channels,
+                                               absl::Span<const double> target_timestamps_s,
+                                               double offset_s, const ResampleOptions& options,
+                                               ThreadBudget* threads) {
+  return ResampleValues(sensor_timestamps_s, values, num_channels, target_timestamps_s, offset_s,
+                        options, threads);
 }
 
 absl::StatusOr<ResampledStream> ResampleStream(absl::Span<const double> sensor_timestamps_s,
@@ -223,13 +239,8 @@ absl::StatusOr<ResampledStream> ResampleStream(absl::Span<const double> sensor_t
                                                absl::Span<const double> target_timestamps_s,
                                                double offset_s, const ResampleOptions& options,
                                                ThreadBudget* threads) {
-  if (absl::Status s = CheckShape(sensor_timestamps_s, values.size(), num_channels, options);
-      !s.ok()) {
-    return s;
-  }
-  if (absl::Status s = CheckValues(values, num_channels, threads); !s.ok()) return s;
-  return ResampleChecked(sensor_timestamps_s, values, num_channels, target_timestamps_s, offset_s,
-                         options, threads);
+  return ResampleValues(sensor_timestamps_s, values, num_channels, target_timestamps_s, offset_s,
+                        options, threads);
 }
 
 }  // namespace calib::align

@@ -160,7 +160,6 @@ class Bundle {
     const double cut2 = 30 * options_.marker_noise_m * options_.marker_noise_m;
     const int64_t chunks = FrameChunks(frames.size());
     std::vector<Eigen::VectorXd> part_chi2(chunks), part_dof(chunks);
-    const mjModel& model = params_ != nullptr ? *model_ : kin_.composed().model.mj();
     ParallelFor(threads_, chunks, [&](int worker, int64_t c) {
       part_chi2[c].setZero(markers);
       part_dof[c].setZero(markers);
@@ -168,8 +167,7 @@ class Bundle {
       const size_t end = std::min(frames.size(), static_cast<size_t>((c + 1) * kFramesPerChunk));
       for (size_t f = static_cast<size_t>(c * kFramesPerChunk); f < end; ++f) {
         const Eigen::VectorXd& q = frames.angles_rad[f];
-        for (int k = 0; k < n; ++k) data->qpos[kin_.composed().sensor_qpos_addresses[k]] = q[k];
-        mj_kinematics(&model, data);
+        SetPose(q, data);
         // The frame's angle block at these angles, a joint on its bound not
         // free to fit (no leverage), whatever the last step's held flags
         // (they are from the point before).
@@ -215,6 +213,17 @@ class Bundle {
   }
 
  private:
+  // The model the markers are predicted with: the nominal one, or its
+  // corrected copy when there are kinematic unknowns.
+  const mjModel& Mj() const { return params_ != nullptr ? *model_ : kin_.composed().model.mj(); }
+  // FK of the frame's angles on that model.
+  void SetPose(const Eigen::VectorXd& q, mjData* data) const {
+    for (int k = 0; k < kin_.num_joints(); ++k) {
+      data->qpos[kin_.composed().sensor_qpos_addresses[k]] = q[k];
+    }
+    mj_kinematics(&Mj(), data);
+  }
+
   // Frame f's robust cost; with b non-null also its blocks, and its share of
   // the shared normal equations added to *hgg, *gg.
   double EvaluateFrame(const SiteTransformState& state, const AlignmentFrames& frames,
@@ -226,9 +235,8 @@ class Bundle {
     double cost = 0;
     Eigen::Matrix<double, 3, Eigen::Dynamic, 0, 3, 16> jq;
     Eigen::Matrix3Xd jg(3, max_marker_columns_);
-    const mjModel& model = params_ != nullptr ? *model_ : kin_.composed().model.mj();
-    for (int k = 0; k < n; ++k) data->qpos[kin_.composed().sensor_qpos_addresses[k]] = q[k];
-    mj_kinematics(&model, data);
+    const mjModel& model = Mj();
+    SetPose(q, data);
     if (b != nullptr) {
       b->hqq.setZero(n, n);
       b->hqg.setZero(n, shared_);

@@ -55,6 +55,19 @@ int CountVisible(const TrackingInput& in, int64_t frame) {
 
 // The initial angles of a frame, within the limits (0 or the nearest limit
 // where the sensor stream does not cover the frame).
+// At most `count` (>= 1) of `frames`, every k-th from the first.
+AlignmentFrames EveryKth(const AlignmentFrames& frames, int count) {
+  AlignmentFrames out;
+  const size_t stride = std::max<size_t>(
+      (frames.size() + static_cast<size_t>(count) - 1) / static_cast<size_t>(count), 1);
+  for (size_t f = 0; f < frames.size(); f += stride) {
+    out.mocap_m.push_back(frames.mocap_m[f]);
+    out.visible.push_back(frames.visible[f]);
+    out.angles_rad.push_back(frames.angles_rad[f]);
+  }
+  return out;
+}
+
 Eigen::VectorXd InitialAngles(const HandKinematics& kin, const TrackingInput& in, int64_t frame) {
   Eigen::VectorXd q = in.initial_angles_rad.col(frame);
   for (int k = 0; k < q.size(); ++k) {
@@ -318,14 +331,7 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   };
 
   // The coarse solve's frames: every k-th alignment frame.
-  AlignmentFrames coarse_frames;
-  const size_t coarse_stride =
-      (frames.size() + options.coarse_frames - 1) / static_cast<size_t>(options.coarse_frames);
-  for (size_t f = 0; f < frames.size(); f += std::max<size_t>(coarse_stride, 1)) {
-    coarse_frames.mocap_m.push_back(frames.mocap_m[f]);
-    coarse_frames.visible.push_back(frames.visible[f]);
-    coarse_frames.angles_rad.push_back(frames.angles_rad[f]);
-  }
+  AlignmentFrames coarse_frames = EveryKth(frames, options.coarse_frames);
 
   // Per-frame angles from the initial transform and measured sites, then
   // everything together (bundle_adjust.h explains why not alternation).
@@ -378,14 +384,7 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
                                                                                options.model_tolerance))
                : KinematicParameters{};
   if (!params.empty()) {
-    AlignmentFrames id_frames;
-    const size_t id_stride = (frames.size() + options.identification_frames - 1) /
-                             static_cast<size_t>(options.identification_frames);
-    for (size_t f = 0; f < frames.size(); f += std::max<size_t>(id_stride, 1)) {
-      id_frames.mocap_m.push_back(frames.mocap_m[f]);
-      id_frames.visible.push_back(frames.visible[f]);
-      id_frames.angles_rad.push_back(frames.angles_rad[f]);
-    }
+    AlignmentFrames id_frames = EveryKth(frames, options.identification_frames);
     BundleOptions id_options = bundle_options;
     id_options.step_tolerance_sigma = options.identification_step_tolerance_sigma;
     absl::StatusOr<BundleSummary> identified = SolveBundle(kin, priors, id_options, &id_frames,
