@@ -14,3 +14,7 @@ target_link_libraries(jobs_bench PRIVATE calib_test_support)
 #   build/bench/uncertainty_bench [--seeds 20] [--minutes 2] [--first-seed 1]
 add_executable(uncertainty_bench uncertainty_bench.cc)
 target_link_libraries(uncertainty_bench PRIVATE calib_calibrate calib_test_sessions)
+
+#   taskset -c 0,1 build/bench/bundle_solver_bench [--seed 7] [--minutes 2] [--pose-frames 3000] [--no-tight]
+add_executable(bundle_solver_bench bundle_solver_bench.cc ceres_bundle.cc)
+target_link_libraries(bundle_solver_bench PRIVATE calib_calibrate calib_test_sessions Ceres::ceres)

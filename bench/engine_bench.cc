@@ -21,7 +21,6 @@
 // simulates a true hand off the MJCF by the reference sizes
 // (calib::sim::ModelErrorOptions::Reference()); the engine gets the MJCF.
 #include <mujoco/mujoco.h>
-#include <sys/resource.h>
 
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -34,6 +33,7 @@
 #include <vector>
 
 #include "absl/strings/str_format.h"
+#include "bench/bench_timing.h"
 #include "calib/compose.h"
 #include "calib/pipeline/calibrate.h"
 #include "calib/robot_spec_proto.h"
@@ -55,6 +55,7 @@ KinematicIdentification identification = KinematicIdentification::kAuto;  // --i
 double tolerance_deg = 0, tolerance_mm = 0;  // --tolerance DEG MM: the model tolerance
 int id_frames = 0;    // --id-frames: TrackingOptions::identification_frames (0: default)
 double id_ratio = 0;  // --id-ratio: IdentifiabilityOptions::min_information_ratio (0: default)
+int refine_frames = 0;  // --refine-frames: CalibrationOptions::max_refine_frames (0: default)
 
 bool ParseIdentification(const char* text, KinematicIdentification* out) {
   if (!std::strcmp(text, "off")) return *out = KinematicIdentification::kOff, true;
@@ -128,16 +129,8 @@ void PrintIdentification(const calib::ComposedModel& hand, const calib::pipeline
               std::sqrt(all_tilt / (k.params.size() / 2)), std::sqrt(all_shift / (k.params.size() / 2)));
 }
 
-// CPU seconds of the whole process (every thread), user + system.
-double CpuSeconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
-
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
+using calib::bench::CpuSeconds;
+using calib::bench::Seconds;
 
 double ErrorVsTruthDeg(const calib::sim::TrueSensor& s, const JointCalibration& c,
                        double* mean_deg = nullptr) {
@@ -267,12 +260,15 @@ int main(int argc, char** argv) {
       id_frames = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--id-ratio") && i + 1 < argc)
       id_ratio = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--refine-frames") && i + 1 < argc)
+      refine_frames = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--model-error"))
       model_error = calib::sim::ModelErrorOptions::Reference();
     else {
       std::fprintf(stderr,
                    "usage: %s [--seed N] [--minutes M] [--threads N] [--no-ablations] [--keep-s S] "
-                   "[--chunk-s C] [--model-error] [--identify off|auto|always] [--tolerance DEG MM]\n",
+                   "[--chunk-s C] [--model-error] [--identify off|auto|always] [--tolerance DEG MM] "
+                   "[--id-frames N] [--id-ratio R] [--refine-frames N]\n",
                    argv[0]);
       return 2;
     }
@@ -284,24 +280,12 @@ int main(int argc, char** argv) {
   options.tracking.identification = identification;
   if (id_ratio > 0) options.tracking.identifiability.min_information_ratio = id_ratio;
   if (id_frames > 0) options.tracking.identification_frames = id_frames;
+  if (refine_frames > 0) options.max_refine_frames = refine_frames;
   if (tolerance_deg > 0) options.tracking.model_tolerance.axis_tilt_sigma_rad = tolerance_deg * kDeg;
   if (tolerance_mm > 0) options.tracking.model_tolerance.axis_position_sigma_m = 1e-3 * tolerance_mm;
 
   // The FK floor: mj_kinematics on the composed hand.
-  double fk_s = 0;
-  {
-    auto data = hand.model.MakeData();
-    Eigen::VectorXd q = Eigen::VectorXd::Zero(hand.num_sensors());
-    constexpr int kCalls = 200000;
-    const auto t0 = std::chrono::steady_clock::now();
-    for (int i = 0; i < kCalls; ++i) {
-      q[i % q.size()] = 1e-6 * (i % 7);
-      hand.SetPose(q, data->get());
-    }
-    fk_s = Seconds(t0) / kCalls;
-    std::printf("FK floor: mj_kinematics (via SetPose) on the composed hand (%d bodies): %.2f us\n",
-                hand.model.num_bodies(), 1e6 * fk_s);
-  }
+  const double fk_s = calib::bench::MeasureFkFloorSeconds(hand);
 
   std::printf(
       "workload: seed %llu, %.0f-minute tracking session at 480 Hz + 4 loop sessions of 60 s; "
@@ -419,6 +403,13 @@ int main(int argc, char** argv) {
         v.session_id.c_str(), 1e3 * v.manual.mean_m, 1e3 * v.manual.median_m, 1e3 * v.manual.p95_m,
         1e3 * v.manual.max_m, 1e3 * v.calibrated.mean_m, 1e3 * v.calibrated.median_m,
         1e3 * v.calibrated.p95_m, 1e3 * v.calibrated.max_m);
+    if (v.consistency.has_value()) {
+      const auto& c = *v.consistency;
+      std::printf("  contact residual rms %.3f mm: %.2fx the sensors' noise %.3f mm (with the "
+                  "curves' uncertainty %.3f mm)%s\n",
+                  1e3 * c.rms_m, c.noise_ratio, 1e3 * c.noise_part_m, 1e3 * c.predicted_rms_m,
+                  c.mismatch ? ": MISMATCH" : "");
+    }
   }
   std::printf("zero 1-sigma from the priors (sites; with identification also the model tolerance) "
               "(deg):");

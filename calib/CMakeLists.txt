@@ -6,12 +6,15 @@ find_package(tinyxml2 CONFIG REQUIRED GLOBAL)
 
 add_library(calib_engine STATIC
   model.cc
+  model_bundle.cc
   robot_spec.cc)
 target_link_libraries(calib_engine PUBLIC
   mujoco::mujoco
   Eigen3::Eigen
   tinyxml2::tinyxml2
+  OpenSSL::Crypto
   absl::flat_hash_map
+  absl::flat_hash_set
   absl::function_ref
   absl::status
   absl::statusor
@@ -34,13 +37,14 @@ calib_test(robot_spec_proto_test DEPS calib_spec_proto)
 add_subdirectory(sim)
 
 # Model composition: the user's MJCF plus the config's markers, extensions, fingertips.
-add_library(calib_compose STATIC compose.cc)
+add_library(calib_compose STATIC compose.cc compose_files.cc)
 target_link_libraries(calib_compose PUBLIC calib_engine absl::flat_hash_map absl::str_format)
 calib_test(compose_test DEPS calib_compose calib_spec_proto)
 
 # Test support shared by the engine's tests (the built-in hand, composed once).
 add_library(calib_test_hand STATIC testing/builtin_hand.cc)
 target_link_libraries(calib_test_hand PUBLIC calib_compose calib_spec_proto)
+calib_test(model_bundle_test DEPS calib_test_hand)
 
 # Sensor calibration curves and their fits; time alignment of the streams.
 add_subdirectory(fit)

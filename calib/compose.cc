@@ -3,11 +3,13 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <deque>
 #include <cctype>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <iterator>
 #include <optional>
 #include <string_view>
 #include <utility>
@@ -19,327 +21,30 @@
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "calib/check.h"
+#include "calib/compose_internal.h"
 #include "tinyxml2.h"
+
 
 namespace calib {
 namespace {
 
-using tinyxml2::XMLDocument;
-using tinyxml2::XMLElement;
-
-// Includes nest; MuJoCo itself refuses deep recursion, so do we.
-constexpr int kMaxIncludeDepth = 16;
-
-// Where an element of the composed document came from, for error messages.
-struct Origin {
-  std::string file;
-  int line = 0;
-};
+using compose_internal::CollectElements;
+using compose_internal::Composer;
+using compose_internal::ForEachElement;
+using compose_internal::Origin;
+using compose_internal::ToAbsl;
+using compose_internal::XMLDocument;
+using compose_internal::XMLElement;
 
 std::string Vec3(const Eigen::Vector3d& v) {
   return absl::StrFormat("%.17g %.17g %.17g", v.x(), v.y(), v.z());
 }
 
-void ForEachElement(XMLElement* root, const std::function<void(XMLElement*)>& fn) {
-  if (root == nullptr) return;
-  fn(root);
-  for (XMLElement* child = root->FirstChildElement(); child != nullptr;) {
-    XMLElement* next = child->NextSiblingElement();  // fn may not delete, but be safe
-    ForEachElement(child, fn);
-    child = next;
-  }
-}
+}  // namespace
 
-std::vector<XMLElement*> CollectElements(XMLElement* root, const char* name) {
-  std::vector<XMLElement*> found;
-  ForEachElement(root, [&](XMLElement* e) {
-    if (name == nullptr || std::string_view(e->Name()) == name) found.push_back(e);
-  });
-  return found;
-}
-
-// The state of one composition: the document being edited and what we know
-// about where its elements came from.
-class Composer {
- public:
-  Composer(std::string source, std::optional<std::filesystem::path> base_dir,
-           const ComposeOptions& options)
-      : source_(std::move(source)), base_dir_(std::move(base_dir)), options_(options) {}
-
-  absl::Status Parse(absl::string_view mjcf) {
-    if (doc_.Parse(mjcf.data(), mjcf.size()) != tinyxml2::XML_SUCCESS) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(source_, ":", doc_.ErrorLineNum(), ": malformed XML: ", doc_.ErrorStr()));
-    }
-    XMLElement* root = doc_.RootElement();
-    if (root == nullptr || std::string_view(root->Name()) != "mujoco") {
-      return absl::InvalidArgumentError(absl::StrCat(source_,
-                                                     ": the root element must be <mujoco>, not <",
-                                                     root != nullptr ? root->Name() : "", ">"));
-    }
-    // MuJoCo reads the root element only. Everything else at document level
-    // goes: tinyxml2 accepts text after the root (up to a stray end tag) but
-    // prints it as a document it cannot parse back (text not followed by
-    // '<'), so a model CreateRobot accepted would not compose.
-    for (tinyxml2::XMLNode* node = doc_.FirstChild(); node != nullptr;) {
-      tinyxml2::XMLNode* next = node->NextSibling();
-      if (node != root) doc_.DeleteChild(node);
-      node = next;
-    }
-    return absl::OkStatus();
-  }
-
-  // Replaces every <include file> by the children of the included document's
-  // root, recursively.
-  absl::Status InlineIncludes() { return InlineIncludesIn(doc_.RootElement(), source_, 0); }
-
-  absl::Status HandleAssets(std::vector<std::string>* dropped);
-  absl::Status AddSpecElements(const RobotSpec& spec);
-  // The edited document as MuJoCo gets it.
-  std::string Print() const {
-    tinyxml2::XMLPrinter printer;
-    doc_.Print(&printer);
-    return std::string(printer.CStr(), printer.CStrSize() > 0 ? printer.CStrSize() - 1 : 0);
-  }
-  absl::StatusOr<Model> Load();
-
- private:
-  absl::Status InlineIncludesIn(XMLElement* root, const std::string& file, int depth);
-  std::string Where(const XMLElement* e) const {
-    auto it = origins_.find(e);
-    if (it != origins_.end()) return absl::StrCat(it->second.file, ":", it->second.line);
-    if (e->GetLineNum() > 0) return absl::StrCat(source_, ":", e->GetLineNum());
-    return absl::StrCat(source_, " (an element calib added)");
-  }
-  // Copies `from` (of another document) into doc_, recording origins.
-  XMLElement* CloneFrom(const XMLElement* from, const std::string& file);
-  std::optional<std::filesystem::path> ResolveAsset(const char* file, const char* dir_attr) const;
-  std::string MapLoadError(const std::string& message, const std::string& printed) const;
-
-  std::string source_;
-  std::optional<std::filesystem::path> base_dir_;
-  ComposeOptions options_;
-  XMLDocument doc_;
-  absl::flat_hash_map<const XMLElement*, Origin> origins_;
-  bool has_file_references_ = false;
-  bool dropped_geoms_ = false;
-};
-
-XMLElement* Composer::CloneFrom(const XMLElement* from, const std::string& file) {
-  XMLElement* copy = doc_.NewElement(from->Name());
-  for (const tinyxml2::XMLAttribute* a = from->FirstAttribute(); a != nullptr; a = a->Next()) {
-    copy->SetAttribute(a->Name(), a->Value());
-  }
-  origins_[copy] = Origin{file, from->GetLineNum()};
-  for (const XMLElement* child = from->FirstChildElement(); child != nullptr;
-       child = child->NextSiblingElement()) {
-    copy->InsertEndChild(CloneFrom(child, file));
-  }
-  return copy;
-}
-
-absl::Status Composer::InlineIncludesIn(XMLElement* root, const std::string& file, int depth) {
-  for (XMLElement* include : CollectElements(root, "include")) {
-    const char* name = include->Attribute("file");
-    if (!base_dir_.has_value()) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          Where(include), ": <include> in an MJCF given as a document; it must be self-contained"));
-    }
-    if (name == nullptr) {
-      return absl::InvalidArgumentError(absl::StrCat(Where(include), ": <include> without file"));
-    }
-    if (depth >= kMaxIncludeDepth) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(Where(include), ": includes nested deeper than ", kMaxIncludeDepth));
-    }
-    std::filesystem::path path = *base_dir_ / name;
-    absl::StatusOr<std::string> text = ReadFileToString(path.string());
-    if (!text.ok()) {
-      return absl::NotFoundError(
-          absl::StrCat(Where(include), ": cannot read included file ", path.string()));
-    }
-    XMLDocument included;
-    if (included.Parse(text->data(), text->size()) != tinyxml2::XML_SUCCESS) {
-      return absl::InvalidArgumentError(absl::StrCat(path.string(), ":", included.ErrorLineNum(),
-                                                     ": malformed XML: ", included.ErrorStr()));
-    }
-    const XMLElement* inc_root = included.RootElement();
-    if (inc_root == nullptr || std::string_view(inc_root->Name()) != "mujoco") {
-      return absl::InvalidArgumentError(
-          absl::StrCat(path.string(), ": an included file's root element must be <mujoco>"));
-    }
-    XMLElement* parent = include->Parent()->ToElement();
-    tinyxml2::XMLNode* after = include;
-    std::vector<XMLElement*> inserted;
-    for (const XMLElement* child = inc_root->FirstChildElement(); child != nullptr;
-         child = child->NextSiblingElement()) {
-      XMLElement* copy = CloneFrom(child, path.string());
-      parent->InsertAfterChild(after, copy);
-      after = copy;
-      inserted.push_back(copy);
-    }
-    parent->DeleteChild(include);
-    for (XMLElement* e : inserted) {
-      if (absl::Status s = InlineIncludesIn(e, path.string(), depth + 1); !s.ok()) return s;
-    }
-  }
-  return absl::OkStatus();
-}
-
-// The file an asset refers to if it exists (from a file-backed document),
-// else nullopt. `dir_attr` is the <compiler> attribute for its kind.
-std::optional<std::filesystem::path> Composer::ResolveAsset(const char* file,
-                                                            const char* dir_attr) const {
-  if (!base_dir_.has_value()) return std::nullopt;
-  std::filesystem::path path(file);
-  if (path.is_relative()) {
-    std::filesystem::path dir = *base_dir_;
-    for (XMLElement* compiler :
-         CollectElements(const_cast<XMLElement*>(doc_.RootElement()), "compiler")) {
-      if (const char* d = compiler->Attribute("assetdir"); d != nullptr) dir = *base_dir_ / d;
-      if (const char* d = compiler->Attribute(dir_attr); d != nullptr) dir = *base_dir_ / d;
-    }
-    path = dir / path;
-  }
-  std::error_code error;
-  if (!std::filesystem::is_regular_file(path, error)) return std::nullopt;
-  return std::filesystem::absolute(path, error);
-}
-
-// An asset's name: its name attribute or, as MuJoCo does, its file's stem.
-std::string AssetName(const XMLElement* e) {
-  if (const char* name = e->Attribute("name"); name != nullptr) return name;
-  const char* file = e->Attribute("file");
-  return file != nullptr ? std::filesystem::path(file).stem().string() : "";
-}
-
-// The <compiler> directory attribute MuJoCo resolves an asset kind against.
-const char* AssetDirAttribute(absl::string_view kind) {
-  return kind == "mesh" || kind == "skin" ? "meshdir" : "texturedir";
-}
-
-absl::Status Composer::HandleAssets(std::vector<std::string>* dropped) {
-  XMLElement* root = doc_.RootElement();
-  // Dropped asset names by kind ("mesh", "texture", "hfield", "skin").
-  absl::flat_hash_map<std::string, absl::flat_hash_set<std::string>> dropped_assets;
-  for (XMLElement* asset_block : CollectElements(root, "asset")) {
-    for (XMLElement* e = asset_block->FirstChildElement(); e != nullptr;) {
-      XMLElement* next = e->NextSiblingElement();
-      const std::string kind = e->Name();
-      // Every attribute naming a file: file, and a cube texture's fileright,
-      // fileleft, ...
-      std::vector<const tinyxml2::XMLAttribute*> files;
-      for (const tinyxml2::XMLAttribute* a = e->FirstAttribute(); a != nullptr; a = a->Next()) {
-        if (absl::StartsWith(a->Name(), "file")) files.push_back(a);
-      }
-      std::string missing;
-      std::vector<std::pair<std::string, std::string>> resolved;
-      for (const tinyxml2::XMLAttribute* a : files) {
-        std::optional<std::filesystem::path> path =
-            ResolveAsset(a->Value(), AssetDirAttribute(kind));
-        if (!path.has_value()) {
-          missing = a->Value();
-          break;
-        }
-        resolved.emplace_back(a->Name(), path->string());
-      }
-      if (files.empty()) {
-        // Built in or given inline: nothing to resolve.
-      } else if (missing.empty()) {
-        for (const auto& [attribute, path] : resolved)
-          e->SetAttribute(attribute.c_str(), path.c_str());
-        has_file_references_ = true;
-      } else if (!options_.drop_missing_assets) {
-        return absl::NotFoundError(
-            absl::StrCat(Where(e), ": ", kind, " file ", missing, " not supplied"));
-      } else {
-        const std::string name = AssetName(e);
-        dropped->push_back(absl::StrCat(kind, " \"", name, "\" (", Where(e), "): file ", missing,
-                                        " not supplied"));
-        dropped_assets[kind].insert(name);
-        asset_block->DeleteChild(e);
-      }
-      e = next;
-    }
-  }
-  // Paths are absolute now, so directory settings must not apply twice.
-  for (XMLElement* compiler : CollectElements(root, "compiler")) {
-    compiler->DeleteAttribute("meshdir");
-    compiler->DeleteAttribute("texturedir");
-    compiler->DeleteAttribute("assetdir");
-  }
-  if (dropped_assets.empty()) return absl::OkStatus();
-  const absl::flat_hash_set<std::string> dropped_meshes = dropped_assets["mesh"];
-  const absl::flat_hash_set<std::string> dropped_hfields = dropped_assets["hfield"];
-  const absl::flat_hash_set<std::string> dropped_textures = dropped_assets["texture"];
-
-  absl::flat_hash_set<std::string> dropped_geoms;
-  std::vector<XMLElement*> to_delete;
-  ForEachElement(root, [&](XMLElement* e) {
-    const std::string_view kind = e->Name();
-    const char* mesh = e->Attribute("mesh");
-    if (kind == "geom" && mesh != nullptr && dropped_meshes.contains(mesh)) {
-      const bool in_default = std::string_view(e->Parent()->Value()) == "default";
-      if (in_default) {
-        dropped->push_back(absl::StrCat("default geom mesh attribute (", Where(e),
-                                        "): dropped mesh \"", mesh, "\""));
-        e->DeleteAttribute("mesh");
-      } else {
-        const char* name = e->Attribute("name");
-        dropped->push_back(absl::StrCat("geom",
-                                        name != nullptr ? absl::StrCat(" \"", name, "\"") : "",
-                                        " (", Where(e), "): uses dropped mesh \"", mesh, "\""));
-        if (name != nullptr) dropped_geoms.insert(name);
-        to_delete.push_back(e);
-      }
-    }
-    const char* hfield = e->Attribute("hfield");
-    if (kind == "geom" && hfield != nullptr && dropped_hfields.contains(hfield)) {
-      const char* name = e->Attribute("name");
-      dropped->push_back(absl::StrCat("geom",
-                                      name != nullptr ? absl::StrCat(" \"", name, "\"") : "", " (",
-                                      Where(e), "): uses dropped hfield \"", hfield, "\""));
-      if (name != nullptr) dropped_geoms.insert(name);
-      to_delete.push_back(e);
-    }
-    const char* texture = e->Attribute("texture");
-    if (kind == "material" && texture != nullptr && dropped_textures.contains(texture)) {
-      dropped->push_back(absl::StrCat("material texture reference (", Where(e),
-                                      "): dropped texture \"", texture, "\""));
-      e->DeleteAttribute("texture");
-    }
-  });
-  // Contact pairs naming a dropped geom would no longer compile.
-  for (XMLElement* pair : CollectElements(root, "pair")) {
-    const char* g1 = pair->Attribute("geom1");
-    const char* g2 = pair->Attribute("geom2");
-    if ((g1 != nullptr && dropped_geoms.contains(g1)) ||
-        (g2 != nullptr && dropped_geoms.contains(g2))) {
-      dropped->push_back(absl::StrCat("contact pair (", Where(pair), "): uses a dropped geom"));
-      to_delete.push_back(pair);
-    }
-  }
-  for (XMLElement* e : to_delete) e->Parent()->DeleteChild(e);
-  dropped_geoms_ = !to_delete.empty();
-  // A moving body that lost its only geoms has no mass and would not compile;
-  // a mass floor makes it compile without changing the kinematics.
-  if (dropped_geoms_) {
-    XMLElement* compiler = root->FirstChildElement("compiler");
-    if (compiler == nullptr) {
-      compiler = doc_.NewElement("compiler");
-      root->InsertFirstChild(compiler);
-    }
-    if (compiler->Attribute("boundmass") == nullptr) {
-      compiler->SetAttribute("boundmass", "1e-6");
-      compiler->SetAttribute("boundinertia", "1e-12");
-      dropped->push_back(
-          "(compiler boundmass=1e-6 boundinertia=1e-12 added so bodies that lost their geoms "
-          "still compile)");
-    }
-  }
-  return absl::OkStatus();
-}
+namespace compose_internal {
 
 absl::Status Composer::AddSpecElements(const RobotSpec& spec) {
   XMLElement* root = doc_.RootElement();
@@ -451,9 +156,12 @@ absl::StatusOr<Model> Composer::Load() {
   const std::string printed = Print();
   absl::StatusOr<Model> model = absl::UnknownError("not loaded");
   std::string label;
-  if (!has_file_references_) {
+  if (files_) {
+    label = source_;
+    model = Model::FromXmlStringWithAssets(printed, label, options_.mjcf_limits, assets_);
+  } else if (!has_file_references_) {
     label = source_;  // the compiled Model is labelled with the user's source
-    model = Model::FromXmlString(printed, label);
+    model = Model::FromXmlString(printed, label, options_.mjcf_limits);
   } else {
     // Existing meshes must be read from disk: MuJoCo 2.2 loads them only
     // through a file-backed document (paths are absolute by now).
@@ -478,6 +186,10 @@ absl::StatusOr<Model> Composer::Load() {
 }
 
 // Every XML edit of a composition, up to the document MuJoCo gets.
+}  // namespace compose_internal
+
+namespace {
+
 absl::Status Edit(absl::string_view mjcf, const RobotSpec& spec, const ComposeOptions& options,
                   Composer* composer, std::vector<std::string>* dropped) {
   if (!(options.extension_radius_m > 0) || !(options.extension_mass_kg > 0)) {
@@ -492,9 +204,8 @@ absl::Status Edit(absl::string_view mjcf, const RobotSpec& spec, const ComposeOp
 }
 
 absl::StatusOr<ComposedModel> Compose(absl::string_view mjcf, const RobotSpec& spec,
-                                      const ComposeOptions& options, std::string source,
-                                      std::optional<std::filesystem::path> base_dir) {
-  Composer composer(source, std::move(base_dir), options);
+                                      const ComposeOptions& options, Composer& composer,
+                                      const std::string& source) {
   std::vector<std::string> dropped;
   if (absl::Status s = Edit(mjcf, spec, options, &composer, &dropped); !s.ok()) return s;
   absl::StatusOr<Model> model = composer.Load();
@@ -560,8 +271,67 @@ std::string FingertipSiteName(absl::string_view name) { return absl::StrCat("fin
 
 absl::StatusOr<ComposedModel> ComposeModel(absl::string_view mjcf, const RobotSpec& spec,
                                            const ComposeOptions& options) {
-  return Compose(mjcf, spec, options, options.source_name.empty() ? "mjcf" : options.source_name,
-                 std::nullopt);
+  const std::string source = options.source_name.empty() ? "mjcf" : options.source_name;
+  Composer composer(source, std::nullopt, options);
+  return Compose(mjcf, spec, options, composer, source);
+}
+
+absl::StatusOr<ComposedModel> ComposeModelBundle(const ModelBundle& bundle, const RobotSpec& spec,
+                                                 const ComposeOptions& options) {
+  const std::string source = options.source_name.empty() ? bundle.main_name : options.source_name;
+  Composer composer(
+      source,
+      [&bundle](const std::string& name) -> absl::StatusOr<std::string_view> {
+        const ModelBundleFile* file = bundle.Find(name);
+        if (file == nullptr) {
+          return absl::NotFoundError("is not among the model's files (send it with the MJCF)");
+        }
+        return std::string_view(file->content);
+      },
+      options);
+  return Compose(bundle.mjcf, spec, options, composer, source);
+}
+
+absl::StatusOr<ModelBundle> GatherModelBundle(const std::string& path,
+                                              const ModelBundleLimits& limits) {
+  absl::StatusOr<std::string> text = ReadFileToString(path);
+  if (!text.ok()) return absl::NotFoundError(absl::StrCat(path, ": cannot read MJCF file"));
+  const std::filesystem::path file(path);
+  std::filesystem::path dir = file.parent_path();
+  if (dir.empty()) dir = ".";
+  ModelBundle bundle{.main_name = file.filename().string(), .mjcf = *std::move(text), .files = {}};
+  // Each file is read once, however often it is named, and kept in the
+  // order first named. A deque, so that views handed out stay valid.
+  std::deque<ModelBundleFile> read_files;
+  absl::flat_hash_map<std::string, const ModelBundleFile*> index;
+  ModelFileLookup read = [&](const std::string& name) -> absl::StatusOr<std::string_view> {
+    if (auto it = index.find(name); it != index.end()) return it->second->content;
+    const std::filesystem::path on_disk = dir / name;
+    std::error_code error;
+    if (!std::filesystem::is_regular_file(on_disk, error)) {
+      return absl::NotFoundError(absl::StrCat("not found (looked for ", on_disk.string(), ")"));
+    }
+    const auto size = static_cast<int64_t>(std::filesystem::file_size(on_disk, error));
+    if (!error && size > limits.max_file_bytes) {
+      return absl::InvalidArgumentError(absl::StrCat("is ", size, " bytes; the limit is ",
+                                                     limits.max_file_bytes,
+                                                     " bytes per file (max_file_bytes)"));
+    }
+    absl::StatusOr<std::string> content = ReadFileToString(on_disk.string());
+    if (!content.ok()) return content.status();
+    read_files.push_back({name, *std::move(content)});
+    index.emplace(name, &read_files.back());
+    return std::string_view(read_files.back().content);
+  };
+  Composer composer(bundle.main_name, read, {});
+  std::vector<std::string> dropped;
+  if (absl::Status s = Edit(bundle.mjcf, RobotSpec{}, {}, &composer, &dropped); !s.ok()) {
+    return s;
+  }
+  bundle.files.assign(std::make_move_iterator(read_files.begin()),
+                      std::make_move_iterator(read_files.end()));
+  if (absl::Status s = CheckModelBundle(bundle, limits); !s.ok()) return s;
+  return bundle;
 }
 
 absl::StatusOr<std::string> ComposeMjcfText(absl::string_view mjcf, const RobotSpec& spec,
@@ -570,6 +340,7 @@ absl::StatusOr<std::string> ComposeMjcfText(absl::string_view mjcf, const RobotS
   Composer composer(options.source_name.empty() ? "mjcf" : options.source_name, std::nullopt,
                     options);
   std::vector<std::string> ignored;
+  // (ComposeMjcfText is for a self-contained document only.)
   if (absl::Status s = Edit(mjcf, spec, options, &composer, dropped != nullptr ? dropped : &ignored);
       !s.ok()) {
     return s;
@@ -583,8 +354,9 @@ absl::StatusOr<ComposedModel> ComposeModelFromFile(const std::string& path, cons
   if (!text.ok()) return absl::NotFoundError(absl::StrCat(path, ": cannot read MJCF file"));
   std::filesystem::path dir = std::filesystem::path(path).parent_path();
   if (dir.empty()) dir = ".";
-  return Compose(*text, spec, options, options.source_name.empty() ? path : options.source_name,
-                 dir);
+  const std::string source = options.source_name.empty() ? path : options.source_name;
+  Composer composer(source, dir, options);
+  return Compose(*text, spec, options, composer, source);
 }
 
 ComposedModel ComposedModel::WithModel(Model corrected) const {

@@ -34,12 +34,15 @@
 #include <mujoco/mujoco.h>
 
 #include <Eigen/Core>
+#include <functional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 #include "calib/model.h"
+#include "calib/model_bundle.h"
 #include "calib/robot_spec.h"
 
 namespace calib {
@@ -55,9 +58,17 @@ struct ComposeOptions {
   // dynamics, but above MuJoCo's mjMINVAL so the body compiles.
   double extension_mass_kg = 1e-4;
   // When false, a missing mesh or texture file is an error (NOT_FOUND)
-  // instead of being dropped.
+  // instead of being dropped. (A bundle never drops: ComposeModelBundle.)
   bool drop_missing_assets = true;
+  // Size caps on the composed document (includes inlined), checked before
+  // MuJoCo compiles it; for ComposeModel and ComposeModelBundle.
+  MjcfLimits mjcf_limits;
 };
+
+// A bundle file's content by its normalised name (calib/model_bundle.h), or
+// an error whose message completes "<name> ...", e.g. NOT_FOUND "is not
+// among the model's files".
+using ModelFileLookup = std::function<absl::StatusOr<std::string_view>(const std::string& name)>;
 
 // The compiled model and the indices calib needs into it. All index vectors
 // follow the order of the RobotSpec they were built from.
@@ -140,6 +151,32 @@ absl::StatusOr<std::string> ComposeMjcfText(absl::string_view mjcf, const RobotS
 // above, plus NOT_FOUND if `path` or an included file cannot be read.
 absl::StatusOr<ComposedModel> ComposeModelFromFile(const std::string& path, const RobotSpec& spec,
                                                    const ComposeOptions& options);
+
+// Composes and compiles a model bundle (the main document and the files it
+// names, calib/model_bundle.h) with `spec`. Includes are inlined from the
+// bundle and assets handed to MuJoCo through its VFS under flat names, so no
+// file is read from disk. Every reference that does not resolve (refused as
+// absolute or "..", or not among the bundle's files) is listed in one
+// INVALID_ARGUMENT, each with its file, line, element and attribute:
+//   "hand.xml: 2 file references do not resolve: hand.xml:12: <mesh
+//    file="F1.stl">: "meshes/F1.stl" is not among the model's files ...;
+//    parts.xml:3: <include file="../x.xml"> refers to "../x.xml", outside
+//    the model's directory ..."
+// Nothing is dropped. Other errors as ComposeModel's. `bundle` should have
+// passed CheckModelBundle (names, sizes); its source name is
+// options.source_name or bundle.main_name.
+absl::StatusOr<ComposedModel> ComposeModelBundle(const ModelBundle& bundle, const RobotSpec& spec,
+                                                 const ComposeOptions& options);
+
+// Reads the MJCF file `path` and every file it refers to (includes
+// recursively, meshes, textures, hfields, skins), resolved as MuJoCo 2.2
+// does relative to the file's directory (calib/model_bundle.h), into a
+// bundle named as ComposeModelBundle expects. The client side of
+// `calibctl robot create --mjcf`. INVALID_ARGUMENT listing every reference
+// that is refused or cannot be read (all of them, not the first), or the
+// bundle's CheckModelBundle problems; NOT_FOUND if `path` cannot be read.
+absl::StatusOr<ModelBundle> GatherModelBundle(const std::string& path,
+                                              const ModelBundleLimits& limits);
 
 // Names of the elements ComposeModel adds.
 std::string MarkerSiteName(absl::string_view marker_id);

@@ -13,6 +13,8 @@
 #include <utility>
 #include <vector>
 
+#include "absl/container/flat_hash_set.h"
+#include "absl/algorithm/container.h"
 #include "absl/strings/ascii.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/match.h"
@@ -61,15 +63,17 @@ std::string OneLine(std::string_view text) {
 }
 
 // Adds `contents` to `vfs` as file `name`; false if the VFS refused it.
-bool AddVfsFile(mjVFS* vfs, const char* name, std::string_view contents) {
-  // One spare byte keeps the buffer NUL-terminated whatever the parser does.
-  const int size = static_cast<int>(contents.size()) + 1;
-  if (mj_makeEmptyFileVFS(vfs, name, size) != 0) return false;
+// With `terminate`, one spare byte keeps the buffer NUL-terminated whatever
+// the XML parser does; binary assets get their exact size (MuJoCo checks an
+// STL's size against its triangle count).
+bool AddVfsFile(mjVFS* vfs, const char* name, std::string_view contents, bool terminate) {
+  const int size = static_cast<int>(contents.size()) + (terminate ? 1 : 0);
+  if (size <= 0 || mj_makeEmptyFileVFS(vfs, name, size) != 0) return false;
   const int index = mj_findFileVFS(vfs, name);
   if (index < 0) return false;
   char* buffer = static_cast<char*>(vfs->filedata[index]);
   std::memcpy(buffer, contents.data(), contents.size());
-  buffer[contents.size()] = '\0';
+  if (terminate) buffer[contents.size()] = '\0';
   return true;
 }
 
@@ -77,7 +81,8 @@ bool AddVfsFile(mjVFS* vfs, const char* name, std::string_view contents) {
 // mju_error into a Status. With `contents`, `filename` is that document in a
 // VFS; without, it is read from disk.
 absl::StatusOr<std::pair<MjModelPtr, std::string>> LoadXml(
-    const char* filename, std::optional<std::string_view> contents, std::string_view source_name) {
+    const char* filename, std::optional<std::string_view> contents, std::string_view source_name,
+    std::span<const MjcfAsset> assets = {}) {
   // MuJoCo 2.2 keeps the last parsed model in a process-wide slot (for
   // mj_saveLastXML); serialise our loads rather than rely on its locking.
   static std::mutex load_mutex;
@@ -91,16 +96,28 @@ absl::StatusOr<std::pair<MjModelPtr, std::string>> LoadXml(
     mj_defaultVFS(v);
     return v;
   }();
-  if (contents.has_value() && !AddVfsFile(vfs, filename, *contents)) {
+  // Whatever happens below, the VFS is left empty for the next load.
+  struct EmptyVfs {
+    ~EmptyVfs() {
+      while (vfs->nfile > 0) mj_deleteFileVFS(vfs, vfs->filename[vfs->nfile - 1]);
+    }
+  } empty_vfs;
+  if (contents.has_value() && !AddVfsFile(vfs, filename, *contents, /*terminate=*/true)) {
     return absl::InternalError(
         absl::StrCat(ToAbsl(source_name), ": cannot add MJCF to a MuJoCo VFS"));
   }
-  struct RemoveFile {
-    const char* name;
-    ~RemoveFile() {
-      if (name != nullptr) mj_deleteFileVFS(vfs, name);
+  for (const MjcfAsset& asset : assets) {
+    bool added = false;
+    try {
+      added = AddVfsFile(vfs, asset.name.c_str(), asset.content, /*terminate=*/false);
+    } catch (const MujocoError& e) {
+      added = false;
     }
-  } remove_file{contents.has_value() ? filename : nullptr};
+    if (!added) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          ToAbsl(source_name), ": cannot add file \"", asset.name, "\" to a MuJoCo VFS"));
+    }
+  }
 
   char error[kErrorBufferSize] = "";
   MjModelPtr model;
@@ -240,7 +257,8 @@ class DeclaredArrays {
 // skin) from this machine's disk. It must also be within `limits`. Syntax
 // errors are left for MuJoCo to report.
 absl::Status CheckDocument(std::string_view xml, std::string_view source_name,
-                           const MjcfLimits& limits) {
+                           const MjcfLimits& limits,
+                           const absl::flat_hash_set<std::string>& asset_names = {}) {
   // The parser stops at a NUL; refuse instead of silently compiling a prefix.
   if (xml.find('\0') != std::string_view::npos) {
     return absl::InvalidArgumentError(
@@ -256,6 +274,14 @@ absl::Status CheckDocument(std::string_view xml, std::string_view source_name,
   }
   tinyxml2::XMLDocument doc;
   if (doc.Parse(xml.data(), xml.size()) != tinyxml2::XML_SUCCESS) return absl::OkStatus();
+  // MuJoCo would also load a <robot> root as URDF, which the composer (and
+  // so every job) refuses: refuse it here, where CreateRobot checks.
+  if (const tinyxml2::XMLElement* root = doc.RootElement();
+      root != nullptr && std::string_view(root->Name()) != "mujoco") {
+    return absl::InvalidArgumentError(
+        absl::StrCat(ToAbsl(source_name), ": the root element must be <mujoco>, not <",
+                     absl::CEscape(root->Name()), "> (calib takes MJCF, not URDF)"));
+  }
   int64_t elements = 0, bodies = 0, joints = 0;
   DeclaredArrays arrays;
   // Counting stops at the first limit passed: the rest is never walked.
@@ -270,7 +296,11 @@ absl::Status CheckDocument(std::string_view xml, std::string_view source_name,
     pending.pop_back();
     if (element == nullptr) continue;
     for (const tinyxml2::XMLAttribute* a = element->FirstAttribute(); a != nullptr; a = a->Next()) {
-      if (absl::StartsWith(a->Name(), "file")) {
+      // A supplied asset is read from MuJoCo's VFS; anything else would be
+      // read from this machine's disk.
+      const bool supplied = std::string_view(element->Name()) != "include" &&
+                            asset_names.contains(absl::string_view(a->Value()));
+      if (absl::StartsWith(a->Name(), "file") && !supplied) {
         return absl::InvalidArgumentError(absl::StrCat(
             ToAbsl(source_name), ": <", element->Name(), "> at line ", element->GetLineNum(),
             " refers to a file (", a->Name(), "=\"", absl::CEscape(a->Value()),
@@ -406,6 +436,38 @@ absl::StatusOr<Model> Model::FromXmlString(std::string_view xml, std::string_vie
   InstallMujocoHandlers();
   if (absl::Status s = CheckDocument(xml, source_name, limits); !s.ok()) return s;
   auto loaded = LoadXml(kVfsFileName, xml, source_name);
+  if (!loaded.ok()) return loaded.status();
+  return Model(std::move(loaded->first), std::string(source_name), std::move(loaded->second));
+}
+
+absl::StatusOr<Model> Model::FromXmlStringWithAssets(std::string_view xml,
+                                                     std::string_view source_name,
+                                                     const MjcfLimits& limits,
+                                                     std::span<const MjcfAsset> assets) {
+  InstallMujocoHandlers();
+  absl::flat_hash_set<std::string> names;
+  for (const MjcfAsset& asset : assets) {
+    const bool plain = !asset.name.empty() && asset.name != kVfsFileName &&
+                       absl::c_all_of(asset.name, [](char c) {
+                         return absl::ascii_islower(c) || absl::ascii_isdigit(c) || c == '_' ||
+                                c == '.';
+                       });
+    if (!plain) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          ToAbsl(source_name), ": asset name \"", absl::CEscape(asset.name),
+          "\" is not a plain MuJoCo VFS name ([a-z0-9_.]+)"));
+    }
+    if (asset.content.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(ToAbsl(source_name), ": asset \"", asset.name, "\" is empty"));
+    }
+    if (!names.insert(asset.name).second) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(ToAbsl(source_name), ": asset \"", asset.name, "\" given twice"));
+    }
+  }
+  if (absl::Status s = CheckDocument(xml, source_name, limits, names); !s.ok()) return s;
+  auto loaded = LoadXml(kVfsFileName, xml, source_name, assets);
   if (!loaded.ok()) return loaded.status();
   return Model(std::move(loaded->first), std::string(source_name), std::move(loaded->second));
 }

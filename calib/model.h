@@ -38,6 +38,7 @@
 
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 
@@ -114,6 +115,17 @@ struct MjcfLimits {
 absl::Status CheckMjcfDocument(std::string_view xml, std::string_view source_name,
                                const MjcfLimits& limits = {});
 
+// A file an MJCF document names (mesh, texture, height field, skin), held in
+// memory and handed to MuJoCo through its virtual file system. MuJoCo's VFS
+// is flat and case-blind (it strips directories and lower-cases names), so
+// `name` must be a plain VFS name: [a-z0-9_.]+, no '/', and the document's
+// file attribute must be exactly this name. ComposeModel (calib/compose.h)
+// renames a bundle's files so; callers rarely build these themselves.
+struct MjcfAsset {
+  std::string name;
+  std::string_view content;  // not empty
+};
+
 class Model {
  public:
   // Parses and compiles the MJCF document `xml`. `source_name` (a file name,
@@ -131,6 +143,17 @@ class Model {
   // `limits` must be valid (Validate()).
   static absl::StatusOr<Model> FromXmlString(std::string_view xml, std::string_view source_name,
                                              const MjcfLimits& limits = {});
+
+  // As FromXmlString, but an asset's file attribute may name one of
+  // `assets` (and only those): MuJoCo reads them from its VFS. MuJoCo falls
+  // back to the disk for a file not in its VFS, so every file attribute is
+  // checked to be exactly an asset's name before MuJoCo sees the document;
+  // <include> is still refused. INVALID_ARGUMENT for an asset name that is
+  // not a plain VFS name, a duplicate, or an empty asset.
+  static absl::StatusOr<Model> FromXmlStringWithAssets(std::string_view xml,
+                                                       std::string_view source_name,
+                                                       const MjcfLimits& limits,
+                                                       std::span<const MjcfAsset> assets);
 
   // Loads an MJCF file from trusted local storage; it may include files and
   // use meshes, resolved against its directory.

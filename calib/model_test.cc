@@ -417,6 +417,19 @@ TEST(ModelTest, DocumentsDeclaringHugeArraysAreRefusedNamingTheAttribute) {
             "max_array_bytes is 0; must be >= 1");
 }
 
+// MuJoCo loads a <robot> root as URDF; the composer, and so every job,
+// takes MJCF only, so the document check refuses it (found by the MJCF
+// fuzzer: an 84-byte input whose first element was <robot>).
+TEST(ModelTest, NonMujocoRootIsRefused) {
+  const char* urdf = "<robot name=\"r\"><link name=\"base\"/></robot>";
+  absl::StatusOr<Model> m = Model::FromXmlString(urdf, "r.urdf");
+  ASSERT_FALSE(m.ok());
+  EXPECT_EQ(m.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(m.status().message(),
+              HasSubstr("r.urdf: the root element must be <mujoco>, not <robot>"));
+  EXPECT_EQ(CheckMjcfDocument(urdf, "r.urdf"), m.status());
+}
+
 TEST(ModelTest, LoadsFromStringAndReportsCounts) {
   auto model = Model::FromXmlString(OneJointXml("range=\"-1 1\" limited=\"true\""), "one");
   ASSERT_TRUE(model.ok()) << model.status();

@@ -12,6 +12,7 @@ add_library(calib_client STATIC
   shadow_table_defects.cc
   uploader.cc)
 target_link_libraries(calib_client PUBLIC
+  calib_compose
   calib_io
   calib_proto
   gRPC::grpc++
@@ -32,6 +33,7 @@ add_executable(calibctl
   calibctl.cc
   calibrate_command.cc
   calibration_commands.cc
+  calibration_report.cc
   cli_common.cc
   progress.cc
   report_command.cc

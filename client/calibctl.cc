@@ -72,8 +72,10 @@ int Main(int argc, char** argv) {
   client::ConnectionFlags& connection = ctx.flags.connection;
   app.add_option("--server", connection.server,
                  "HOST:PORT of calibd (default: $CALIB_SERVER, config, localhost:50051)");
-  app.add_option("--token", connection.token,
-                 "bearer token (default: --token-file, $CALIB_TOKEN, $CALIB_TOKEN_FILE, config)");
+  // A function, not a string: `--token ""` is given (and refused), not absent.
+  app.add_option_function<std::string>(
+      "--token", [&connection](const std::string& token) { connection.token = token; },
+      "bearer token (default: --token-file, $CALIB_TOKEN, $CALIB_TOKEN_FILE, config)");
   app.add_option("--token-file", connection.token_file, "file holding the bearer token");
   app.add_option("--ca-cert", connection.ca_cert,
                  "PEM root certificate: connect with TLS (default: $CALIB_CA_CERT, config)");
@@ -84,7 +86,8 @@ int Main(int argc, char** argv) {
   app.footer(absl::StrCat(
       "\nConfig file: ", client::ConfigFilePath(),
       " (YAML keys: server, token, token_file, ca_cert;\n$CALIB_CONFIG overrides the path).\n"
-      "Exit status: 0 ok, 1 health check failed, 2 usage error, 10+N gRPC status code N\n"
+      "Exit status: 0 ok, 1 health check failed, 2 usage error (flags, token, config file),\n"
+      "10+N gRPC status code N\n"
       "(13 INVALID_ARGUMENT, 15 NOT_FOUND, 16 ALREADY_EXISTS, 17 PERMISSION_DENIED,\n"
       "19 FAILED_PRECONDITION, 24 UNAVAILABLE, 26 UNAUTHENTICATED).\n\n"
       "Example:\n"

@@ -4,9 +4,11 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -120,6 +122,9 @@ TEST_F(CalibctlTest, UploadShowDownloadRoundTrip) {
   EXPECT_EQ(run.exit_code, 19);
   EXPECT_THAT(run.err, StartsWith("calibctl: FAILED_PRECONDITION: "));
   EXPECT_THAT(run.err, HasSubstr("sealed"));
+  // Only this call's commits are counted, not the 3 batches already there.
+  EXPECT_THAT(run.err, HasSubstr("(this upload committed 0 of its 3 batches; the session held 3 "
+                                 "before it)"));
 }
 
 TEST_F(CalibctlTest, ErrorsHaveCodeNamesAndExitStatuses) {
@@ -303,6 +308,23 @@ TEST_F(CalibctlTest, FailedAndCancelledCalibrationsExitWithTheirCodes) {
   EXPECT_THAT(run.err, StartsWith("calibctl: " +
                                   absl::StatusCodeToString(static_cast<absl::StatusCode>(code)) +
                                   ": robots/tiny/calibrations/bad-again failed: "));
+  // It fails at the clock offset: the hint names the CLI flag, and the
+  // message neither the proto field nor a joint by index.
+  EXPECT_EQ(shown["calibration"]["current_stage"], "STAGE_CLOCK_OFFSET") << run.err;
+  EXPECT_THAT(run.err, HasSubstr("\n  hint: give the sensor - mocap clock offset: calibctl "
+                                 "calibrate ... --clock-offset-ms MS\n"));
+  EXPECT_THAT(run.err, ::testing::Not(HasSubstr("clock_offset_s")));
+  EXPECT_THAT(run.err, ::testing::Not(::testing::ContainsRegex("joint [0-9]")));
+  // Beyond the server's 10 s bound, or NaN: a usage error naming the flag.
+  for (const std::string value : {"20000", "nan"}) {
+    run = Admin({"calibrate", "tiny", "--session", "tracking", "--clock-offset-ms", value});
+    EXPECT_EQ(run.exit_code, 2) << value;
+    EXPECT_THAT(run.err, HasSubstr("--clock-offset-ms: must be a number of milliseconds within "
+                                   "-10000..10000, got " +
+                                   value));
+    run = Admin({"validate", "tiny/bad", "--session", "tracking", "--clock-offset-ms", value});
+    EXPECT_EQ(run.exit_code, 2) << value;
+  }
 
   // Cancel while queued or running; the re-created job (same id and request
   // id) is the same one, so `calibrate` watches it to its cancelled end.
@@ -321,6 +343,83 @@ TEST_F(CalibctlTest, FailedAndCancelledCalibrationsExitWithTheirCodes) {
   run = Admin({"calibrate", "hand-1", "--session", "tracking", "--id", "c1", "--request-id", "r1"});
   EXPECT_EQ(run.exit_code, 11) << run.out << run.err;
   EXPECT_THAT(run.err, HasSubstr("CANCELLED: robots/hand-1/calibrations/c1 was cancelled"));
+}
+
+// gRPC aborts (SIGABRT) on a header value it cannot send; calibctl must
+// refuse such a token first, as a usage error naming the character, from
+// whichever source the token came.
+TEST_F(CalibctlTest, BadTokensAreUsageErrorsNotAborts) {
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"tok\tx", "character 4 of the token is a tab (U+0009)"},
+      {"tok\nx", "character 4 of the token is a newline (U+000A)"},
+      {"tok \xc3\xa9", "character 4 of the token is a space (U+0020)"},
+      {"tok\xc3\xa9", "character 4 of the token is '\xc3\xa9' (U+00E9, not ASCII)"},
+      {"tok\x7fx", "character 4 of the token is DEL (U+007F, a control character)"},
+      {"tok\x01x", "character 4 of the token is a control character (U+0001)"},
+      {"", "the token is empty"},
+  };
+  for (const auto& [token, message] : cases) {
+    SCOPED_TRACE(::testing::PrintToString(token));
+    CommandRun run = Calibctl({"--server", server_, "--token", token, "robot", "list"});
+    EXPECT_EQ(run.exit_code, 2) << run.err;
+    EXPECT_EQ(run.err, "calibctl: INVALID_ARGUMENT: --token: " + message +
+                           "; a token is visible ASCII (letters, digits, punctuation; no spaces "
+                           "or control characters), e.g. calib_ and 40 hex digits\n");
+    EXPECT_EQ(run.out, "");
+
+    const std::string file = dir_ + "/bad.token";
+    std::ofstream(file) << token << "\n";
+    run = Calibctl({"--server", server_, "--token-file", file, "robot", "list"});
+    EXPECT_EQ(run.exit_code, 2) << run.err;
+    EXPECT_THAT(run.err, HasSubstr("--token-file " + file + ": " + message));
+
+    // The environment: an empty $CALIB_TOKEN means "unset" (no token).
+    run = Calibctl({"robot", "list"}, {"CALIB_SERVER=" + server_, "CALIB_TOKEN=" + token});
+    if (token.empty()) {
+      EXPECT_EQ(run.exit_code, 26) << run.err;
+    } else {
+      EXPECT_EQ(run.exit_code, 2) << run.err;
+      EXPECT_THAT(run.err, HasSubstr("$CALIB_TOKEN: " + message));
+    }
+  }
+  // Health sends no token, so a bad one does not fail it.
+  CommandRun run = Calibctl({"--server", server_, "--token", "tok\xc3\xa9", "health"});
+  EXPECT_EQ(run.exit_code, 0) << run.err;
+  // The good token still works, with a CRLF around it in its file.
+  const std::string crlf = dir_ + "/crlf.token";
+  std::ofstream(crlf) << calibd_->admin_token() << "\r\n";
+  run = Calibctl({"--server", server_, "--token-file", crlf, "robot", "list"});
+  EXPECT_EQ(run.exit_code, 0) << run.err;
+}
+
+// The container recipe (docker/compose.yaml): `calibd token print` puts the
+// admin token alone on stdout, so that $(...) captures exactly it.
+TEST_F(CalibctlTest, CalibdTokenPrintGivesExactlyTheAdminToken) {
+  // `calibd token SUBCOMMAND --db <this calibd's db> args...`
+  auto token_command = [&](const std::string& subcommand, std::vector<std::string> args = {}) {
+    args.insert(args.begin(), {std::getenv("CALIBD"), "token", subcommand, "--db",
+                               calibd_->db_path()});
+    return calib::testing::RunCaptured(std::move(args), {"PATH=/usr/bin:/bin"}, dir_);
+  };
+  CommandRun run = token_command("print");
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_EQ(run.out, calibd_->admin_token() + "\n");
+  EXPECT_EQ(run.err, "");
+  run = Calibctl({"--server", server_, "--token", run.out.substr(0, run.out.size() - 1), "robot",
+                  "list"});
+  EXPECT_EQ(run.exit_code, 0) << run.err;
+
+  // Revoked: refused, and nothing on stdout.
+  run = token_command("list");
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  const size_t id_at = run.out.find("\ntok-");
+  ASSERT_NE(id_at, std::string::npos) << run.out;
+  const std::string id = run.out.substr(id_at + 1, run.out.find(' ', id_at) - id_at - 1);
+  ASSERT_EQ(token_command("revoke", {id}).exit_code, 0);
+  run = token_command("print");
+  EXPECT_EQ(run.exit_code, 1);
+  EXPECT_EQ(run.out, "");
+  EXPECT_THAT(run.err, HasSubstr("is not an admin token of " + calibd_->db_path() + " (revoked?)"));
 }
 
 TEST_F(CalibctlTest, CalibrationNamesAndUsage) {

@@ -305,9 +305,8 @@ void AddCalibrateCommand(CLI::App& app, CommandContext& ctx) {
                   "joints to calibrate (default: every joint with a sensor); the others keep "
                   "their manual calibration")
       ->delimiter(',');
-  cmd->add_option_function<double>(
-      "--clock-offset-ms", [flags](double value) { flags->clock_offset_ms = value; },
-      "known sensor - mocap clock offset; default: estimated");
+  AddClockOffsetOption(cmd, &flags->clock_offset_ms,
+                       "known sensor - mocap clock offset; default: estimated");
   cmd->add_flag("--skip-loop-closure", flags->skip_loop_closure,
                 "skip the loop-closure step even with loop-closure sessions");
   cmd->add_option("--max-iterations", flags->max_iterations,

@@ -1,9 +1,10 @@
 // calibctl calibrate, calibration {list,show,cancel,export} and validate:
 // running calibration jobs on calibd and reading their results.
 //
-// calibration_commands.cc holds the read-side commands and the report that
-// `calibration show` prints; calibrate_command.cc holds `calibrate`, which
-// creates a job, watches it and ends with the same report.
+// calibration_commands.cc holds the read-side commands; calibration_report.cc
+// the report that `calibration show` prints and the summaries of `calibration
+// list`; calibrate_command.cc holds `calibrate`, which creates a job, watches
+// it and ends with the same report.
 //
 // Example:
 //   AddCalibrationCommands(app, ctx);  // calibration ..., validate
@@ -11,6 +12,7 @@
 #ifndef CALIB_CLIENT_CALIBRATION_COMMANDS_H_
 #define CALIB_CLIENT_CALIBRATION_COMMANDS_H_
 
+#include <optional>
 #include <string>
 
 #include "absl/status/status.h"
@@ -23,6 +25,11 @@ namespace calib::calibctl {
 
 void AddCalibrationCommands(CLI::App& app, CommandContext& ctx);
 void AddCalibrateCommand(CLI::App& app, CommandContext& ctx);
+
+// --clock-offset-ms (calibrate, validate): stores the value in
+// `*clock_offset_ms`; NaN or beyond the server's +-10 s is a usage error.
+void AddClockOffsetOption(CLI::App* command, std::optional<double>* clock_offset_ms,
+                          const std::string& help);
 
 // "hand-1/cal-1" or "robots/hand-1/calibrations/cal-1" ->
 // "robots/hand-1/calibrations/cal-1"; INVALID_ARGUMENT otherwise.
@@ -41,6 +48,20 @@ std::string StateName(calib::v1::Calibration::State state);
 // (each the protobuf JSON; result null unless SUCCEEDED).
 absl::Status PrintCalibrationReport(CommandContext& ctx, client::Connection& connection,
                                     const calib::v1::Calibration& calibration);
+
+// `calibration list`'s RESULT column: "CODE: message" (cut at 60
+// characters) when FAILED,
+// "12 joints, 1.23 mm RMS, loop 4.00 -> 1.00 mm" when SUCCEEDED, else "-".
+std::string ResultColumn(const calib::v1::Calibration& calibration);
+
+// "42%" (rounded down, so a running job never shows 100%).
+std::string Percent(double fraction);
+
+// Rows "manual" and `label` (the calibrated tables) of one loop test, each
+// first cell prefixed by `indent`; a manual side the server did not compute
+// (no frames) is left out.
+void AddLoopRows(Table& table, const calib::v1::LoopTestResult& loop, const std::string& indent,
+                 const std::string& label);
 
 // The status a finished job ends calibctl with: OK for SUCCEEDED; the job's
 // own code and message for FAILED (so the exit status is 10 + that code);

@@ -21,7 +21,13 @@ absl::StatusOr<client::Connection*> CommandContext::Connect() {
   if (connection_ != nullptr) return connection_.get();
   absl::StatusOr<client::ConnectionOptions> options =
       client::ResolveConnectionOptions(flags.connection);
-  if (!options.ok()) return options.status();
+  if (!options.ok()) {
+    // The settings the user gave (a token that cannot be sent, an unreadable
+    // token or CA file, a bad config file) are wrong: a usage error, unless
+    // the command has its own failure status (health).
+    if (!failure_exit_code) failure_exit_code = kExitUsage;
+    return options.status();
+  }
   options_ = std::make_unique<client::ConnectionOptions>(*std::move(options));
   absl::StatusOr<std::unique_ptr<client::Connection>> connection =
       client::Connection::Open(*options_);

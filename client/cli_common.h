@@ -38,7 +38,9 @@ class App;
 namespace calib::calibctl {
 
 // Exit statuses: 0 success; 1 the health check found the server not
-// serving (any health failure); 2 a usage error; 10 + N a failure with
+// serving (any health failure); 2 a usage error (bad flags, or connection
+// settings that cannot be used: a bad token, an unreadable token or CA
+// file, a bad config file); 10 + N a failure with
 // gRPC/absl status code N (e.g. 13 INVALID_ARGUMENT, 15 NOT_FOUND,
 // 19 FAILED_PRECONDITION, 24 UNAVAILABLE, 26 UNAUTHENTICATED).
 inline constexpr int kExitUsage = 2;
@@ -59,7 +61,8 @@ class CommandContext {
   // When set, any failure exits with this status (health uses 1).
   std::optional<int> failure_exit_code;
 
-  // Resolves the connection settings and opens the channel on first use.
+  // Resolves the connection settings and opens the channel on first use;
+  // settings that cannot be used make the command exit kExitUsage.
   absl::StatusOr<client::Connection*> Connect();
   // The resolved settings (after Connect()), for hints in error messages.
   const client::ConnectionOptions* options() const { return options_.get(); }

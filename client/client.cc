@@ -11,6 +11,7 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
 #include "client/csv.h"
@@ -67,10 +68,7 @@ std::string ResolvePath(const std::string& path, const std::string& base_dir,
 absl::StatusOr<std::string> ReadTokenFile(const std::string& path) {
   absl::StatusOr<std::string> contents = ReadFileToString(path);
   if (!contents.ok()) return contents.status();
-  std::string token(absl::StripAsciiWhitespace(*contents));
-  if (token.empty())
-    return absl::InvalidArgumentError(absl::StrCat("token file ", path, " is empty"));
-  return token;
+  return std::string(absl::StripAsciiWhitespace(*contents));
 }
 
 // The config file's settings (paths already resolved).
@@ -122,11 +120,90 @@ absl::StatusOr<ConfigFileSettings> LoadConfigFile(const std::string& path, bool 
   return settings;
 }
 
+// The UTF-8 sequence at the start of `text`: its code point and length, or
+// nullopt when the bytes there are not valid UTF-8.
+std::optional<std::pair<char32_t, size_t>> DecodeUtf8(absl::string_view text) {
+  const auto byte = [&](size_t i) { return static_cast<unsigned char>(text[i]); };
+  const unsigned char lead = byte(0);
+  size_t length = 0;
+  char32_t code = 0;
+  if (lead >= 0xC2 && lead <= 0xDF) {
+    length = 2, code = lead & 0x1F;
+  } else if (lead >= 0xE0 && lead <= 0xEF) {
+    length = 3, code = lead & 0x0F;
+  } else if (lead >= 0xF0 && lead <= 0xF4) {
+    length = 4, code = lead & 0x07;
+  } else {
+    return std::nullopt;
+  }
+  if (text.size() < length) return std::nullopt;
+  for (size_t i = 1; i < length; ++i) {
+    if ((byte(i) & 0xC0) != 0x80) return std::nullopt;
+    code = (code << 6) | (byte(i) & 0x3F);
+  }
+  // Overlong forms, surrogates and code points past U+10FFFF are not UTF-8.
+  constexpr char32_t kMinForLength[] = {0, 0, 0x80, 0x800, 0x10000};
+  if (code < kMinForLength[length] || (code >= 0xD800 && code <= 0xDFFF) || code > 0x10FFFF) {
+    return std::nullopt;
+  }
+  return std::make_pair(code, length);
+}
+
+// "a tab (U+0009)", "'é' (U+00E9, not ASCII)": what a user sees in an error.
+std::string DescribeCharacter(absl::string_view text) {
+  const unsigned char c = static_cast<unsigned char>(text[0]);
+  if (c < 0x80) {
+    const std::string code = absl::StrFormat("U+%04X", c);
+    switch (c) {
+      case '\t':
+        return absl::StrCat("a tab (", code, ")");
+      case '\n':
+        return absl::StrCat("a newline (", code, ")");
+      case '\r':
+        return absl::StrCat("a carriage return (", code, ")");
+      case ' ':
+        return absl::StrCat("a space (", code, ")");
+      case 0x7F:
+        return absl::StrCat("DEL (", code, ", a control character)");
+      default:
+        return absl::StrCat("a control character (", code, ")");
+    }
+  }
+  if (std::optional<std::pair<char32_t, size_t>> decoded = DecodeUtf8(text)) {
+    return absl::StrFormat("'%s' (U+%04X, not ASCII)", text.substr(0, decoded->second),
+                           static_cast<uint32_t>(decoded->first));
+  }
+  return absl::StrFormat("the byte 0x%02X (not ASCII, not UTF-8)", c);
+}
+
 bool IsValidSegment(absl::string_view segment) {
   return !segment.empty() && !absl::StrContains(segment, '/');
 }
 
 }  // namespace
+
+absl::Status ValidateToken(absl::string_view token, absl::string_view source) {
+  constexpr absl::string_view kRule =
+      "a token is visible ASCII (letters, digits, punctuation; no spaces or control "
+      "characters), e.g. calib_ and 40 hex digits";
+  if (token.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(source, ": the token is empty; ", kRule));
+  }
+  if (token.size() > kMaxTokenBytes) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(source, ": the token is ", token.size(), " bytes; at most ", kMaxTokenBytes));
+  }
+  // Everything before the first bad byte is ASCII, so its byte position is
+  // also its character position.
+  for (size_t i = 0; i < token.size(); ++i) {
+    const unsigned char c = static_cast<unsigned char>(token[i]);
+    if (c > 0x20 && c < 0x7F) continue;
+    return absl::InvalidArgumentError(
+        absl::StrCat(source, ": character ", i + 1, " of the token is ",
+                     DescribeCharacter(token.substr(i)), "; ", kRule));
+  }
+  return absl::OkStatus();
+}
 
 std::optional<std::string> SystemEnv(const std::string& name) {
   const char* value = std::getenv(name.c_str());
@@ -170,8 +247,8 @@ absl::StatusOr<ConnectionOptions> ResolveConnectionOptions(const ConnectionFlags
   std::optional<std::string> token_file;
   if (flags.no_token) {
     // Nothing: calls go without authorization metadata.
-  } else if (!flags.token.empty()) {
-    options.token = flags.token;
+  } else if (flags.token.has_value()) {
+    options.token = *flags.token;
     options.token_source = "--token";
   } else if (!flags.token_file.empty()) {
     token_file = flags.token_file;
@@ -195,6 +272,11 @@ absl::StatusOr<ConnectionOptions> ResolveConnectionOptions(const ConnectionFlags
     options.token = *std::move(token);
   }
   options.token = std::string(absl::StripAsciiWhitespace(options.token));
+  if (!options.token_source.empty()) {
+    if (absl::Status valid = ValidateToken(options.token, options.token_source); !valid.ok()) {
+      return valid;
+    }
+  }
 
   // TLS root certificate.
   std::optional<std::string> ca_cert;

@@ -13,6 +13,9 @@
 // be absent), a YAML mapping with the keys server, token, token_file and
 // ca_cert; relative paths in it are relative to its directory, "~/" is
 // expanded. Token files hold the token, surrounding whitespace is ignored.
+// A token is checked before any call is made (ValidateToken): gRPC aborts
+// the process on a header value it cannot send, so a bad character has to
+// be caught here, named, and returned as an error.
 //
 // Example:
 //   absl::StatusOr<ConnectionOptions> options = ResolveConnectionOptions(flags);
@@ -53,7 +56,8 @@ inline constexpr char kDefaultServer[] = "localhost:50051";
 // What the command line said; empty means "not given".
 struct ConnectionFlags {
   std::string server;
-  std::string token;
+  // Unset: not given; set to "" (`--token ""`): given empty, an error.
+  std::optional<std::string> token;
   std::string token_file;
   std::string ca_cert;
   // Skip the token sources entirely (health checks need none, and should not
@@ -80,9 +84,24 @@ std::optional<std::string> SystemEnv(const std::string& name);
 
 // Resolves the settings by the precedence above. Fails (naming the file) when
 // a token file, CA file or an explicit config file cannot be read, or the
-// config file is not a mapping of the known keys.
+// config file is not a mapping of the known keys; fails with
+// ValidateToken's error when the chosen token cannot be sent.
 absl::StatusOr<ConnectionOptions> ResolveConnectionOptions(const ConnectionFlags& flags,
                                                            const EnvLookup& env = SystemEnv);
+
+// Checks that `token` (surrounding whitespace already stripped) can be sent
+// as "authorization: Bearer <token>": 1 to kMaxTokenBytes visible ASCII
+// characters (0x21-0x7E). gRPC accepts only printable ASCII in a header
+// value and aborts on anything else; a space would split the bearer token
+// (RFC 6750). calibd's tokens are "calib_" + 40 hex digits. On failure:
+// INVALID_ARGUMENT naming `source` ("--token", "$CALIB_TOKEN", "--token-file
+// /x"), the first bad character, its position (1-based) and
+// the rule, e.g.
+//   --token: character 5 of the token is 'é' (U+00E9, not ASCII); a token is
+//   visible ASCII (letters, digits, punctuation; no spaces or control
+//   characters), e.g. calib_ and 40 hex digits
+inline constexpr size_t kMaxTokenBytes = 4096;
+absl::Status ValidateToken(absl::string_view token, absl::string_view source);
 
 // The config file path ResolveConnectionOptions reads (it may not exist).
 std::string ConfigFilePath(const EnvLookup& env = SystemEnv);

@@ -6,6 +6,9 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <string>
+#include <utility>
+#include <vector>
 
 namespace calib::client {
 namespace {
@@ -117,6 +120,63 @@ TEST_F(ConnectionOptionsTest, UnreadableOrEmptyTokenFileIsAnError) {
   options = ResolveConnectionOptions(TokenFile(WriteFile("empty", "\n")), Env());
   ASSERT_FALSE(options.ok());
   EXPECT_THAT(std::string(options.status().message()), HasSubstr("is empty"));
+}
+
+// Each character class gRPC would abort on is named with its position.
+TEST(ValidateTokenTest, NamesTheFirstBadCharacterAndItsPosition) {
+  EXPECT_TRUE(ValidateToken("calib_0123456789abcdef0123456789abcdef01234567", "--token").ok());
+  EXPECT_TRUE(ValidateToken("a.b-c_d~e+f/g=", "--token").ok());
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"tok\tx", "character 4 of the token is a tab (U+0009)"},
+      {"tok\nx", "character 4 of the token is a newline (U+000A)"},
+      {"tok\rx", "character 4 of the token is a carriage return (U+000D)"},
+      {"tok x", "character 4 of the token is a space (U+0020)"},
+      {"tok\x7f", "character 4 of the token is DEL (U+007F, a control character)"},
+      {std::string("t\0k", 3), "character 2 of the token is a control character (U+0000)"},
+      {"tok\x01", "character 4 of the token is a control character (U+0001)"},
+      {"t\xe2\x82\xac", "character 2 of the token is '\xe2\x82\xac' (U+20AC, not ASCII)"},
+      {"tok\xc3\xa9", "character 4 of the token is '\xc3\xa9' (U+00E9, not ASCII)"},
+      {"tok\xc3", "character 4 of the token is the byte 0xC3 (not ASCII, not UTF-8)"},
+      {"", "the token is empty"},
+  };
+  for (const auto& [token, message] : cases) {
+    absl::Status status = ValidateToken(token, "$CALIB_TOKEN");
+    EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << token;
+    EXPECT_THAT(std::string(status.message()), HasSubstr("$CALIB_TOKEN: " + message)) << token;
+  }
+  // A valid prefix and one byte too many.
+  EXPECT_THAT(std::string(ValidateToken(std::string(kMaxTokenBytes + 1, 'a'), "x").message()),
+              HasSubstr("at most 4096"));
+}
+
+TEST_F(ConnectionOptionsTest, EverySourceOfATokenIsValidated) {
+  ConnectionFlags flags;
+  flags.token = "tok\xc3\xa9";
+  absl::StatusOr<ConnectionOptions> options = ResolveConnectionOptions(flags, Env());
+  EXPECT_THAT(options.status().message(), HasSubstr("--token: character 4"));
+  // Given but empty (`--token ""`) is an error, not "no token".
+  flags.token = "";
+  options = ResolveConnectionOptions(flags, Env());
+  EXPECT_THAT(options.status().message(), HasSubstr("--token: the token is empty"));
+
+  env_["CALIB_TOKEN"] = "a\tb";
+  EXPECT_THAT(ResolveConnectionOptions({}, Env()).status().message(),
+              HasSubstr("$CALIB_TOKEN: character 2 of the token is a tab"));
+  // Surrounding whitespace (a file's CRLF) is stripped; an inner line is not.
+  const std::string file = WriteFile("t", "calib_x\r\nexit code: 0\r\n");
+  options = ResolveConnectionOptions(TokenFile(file), Env());
+  EXPECT_THAT(
+      options.status().message(),
+      HasSubstr("--token-file " + file + ": character 8 of the token is a carriage return"));
+  EXPECT_EQ(ResolveConnectionOptions(TokenFile(WriteFile("u", "calib_x\r\n")), Env())->token,
+            "calib_x");
+  WriteConfig("token: \"a\\u00e9\"\n");
+  env_.erase("CALIB_TOKEN");
+  EXPECT_THAT(ResolveConnectionOptions({}, Env()).status().message(),
+              HasSubstr("character 2 of the token is '\xc3\xa9'"));
+  // No token at all is still fine (calls go without one).
+  WriteConfig("");
+  EXPECT_TRUE(ResolveConnectionOptions({}, Env()).ok());
 }
 
 TEST_F(ConnectionOptionsTest, CaCertSelectsTls) {

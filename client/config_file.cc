@@ -13,6 +13,8 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "calib/compose.h"
+#include "calib/model_bundle.h"
 #include "client/csv.h"
 
 namespace calib::client {
@@ -213,6 +215,23 @@ absl::StatusOr<calib::v1::RobotConfig> LoadRobotConfig(const std::string& path) 
         !stripped.empty() && stripped.front() == '{' ? ConfigFormat::kJson : ConfigFormat::kYaml;
   }
   return ParseRobotConfig(*text, format, path);
+}
+
+absl::Status SetMjcfModel(const std::string& path, calib::v1::Robot* robot) {
+  absl::StatusOr<ModelBundle> bundle = GatherModelBundle(path, {});
+  if (!bundle.ok()) {
+    return absl::Status(bundle.status().code(),
+                        absl::StrCat("--mjcf ", path, ": ", bundle.status().message()));
+  }
+  robot->set_mjcf(std::move(bundle->mjcf));
+  robot->set_mjcf_file_name(bundle->main_name);
+  robot->clear_mjcf_files();
+  for (ModelBundleFile& file : bundle->files) {
+    calib::v1::ModelFile* out = robot->add_mjcf_files();
+    out->set_name(std::move(file.name));
+    out->set_content(std::move(file.content));
+  }
+  return absl::OkStatus();
 }
 
 }  // namespace calib::client

@@ -35,6 +35,7 @@
 
 #include <string>
 
+#include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 #include "calib/v1/robot.pb.h"
@@ -49,6 +50,13 @@ absl::StatusOr<calib::v1::RobotConfig> LoadRobotConfig(const std::string& path);
 // Parses config text; `file_name` only appears in error messages.
 absl::StatusOr<calib::v1::RobotConfig> ParseRobotConfig(absl::string_view text, ConfigFormat format,
                                                         absl::string_view file_name);
+
+// Sets `robot`'s model to the MJCF file `path` with every file it refers to
+// (calib::GatherModelBundle: includes, meshes, textures, height fields,
+// skins, resolved as MuJoCo 2.2 does), checked against the server's default
+// bundle limits before anything is sent. Errors start with "--mjcf <path>: "
+// and list every missing or refused reference at once.
+absl::Status SetMjcfModel(const std::string& path, calib::v1::Robot* robot);
 
 // Converts a YAML document to JSON text by the rules above, without looking
 // at any schema. Errors name `file_name` and the line.

@@ -90,8 +90,8 @@ absl::Status RunReport(CommandContext& ctx, const ReportFlags& flags) {
                      ": only a succeeded calibration has a result to report"));
   }
   {
-    // The angles make the result large (~100 KB per session minute): allow
-    // more than one small call's deadline.
+    // The angles make the result large (~1.5 MB per tracking session,
+    // SessionAngles): allow more than one small call's deadline.
     grpc::ClientContext context;
     client::SetTimeout(&context, absl::Seconds(std::max(ctx.flags.timeout_s, 120.0)));
     calib::v1::GetCalibrationResultRequest request;

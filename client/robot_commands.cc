@@ -52,6 +52,20 @@ void PrintRobot(const calib::v1::Robot& robot) {
                     ? absl::StrCat("built-in ", robot.builtin_model())
                     : absl::StrCat("MJCF document, ", FormatBytes(robot.mjcf().size())))
             << "\n";
+  if (robot.has_model_snapshot()) {
+    const calib::v1::ModelSnapshot& snapshot = robot.model_snapshot();
+    std::cout << "  snapshot:   sha256 " << snapshot.sha256() << " (" << snapshot.files_size()
+              << (snapshot.files_size() == 1 ? " file, " : " files, ")
+              << FormatBytes(snapshot.total_bytes()) << ")\n";
+    for (const calib::v1::ModelSnapshotFile& file : snapshot.files()) {
+      std::cout << "    " << file.name() << "  " << FormatBytes(file.size_bytes()) << "\n";
+    }
+  } else {
+    std::cout << "  snapshot:   none (created before model snapshots: compiles "
+              << (robot.has_builtin_model() ? "the built-in model as calibd's models/ holds it"
+                                            : "its MJCF document")
+              << ")\n";
+  }
   std::cout << "  created:    " << FormatTime(robot.create_time()) << "\n";
   const calib::v1::ModelSummary& summary = robot.model_summary();
   std::cout << "  compiled:   " << summary.joints() << " joints, " << summary.bodies()
@@ -235,9 +249,7 @@ absl::Status RunCreate(CommandContext& ctx, const CreateFlags& flags) {
   if (!flags.builtin.empty()) {
     robot->set_builtin_model(flags.builtin);
   } else {
-    absl::StatusOr<std::string> mjcf = client::ReadFileToString(flags.mjcf_path);
-    if (!mjcf.ok()) return mjcf.status();
-    robot->set_mjcf(*std::move(mjcf));
+    if (absl::Status s = client::SetMjcfModel(flags.mjcf_path, robot); !s.ok()) return s;
   }
   std::optional<client::ShadowImportSummary> imported;
   if (!flags.manual_calibration_path.empty()) {
@@ -270,7 +282,9 @@ absl::Status RunCreate(CommandContext& ctx, const CreateFlags& flags) {
     if (imported.has_value()) PrintImportSummary(flags.manual_calibration_path, *imported);
     std::cout << "created " << created.name() << " (" << created.model_summary().joints()
               << " joints, " << created.config().sensors_size() << " sensors, "
-              << created.config().markers_size() << " markers)\n";
+              << created.config().markers_size() << " markers; model snapshot "
+              << created.model_snapshot().sha256().substr(0, 12) << ", "
+              << created.model_snapshot().files_size() << " files)\n";
   }
   return absl::OkStatus();
 }
@@ -375,7 +389,9 @@ void AddRobotCommands(CLI::App& app, CommandContext& ctx) {
   CLI::Option* builtin = create->add_option("--builtin", create_flags->builtin,
                                             "built-in model under models/, e.g. shadow_hand");
   CLI::Option* mjcf =
-      create->add_option("--mjcf", create_flags->mjcf_path, "MJCF model file to upload")
+      create->add_option("--mjcf", create_flags->mjcf_path,
+                         "MJCF model file to upload, with every file it refers to (includes, "
+                         "meshes, textures, height fields, skins; models/README.md)")
           ->check(CLI::ExistingFile);
   builtin->excludes(mjcf);
   create

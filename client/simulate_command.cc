@@ -92,9 +92,11 @@ absl::Status Upload(CommandContext& ctx, const SimulateFlags& flags,
   if (flags.mjcf_path.empty()) {
     create_robot.mutable_robot()->set_builtin_model(flags.builtin);
   } else {
-    absl::StatusOr<std::string> mjcf = client::ReadFileToString(flags.mjcf_path);
-    if (!mjcf.ok()) return mjcf.status();
-    create_robot.mutable_robot()->set_mjcf(*mjcf);
+    // The document with every file it refers to, as robot create sends it.
+    if (absl::Status s = client::SetMjcfModel(flags.mjcf_path, create_robot.mutable_robot());
+        !s.ok()) {
+      return s;
+    }
   }
   create_robot.mutable_robot()->set_display_name(
       absl::StrFormat("simulated (seed %d)", flags.options.seed));

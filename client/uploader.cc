@@ -51,6 +51,7 @@ absl::StatusOr<UploadResult> Uploader::Upload(
   absl::Duration backoff = options_.retry_backoff;
   int64_t initial_mocap_frames = 0;
   int64_t initial_sensor_samples = 0;
+  int64_t initial_next_seq = 0;
 
   for (int attempt = 1;; ++attempt) {
     result.attempts = attempt;
@@ -75,6 +76,7 @@ absl::StatusOr<UploadResult> Uploader::Upload(
     if (attempt == 1) {
       initial_mocap_frames = status->mocap_frames();
       initial_sensor_samples = status->sensor_samples();
+      initial_next_seq = status->next_seq();
       result.session_mocap_frames = status->mocap_frames();
       result.session_sensor_samples = status->sensor_samples();
     }
@@ -99,12 +101,17 @@ absl::StatusOr<UploadResult> Uploader::Upload(
     if (stream_status.ok()) break;
     if (stream_status.code() != absl::StatusCode::kUnavailable ||
         attempt >= options_.max_attempts) {
-      // Say how far the session got: what it held before, or what this
-      // upload got acknowledged, whichever is further.
-      const int64_t committed = std::max(status->next_seq(), progress.next_seq);
+      // Say what this call stored (its acks, not the session's total: a
+      // refused upload into a session that held the batches already stored
+      // nothing), and what the session held before it.
+      std::string summary =
+          absl::StrCat(" (this upload committed ", result.acked_batches - result.duplicates,
+                       " of its ", num_batches, " batches");
+      if (initial_next_seq > 0) {
+        absl::StrAppend(&summary, "; the session held ", initial_next_seq, " before it");
+      }
       return absl::Status(stream_status.code(),
-                          absl::StrCat(stream_status.message(), " (", committed, " of these ",
-                                       num_batches, " batches committed)"));
+                          absl::StrCat(stream_status.message(), summary, ")"));
     }
     absl::SleepFor(backoff);
     backoff *= 2;

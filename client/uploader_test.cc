@@ -174,6 +174,21 @@ class UploaderTest : public ::testing::Test {
                            [&](int64_t seq) { return batcher.Batch(seq); });
   }
 
+  // An upload whose stream drops once `stored` batches are stored (the last
+  // one's ack is lost), without a retry.
+  absl::StatusOr<UploadResult> UploadInterruptedAfter(const SampleBatcher& batcher,
+                                                      int64_t stored) {
+    service_.DropAfter(stored);
+    UploadOptions no_retry;
+    no_retry.max_attempts = 1;
+    return Upload(batcher, no_retry);
+  }
+  static UploadOptions Resume() {
+    UploadOptions options;
+    options.resume = true;
+    return options;
+  }
+
   FakeCalibService service_;
   int port_ = 0;
   std::unique_ptr<grpc::Server> server_;
@@ -223,18 +238,13 @@ TEST_F(UploaderTest, UploadingAgainOnlyMakesDuplicates) {
 
 TEST_F(UploaderTest, ResumeStartsOneBatchBeforeNextSeq) {
   SampleBatcher batcher(&mocap_, &sensors_, 100);
-  service_.DropAfter(4);
-  UploadOptions no_retry;
-  no_retry.max_attempts = 1;
-  absl::StatusOr<UploadResult> interrupted = Upload(batcher, no_retry);
+  absl::StatusOr<UploadResult> interrupted = UploadInterruptedAfter(batcher, 4);
   ASSERT_EQ(interrupted.status().code(), absl::StatusCode::kUnavailable);
   EXPECT_THAT(std::string(interrupted.status().message()),
-              HasSubstr("(3 of these 10 batches committed)"));
+              HasSubstr("(this upload committed 3 of its 10 batches)"));
   ASSERT_EQ(service_.stored().size(), 4u);
 
-  UploadOptions resume;
-  resume.resume = true;
-  absl::StatusOr<UploadResult> result = Upload(batcher, resume);
+  absl::StatusOr<UploadResult> result = Upload(batcher, Resume());
   ASSERT_TRUE(result.ok()) << result.status();
   EXPECT_EQ(result->first_seq, 3);
   EXPECT_EQ(result->acked_batches, 7);
@@ -247,9 +257,7 @@ TEST_F(UploaderTest, ResumeOfCompleteUploadSendsOnlyTheCheck) {
   SampleBatcher batcher(&mocap_, &sensors_, 100);
   ASSERT_TRUE(Upload(batcher, {}).ok());
   const int64_t requests = service_.requests();
-  UploadOptions resume;
-  resume.resume = true;
-  absl::StatusOr<UploadResult> result = Upload(batcher, resume);
+  absl::StatusOr<UploadResult> result = Upload(batcher, Resume());
   ASSERT_TRUE(result.ok()) << result.status();
   EXPECT_EQ(result->acked_batches, 1);
   EXPECT_EQ(result->duplicates, 1);
@@ -258,16 +266,11 @@ TEST_F(UploaderTest, ResumeOfCompleteUploadSendsOnlyTheCheck) {
 
 TEST_F(UploaderTest, ResumeWithDifferentBatchingFails) {
   SampleBatcher batcher(&mocap_, &sensors_, 100);
-  service_.DropAfter(4);
-  UploadOptions no_retry;
-  no_retry.max_attempts = 1;
-  ASSERT_FALSE(Upload(batcher, no_retry).ok());
+  ASSERT_FALSE(UploadInterruptedAfter(batcher, 4).ok());
 
   // Other batch size: batch 3 differs, and the server says so.
   SampleBatcher other(&mocap_, &sensors_, 50);
-  UploadOptions resume;
-  resume.resume = true;
-  absl::StatusOr<UploadResult> result = Upload(other, resume);
+  absl::StatusOr<UploadResult> result = Upload(other, Resume());
   EXPECT_EQ(result.status().code(), absl::StatusCode::kAlreadyExists);
   EXPECT_THAT(std::string(result.status().message()), HasSubstr("batch 3 differs"));
   EXPECT_EQ(service_.stored().size(), 4u);
@@ -277,9 +280,7 @@ TEST_F(UploaderTest, ResumeWithFewerBatchesThanStoredFails) {
   SampleBatcher batcher(&mocap_, &sensors_, 100);
   ASSERT_TRUE(Upload(batcher, {}).ok());
   SampleBatcher bigger(&mocap_, &sensors_, 500);
-  UploadOptions resume;
-  resume.resume = true;
-  absl::StatusOr<UploadResult> result = Upload(bigger, resume);
+  absl::StatusOr<UploadResult> result = Upload(bigger, Resume());
   EXPECT_EQ(result.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_THAT(std::string(result.status().message()), HasSubstr("already holds 10 batches"));
 }
@@ -301,8 +302,40 @@ TEST_F(UploaderTest, ServerRejectionEndsTheUpload) {
   absl::StatusOr<UploadResult> result = Upload(batcher, {});
   EXPECT_EQ(result.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(result.status().message(),
-            "batch 5: mocap.timestamps_s[0] (5 of these 10 batches committed)");
+            "batch 5: mocap.timestamps_s[0] (this upload committed 5 of its 10 batches)");
   EXPECT_EQ(service_.stored().size(), 5u);
+}
+
+// A refused upload counts only its own commits, not the batches the session
+// held before it (which once read "1 of these 1 batches committed").
+TEST_F(UploaderTest, RefusedUploadCountsOnlyItsOwnCommits) {
+  SampleBatcher batcher(&mocap_, &sensors_, 1000);
+  ASSERT_EQ(batcher.num_batches(), 1);
+  ASSERT_TRUE(Upload(batcher, {}).ok());
+  // Other data under the same seq: refused, nothing stored.
+  mocap_.timestamps_s[0] += 1e-3;
+  SampleBatcher other(&mocap_, &sensors_, 1000);
+  absl::StatusOr<UploadResult> result = Upload(other, {});
+  EXPECT_EQ(result.status().code(), absl::StatusCode::kAlreadyExists);
+  EXPECT_EQ(result.status().message(),
+            "batch 0 differs (this upload committed 0 of its 1 batches; the session held 1 "
+            "before it)");
+  EXPECT_EQ(service_.stored().size(), 1u);
+}
+
+TEST_F(UploaderTest, RefusedResumeCountsOnlyItsOwnCommits) {
+  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  ASSERT_FALSE(UploadInterruptedAfter(batcher, 4).ok());
+  ASSERT_EQ(service_.stored().size(), 4u);
+  // Resumed from batch 3 (the overlap check, a duplicate): 4 and 5 are
+  // stored, 6 (from frame 600) is refused.
+  for (int f = 600; f < 1000; ++f) mocap_.timestamps_s[f] = -1;
+  absl::StatusOr<UploadResult> result = Upload(batcher, Resume());
+  EXPECT_EQ(result.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(result.status().message(),
+            "batch 6: mocap.timestamps_s[0] (this upload committed 2 of its 10 batches; the "
+            "session held 4 before it)");
+  EXPECT_EQ(service_.stored().size(), 6u);
 }
 
 TEST_F(UploaderTest, StalledServerTimesOut) {

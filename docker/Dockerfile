@@ -9,7 +9,8 @@
 #
 # Run:
 #   podman run -d --name calibd -p 127.0.0.1:50051:50051 --cpus 2 -v calib-data:/var/lib/calib calib
-#   podman exec calibd cat /var/lib/calib/calib.db.admin-token     # the first admin token
+#   TOKEN=$(podman exec calibd calibd token print --db /var/lib/calib/calib.db)  # the admin token
+#   docker/podman-healthcheck.sh calibd &   # podman without systemd only: runs the HEALTHCHECK
 # Extra arguments replace CMD (`--cores 2`) and are appended to the ENTRYPOINT flags, e.g.
 #   podman run ... calib --cores 4 --max-batch-bytes 8388608
 
@@ -90,7 +91,9 @@ WORKDIR /var/lib/calib
 EXPOSE 50051
 
 # grpc.health.v1 Check from inside the container: exit 0 iff SERVING, no token needed.
-# start-period covers the first start (database creation, model loading).
+# start-period covers the first start (database creation, model loading). podman keeps it only
+# with --format docker, and runs it from systemd timers: without systemd, from
+# docker/podman-healthcheck.sh (otherwise the status stays "starting").
 HEALTHCHECK --interval=15s --timeout=5s --start-period=20s --retries=3 \
   CMD ["calibctl", "--server", "127.0.0.1:50051", "--timeout", "3", "health"]
 

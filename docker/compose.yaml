@@ -3,12 +3,23 @@
 #   podman-compose -f docker/compose.yaml up -d
 # (Build the image first as above: podman-compose 1.0.3 builds without --format docker and
 # --isolation chroot, which these machines need. `docker compose up -d --build` builds it.)
-#   podman-compose -f docker/compose.yaml exec calibd cat /var/lib/calib/calib.db.admin-token
+# The admin token, exactly (the container is named calibd, see container_name below):
+#   TOKEN=$(podman exec calibd calibd token print --db /var/lib/calib/calib.db)
+#   TOKEN=$(docker compose -f docker/compose.yaml exec -T calibd calibd token print --db /var/lib/calib/calib.db)
+# Not `podman-compose exec`: podman-compose 1.0.3 prints its own lines ("using podman version",
+# "exit code: 0") on the same stdout, and without -T the terminal adds a CR to the line.
+#   build/client/calibctl --server 127.0.0.1:50051 --token "$TOKEN" robot list
 #   build/client/calibctl --server 127.0.0.1:50051 health
+# Health under podman without systemd: podman runs the healthcheck below from systemd timers, so
+# without systemd it never runs and the status stays "starting"; run it from the host with
+#   docker/podman-healthcheck.sh calibd &
 # Uses the default bridge network (network_mode: host fails with podman-compose 1.0.3).
 services:
   calibd:
     image: calib
+    # A fixed name, so that `podman exec calibd ...` works without the compose tool (whose
+    # default name depends on the project directory, e.g. docker_calibd_1).
+    container_name: calibd
     build:
       context: ..
       dockerfile: docker/Dockerfile

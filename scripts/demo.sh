@@ -6,7 +6,10 @@
 # simulator's truth, and write the exported calibration files and the HTML report.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/build.sh
+# Only what the demo runs (calibd, calibctl), without the test-only browser:
+# the first result comes after ~1/3 of the full build. scripts/test.sh builds
+# the rest.
+INSTALL_DEPS_ARGS=--build scripts/build.sh calibd calibctl
 BUILD_DIR=${BUILD_DIR:-build}
 CALIBD=$BUILD_DIR/server/calibd
 CALIBCTL=$BUILD_DIR/client/calibctl

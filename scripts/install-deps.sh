@@ -24,6 +24,9 @@ BUILD_PACKAGES=(
   # tests
   libgtest-dev libgmock-dev
   python3 python3-grpcio python3-protobuf
+  # the calib_client package test: a venv (ensurepip's wheels), an offline
+  # pip build with Debian's setuptools + wheel, NumPy for the array upload
+  python3-venv python3-pip python3-setuptools python3-wheel python3-numpy
   procps openssl
 )
 # The report test renders calibctl's HTML report in headless Chromium; the

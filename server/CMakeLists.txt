@@ -7,6 +7,7 @@ add_library(calib_server STATIC
   calibration_result_proto.cc
   calibration_runner.cc
   core_budget.cc
+  model_snapshot.cc
   resource_names.cc
   robot_validation.cc
   sample_batches.cc
@@ -14,6 +15,8 @@ add_library(calib_server STATIC
   server.cc
   stream_reactors.cc
   stream_supervisor.cc
+  thread_priority.cc
+  upload_reactor.cc
   upload_workers.cc)
 target_link_libraries(calib_server PUBLIC
   calib_proto calib_engine calib_storage calib_calibrate calib_spec_proto calib_export
@@ -35,6 +38,7 @@ calib_test(calibration_jobs_test DEPS calib_server)
 calib_test(calibration_runner_test DEPS calib_server)
 calib_test(stream_supervisor_test DEPS calib_server)
 calib_test(upload_workers_test DEPS calib_server)
+calib_test(thread_priority_test DEPS calib_server)
 calib_test(server_test DEPS calib_server)
 
 # Fuzz harnesses (upload batches, robot configs) and their corpus replay.

@@ -7,8 +7,10 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "calib/compose.h"
 #include "calib/model.h"
 #include "server/calibration_jobs.h"
+#include "server/model_snapshot.h"
 #include "server/resource_names.h"
 #include "server/robot_validation.h"
 #include "server/status_convert.h"
@@ -44,6 +46,10 @@ absl::Status ServiceOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrFormat("upload_workers is %d; must be >= 1", upload_workers));
   }
+  if (read_workers < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("read_workers is %d; must be >= 1", read_workers));
+  }
   if (max_inflight_bytes < limits.max_batch_bytes) {
     return absl::InvalidArgumentError(
         absl::StrFormat("max_inflight_bytes is %d; must be >= max_batch_bytes (%d)",
@@ -62,7 +68,8 @@ CalibServiceImpl::CalibServiceImpl(storage::Database* db, ServiceOptions options
     : db_(db),
       options_(std::move(options)),
       auth_(db),
-      upload_workers_(options_.upload_workers),
+      upload_workers_(options_.upload_workers, options_.worker_thread_start),
+      read_workers_(options_.read_workers, options_.worker_thread_start),
       streams_(options_.streams, [this](bool can_take_work) {
         if (capacity_listener_) capacity_listener_(can_take_work);
       }) {}
@@ -98,17 +105,15 @@ absl::StatusOr<SessionName> CalibServiceImpl::AuthorizeSession(const grpc::Serve
 
 // --- Robots -----------------------------------------------------------------
 
-absl::Status CalibServiceImpl::ResolveAndValidateModel(v1::Robot& robot) const {
-  absl::StatusOr<Model> model = absl::InvalidArgumentError("robot: no model");
-  switch (robot.model_case()) {
-    case v1::Robot::kBuiltinModel: {
-      absl::StatusOr<BuiltinModelPaths> paths =
-          FindBuiltinModel(options_.models_dir, robot.builtin_model());
-      if (!paths.ok()) {
-        return absl::InvalidArgumentError(
-            absl::StrFormat("robot.builtin_model: %s", std::string(paths.status().message())));
-      }
-      model = Model::FromFile(paths->mjcf_path);
+absl::StatusOr<ModelBundle> CalibServiceImpl::ResolveAndValidateModel(v1::Robot& robot) const {
+  absl::StatusOr<ModelBundle> bundle =
+      RobotModelBundle(robot, options_.models_dir, options_.bundle_limits);
+  if (!bundle.ok()) return bundle.status();
+  if (robot.model_case() == v1::Robot::kBuiltinModel) {
+    absl::StatusOr<BuiltinModelPaths> paths =
+        FindBuiltinModel(options_.models_dir, robot.builtin_model());
+    if (!paths.ok()) return paths.status();
+    {
       // An empty config means "the built-in robot as shipped".
       if (robot.config().ByteSizeLong() == 0) {
         absl::StatusOr<std::string> json = ReadFileToString(paths->config_path);
@@ -119,23 +124,21 @@ absl::Status CalibServiceImpl::ResolveAndValidateModel(v1::Robot& robot) const {
               absl::StrFormat("%s: %s", paths->config_path, std::string(parsed.message())));
         }
       }
-      break;
     }
-    case v1::Robot::kMjcf:
-      if (robot.mjcf().empty()) return absl::InvalidArgumentError("robot.mjcf is empty");
-      model = Model::FromXmlString(robot.mjcf(), "robot.mjcf", options_.mjcf_limits);
-      break;
-    case v1::Robot::MODEL_NOT_SET:
-      return absl::InvalidArgumentError(
-          "robot.model: set builtin_model (e.g. \"shadow_hand\") or mjcf");
   }
+  // The model alone (an empty spec adds nothing), compiled from the bundle
+  // through MuJoCo's VFS, as every later use compiles the snapshot.
+  absl::StatusOr<ComposedModel> model =
+      ComposeModelBundle(*bundle, RobotSpec{}, {.mjcf_limits = options_.mjcf_limits});
   if (!model.ok()) return model.status();
-  if (absl::Status s = ValidateRobotConfig(robot.config(), *model); !s.ok()) return s;
-  const mjModel& mj = model->mj();
+  if (absl::Status s = ValidateRobotConfig(robot.config(), model->model); !s.ok()) return s;
+  const mjModel& mj = model->model.mj();
   robot.mutable_model_summary()->set_joints(mj.njnt);
   robot.mutable_model_summary()->set_bodies(mj.nbody);
   robot.mutable_model_summary()->set_sites(mj.nsite);
-  return absl::OkStatus();
+  robot.clear_mjcf_files();
+  *robot.mutable_model_snapshot() = DescribeModelSnapshot(*bundle, ModelBundleSha256Hex(*bundle));
+  return bundle;
 }
 
 absl::StatusOr<v1::Robot> CalibServiceImpl::DoCreateRobot(const Principal& who,
@@ -157,10 +160,16 @@ absl::StatusOr<v1::Robot> CalibServiceImpl::DoCreateRobot(const Principal& who,
   robot.clear_name();
   robot.clear_create_time();
   robot.clear_model_summary();
-  if (absl::Status s = ResolveAndValidateModel(robot); !s.ok()) return s;
+  robot.clear_model_snapshot();
+  absl::StatusOr<ModelBundle> bundle = ResolveAndValidateModel(robot);
+  if (!bundle.ok()) return bundle.status();
 
-  storage::RobotRow row{
-      .id = robot_id, .request_id = request.request_id(), .body = robot.SerializeAsString()};
+  storage::RobotRow row{.id = robot_id,
+                        .request_id = request.request_id(),
+                        .body = robot.SerializeAsString(),
+                        .create_time_us = 0,
+                        .model_sha256 = robot.model_snapshot().sha256(),
+                        .model_snapshot = SerializeModelSnapshot(*bundle)};
   absl::StatusOr<storage::RobotRow> stored = db_->CreateRobot(std::move(row)).get();
   if (!stored.ok()) return stored.status();
   return LoadRobot(stored->id);

@@ -23,6 +23,7 @@
 
 #include "absl/status/statusor.h"
 #include "calib/model.h"
+#include "calib/model_bundle.h"
 #include "calib/v1/calib_service.grpc.pb.h"
 #include "server/auth.h"
 #include "server/resource_names.h"
@@ -38,8 +39,11 @@ struct ServiceOptions {
   // robot.json.
   std::string models_dir = "models";
   BatchLimits limits;
-  // Size caps on an uploaded robot MJCF (calib/model.h).
+  // Size caps on an uploaded robot MJCF (calib/model.h), checked on the
+  // document with its includes inlined.
   MjcfLimits mjcf_limits;
+  // Size caps on an uploaded model's files (calib/model_bundle.h).
+  ModelBundleLimits bundle_limits;
   // Batches queued to storage but not yet acknowledged, per upload stream.
   int upload_window = 8;
   // Bytes of uploaded batches queued to storage and not yet committed, over
@@ -53,6 +57,12 @@ struct ServiceOptions {
   // calibd sets it from the core budget (server.cc: up to two, which keep
   // ahead of the one storage writer they feed).
   int upload_workers = 2;
+  // Threads that read and check the batches ReadSamples streams (>= 1), so
+  // that downloads do their storage reads off gRPC's callback threads.
+  int read_workers = 1;
+  // If set, runs first on each upload and read worker thread (calibd lowers
+  // their priority there: thread_priority.h).
+  std::function<void()> worker_thread_start = nullptr;
   // Per-token and total stream limits, idle timeout.
   StreamLimits streams;
 
@@ -65,9 +75,10 @@ class SupervisedWriter;
 
 // The streaming calls are callback (reactor) methods, so an idle stream holds
 // no thread (stream_reactors.cc); the unary calls stay synchronous. Uploads
-// take the raw bytes, which are decoded off gRPC's threads and stored as sent.
+// take the raw bytes, which are decoded off gRPC's threads and stored as sent;
+// ReadSamples sends the stored bytes, read off gRPC's threads.
 using CalibServiceBase = v1::CalibService::WithRawCallbackMethod_UploadSamples<
-    v1::CalibService::WithCallbackMethod_ReadSamples<
+    v1::CalibService::WithRawCallbackMethod_ReadSamples<
         v1::CalibService::WithCallbackMethod_WatchCalibration<v1::CalibService::Service>>>;
 
 class CalibServiceImpl final : public CalibServiceBase {
@@ -113,8 +124,8 @@ class CalibServiceImpl final : public CalibServiceBase {
   grpc::Status GetUploadStatus(grpc::ServerContext* context,
                                const v1::GetUploadStatusRequest* request,
                                v1::UploadStatus* response) override;
-  grpc::ServerWriteReactor<v1::SampleBatch>* ReadSamples(
-      grpc::CallbackServerContext* context, const v1::ReadSamplesRequest* request) override;
+  grpc::ServerWriteReactor<grpc::ByteBuffer>* ReadSamples(
+      grpc::CallbackServerContext* context, const grpc::ByteBuffer* request) override;
 
   // Calibrations (calibration_handlers.cc).
   grpc::Status CreateCalibration(grpc::ServerContext* context,
@@ -176,9 +187,12 @@ class CalibServiceImpl final : public CalibServiceBase {
   absl::StatusOr<v1::Robot> LoadRobot(const std::string& robot_id) const;
   absl::StatusOr<v1::Session> ToSession(const storage::SessionRow& row,
                                         const v1::RobotConfig& config) const;
-  // Resolves a robot's model and default config (built-in or uploaded MJCF)
-  // and validates the config against the compiled model.
-  absl::Status ResolveAndValidateModel(v1::Robot& robot) const;
+  // Resolves a robot's model and default config (built-in or uploaded MJCF
+  // with its files), validates the config against the compiled model and
+  // returns the model's bundle (the snapshot to store). Fills in
+  // model_summary and model_snapshot, and clears mjcf_files (their content
+  // is in the snapshot).
+  absl::StatusOr<ModelBundle> ResolveAndValidateModel(v1::Robot& robot) const;
 
   storage::Database* db_;
   ServiceOptions options_;
@@ -187,7 +201,9 @@ class CalibServiceImpl final : public CalibServiceBase {
   CalibrationJobs* jobs_ = nullptr;
   std::function<void(bool)> capacity_listener_;
   std::atomic<int64_t> inflight_bytes_{0};  // see ServiceOptions::max_inflight_bytes
-  UploadWorkers upload_workers_;  // idle once gRPC is shut down: no reactor outlives its task
+  // Idle once gRPC is shut down: no reactor outlives its task.
+  UploadWorkers upload_workers_;
+  UploadWorkers read_workers_;  // ReadSamples' storage reads and checks
   StreamSupervisor streams_;      // after everything its reactors use
 
   // The streaming calls (stream_reactors.cc).

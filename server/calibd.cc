@@ -3,14 +3,21 @@
 //   calibd --db /var/lib/calib/calib.db --listen 127.0.0.1:50051 --cores 2
 //   calibd token create --db /var/lib/calib/calib.db --role robot --robot hand-1
 //   calibd token list --db ...     calibd token revoke --db ... tok-1a2b3c4d5e
+//   calibd token print --db ...    (the first-start admin token, alone on stdout)
 #include <signal.h>
 
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <iostream>
+#include <iterator>
+#include <optional>
+#include <string>
 
 #include <CLI/CLI.hpp>
 
+#include "absl/strings/ascii.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/time.h"
 #include "server/auth.h"
@@ -99,6 +106,35 @@ int TokenRevoke(const std::string& db_path, const std::string& id) {
   return 0;
 }
 
+// The admin token calibd wrote on its first start (<db>.admin-token), checked
+// against the database, printed alone on stdout with one newline: nothing
+// else on stdout (no log line, no carriage return), so that
+// `TOKEN=$(calibd token print --db ...)` through `docker exec` or
+// `docker compose exec -T` captures exactly the token.
+int TokenPrint(const std::string& db_path) {
+  const std::string path = calib::server::AdminTokenPath(db_path);
+  std::ifstream file(path);
+  if (!file) {
+    return Fail(absl::NotFoundError(absl::StrCat(
+        "no admin token file ", path, " (calibd writes it when it first starts on an empty "
+        "database; a new admin token: calibd token create --db ", db_path, " --role admin)")));
+  }
+  const std::string contents{std::istreambuf_iterator<char>(file), {}};
+  const std::string secret(absl::StripAsciiWhitespace(contents));
+  auto db = OpenDb(db_path);
+  if (!db.ok()) return Fail(db.status());
+  absl::StatusOr<std::optional<calib::storage::TokenRow>> row =
+      (*db)->FindTokenByHash(calib::server::HashSecret(secret));
+  if (!row.ok()) return Fail(row.status());
+  if (!row->has_value() || (*row)->role != calib::storage::Role::kAdmin) {
+    return Fail(absl::FailedPreconditionError(absl::StrCat(
+        "the token in ", path, " is not an admin token of ", db_path,
+        " (revoked?); a new one: calibd token create --db ", db_path, " --role admin")));
+  }
+  std::printf("%s\n", secret.c_str());
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -145,6 +181,10 @@ int main(int argc, char** argv) {
   app.add_option("--stream-idle-timeout-s", idle_timeout_s,
                  "end a stream with no progress for this long (UNAVAILABLE, with where to resume)")
       ->capture_default_str();
+  app.add_option("--background-nice", options.background_nice,
+                 "nice levels the storage writer, stream and calibration workers run below "
+                 "gRPC's threads, so calls preempt bulk work (0..19, 0: same priority)")
+      ->capture_default_str();
   app.add_option("--max-job-attempts", options.max_job_attempts,
                  "a calibration interrupted this many times (calibd died under it) fails "
                  "instead of running again")
@@ -166,6 +206,12 @@ int main(int argc, char** argv) {
   CLI::App* revoke = token->add_subcommand("revoke", "revoke a token by id");
   revoke->add_option("--db", token_db, "database file")->required();
   revoke->add_option("id", revoke_id, "token id, e.g. tok-1a2b3c4d5e")->required();
+  CLI::App* print = token->add_subcommand(
+      "print", "print the first-start admin token (<db>.admin-token) alone on stdout, after "
+               "checking it against the database\n"
+               "Example: docker compose exec -T calibd calibd token print --db "
+               "/var/lib/calib/calib.db");
+  print->add_option("--db", token_db, "database file")->required();
 
   try {
     app.parse(argc, argv);
@@ -175,6 +221,7 @@ int main(int argc, char** argv) {
   if (*create) return TokenCreate(token_db, role, robot, label);
   if (*list) return TokenList(token_db);
   if (*revoke) return TokenRevoke(token_db, revoke_id);
+  if (*print) return TokenPrint(token_db);
   options.service.limits.max_batch_bytes = max_batch_bytes;
   streams.idle_timeout = absl::Seconds(idle_timeout_s);
   options.service.max_inflight_bytes = max_inflight_mb << 20;

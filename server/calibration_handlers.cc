@@ -17,6 +17,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/synchronization/mutex.h"
 #include "calib/fit/curve_proto.h"
+#include "calib/pipeline/calibrate.h"
 #include "calib/pipeline/hand_kinematics.h"
 #include "calib/pipeline/joint_calibration.h"
 #include "calib/pipeline/loop/loop_test.h"
@@ -26,6 +27,7 @@
 #include "server/calibration_export.h"
 #include "server/calibration_jobs.h"
 #include "server/calibration_runner.h"
+#include "server/model_snapshot.h"
 #include "server/status_convert.h"
 
 namespace calib::server {
@@ -319,7 +321,7 @@ absl::StatusOr<v1::LoopTestResult> CalibServiceImpl::DoValidate(
   auto validate = [&]() -> absl::StatusOr<v1::LoopTestResult> {
     absl::StatusOr<v1::Robot> robot = LoadRobot(cal->robot_id);
     if (!robot.ok()) return robot.status();
-    absl::StatusOr<ComposedModel> composed = ComposeRobot(*robot, options_.models_dir, nullptr);
+    absl::StatusOr<ComposedModel> composed = ComposeRobot(*db_, *robot, options_.models_dir, nullptr);
     if (!composed.ok()) return composed.status();
     absl::StatusOr<std::vector<pipeline::JointCalibration>> manual =
         pipeline::ManualCalibrations(composed->spec);
@@ -350,6 +352,8 @@ absl::StatusOr<v1::LoopTestResult> CalibServiceImpl::DoValidate(
     if (!kin.ok()) return kin.status();
     pipeline::LoopTestOptions options;
     options.clock_offset_s = offset_s;
+    // The contact error over time, at the job results' plot resolution.
+    options.series_max_points = pipeline::CalibrationOptions{}.max_plot_samples;
     // The requested calibration, and the manual tables beside it.
     absl::StatusOr<pipeline::LoopTestStats> stats =
         pipeline::RunLoopTest(*kin, *data, *calibration, options);
@@ -358,11 +362,7 @@ absl::StatusOr<v1::LoopTestResult> CalibServiceImpl::DoValidate(
         pipeline::RunLoopTest(*kin, *data, *manual, options);
     if (!manual_stats.ok()) return manual_stats.status();
     v1::LoopTestResult out;
-    out.set_session(request.session());
-    out.set_thumb(stats->thumb);
-    out.set_finger(stats->finger);
-    LoopStatsToProto(*stats, out.mutable_calibrated());
-    LoopStatsToProto(*manual_stats, out.mutable_manual());
+    LoopTestToProto(request.session(), *manual_stats, *stats, &out);
     return out;
   };
   absl::StatusOr<v1::LoopTestResult> out = absl::InternalError("validation did not run");
@@ -410,7 +410,7 @@ absl::StatusOr<v1::ExportCalibrationResponse> CalibServiceImpl::DoExport(
   if (!limits.has_value()) {
     limits.emplace();
     auto read_limits = [&] {
-      absl::StatusOr<ComposedModel> composed = ComposeRobot(*robot, options_.models_dir, nullptr);
+      absl::StatusOr<ComposedModel> composed = ComposeRobot(*db_, *robot, options_.models_dir, nullptr);
       if (!composed.ok()) return;
       for (int k = 0; k < composed->num_sensors(); ++k) {
         const JointRange range = composed->model.GetJointRange(composed->sensor_joint_ids[k]);
@@ -458,23 +458,15 @@ absl::StatusOr<v1::ExportCalibrationResponse> CalibServiceImpl::DoExport(
       return out;
     }
     case v1::ExportCalibrationRequest::MJCF: {
-      // The document the robot was created with: uploaded, or the built-in
-      // model's file (read from trusted local storage).
-      std::string mjcf;
-      if (robot->model_case() == v1::Robot::kMjcf) {
-        mjcf = robot->mjcf();
-      } else if (robot->model_case() == v1::Robot::kBuiltinModel) {
-        absl::StatusOr<BuiltinModelPaths> paths =
-            FindBuiltinModel(options_.models_dir, robot->builtin_model());
-        if (!paths.ok()) return paths.status();
-        absl::StatusOr<std::string> text = ReadFileToString(paths->mjcf_path);
-        if (!text.ok()) return text.status();
-        mjcf = *std::move(text);
-      } else {
+      // The main document of the robot's model snapshot (the file it was
+      // created with, uploaded or built in).
+      if (robot->model_case() == v1::Robot::MODEL_NOT_SET) {
         return absl::FailedPreconditionError(absl::StrCat(robot->name(), ": the robot has no model"));
       }
+      absl::StatusOr<ModelBundle> bundle = LoadRobotModel(*db_, *robot, options_.models_dir);
+      if (!bundle.ok()) return bundle.status();
       absl::StatusOr<std::string> corrected =
-          ExportCorrectedMjcf(*result, mjcf, *robot, context_info);
+          ExportCorrectedMjcf(*result, bundle->mjcf, *robot, context_info);
       if (!corrected.ok()) return corrected.status();
       out.set_content(*std::move(corrected));
       out.set_file_name(absl::StrCat(name->robot_id, "_corrected.xml"));

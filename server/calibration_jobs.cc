@@ -79,7 +79,12 @@ absl::Status CalibrationJobs::Start() {
               recovered->failed, options_.max_attempts);
   }
   if (threads_ == nullptr) threads_ = std::make_unique<ThreadBudget>(options_.workers);
-  for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { WorkerLoop(); });
+  for (int i = 0; i < options_.workers; ++i) {
+    workers_.emplace_back([this] {
+      if (options_.worker_thread_start) options_.worker_thread_start();
+      WorkerLoop();
+    });
+  }
   return absl::OkStatus();
 }
 

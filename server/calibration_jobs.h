@@ -90,6 +90,9 @@ struct JobsOptions {
   // Engine tasks (RunTask) allowed to wait for a worker (>= 1); each waiting
   // one holds its caller's RPC thread, so this also bounds those.
   int max_waiting_tasks = 16;
+  // If set, runs first on each worker thread (calibd lowers their priority
+  // there: thread_priority.h; the engine's parallel threads inherit it).
+  std::function<void()> worker_thread_start = nullptr;
 
   absl::Status Validate() const;
 };

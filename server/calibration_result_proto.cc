@@ -137,6 +137,21 @@ void LoopStatsToProto(const pipeline::LoopTestStats& s, v1::LoopTestStats* out) 
   out->set_max_m(s.max_m);
 }
 
+void LoopTestToProto(const std::string& session, const pipeline::LoopTestStats& manual,
+                     const pipeline::LoopTestStats& calibrated, v1::LoopTestResult* out) {
+  out->set_session(session);
+  out->set_thumb(calibrated.thumb);
+  out->set_finger(calibrated.finger);
+  LoopStatsToProto(manual, out->mutable_manual());
+  LoopStatsToProto(calibrated, out->mutable_calibrated());
+  // One time axis: both sides are evaluated on the same frames.
+  for (double t : calibrated.series_time_s) out->add_time_s(t);
+  for (double e : manual.series_error_m) out->add_manual_error_m(static_cast<float>(e));
+  for (double e : calibrated.series_error_m) {
+    out->add_calibrated_error_m(static_cast<float>(e));
+  }
+}
+
 v1::CalibrationResult ResultToProto(const pipeline::CalibrationResult& result,
                                     const ComposedModel& composed,
                                     const std::vector<std::string>& tracking_session_names,
@@ -221,11 +236,19 @@ v1::CalibrationResult ResultToProto(const pipeline::CalibrationResult& result,
   // Loop sessions carry their resource name as their id (LoadSessionData).
   for (const pipeline::LoopValidation& v : result.loop_test) {
     v1::LoopTestResult* p = out.add_loop_test();
-    p->set_session(v.session_id);
-    p->set_thumb(v.manual.thumb);
-    p->set_finger(v.manual.finger);
-    LoopStatsToProto(v.manual, p->mutable_manual());
-    LoopStatsToProto(v.calibrated, p->mutable_calibrated());
+    LoopTestToProto(v.session_id, v.manual, v.calibrated, p);
+    if (v.consistency.has_value()) {
+      const pipeline::LoopConsistency& c = *v.consistency;
+      v1::LoopConsistency* pc = p->mutable_consistency();
+      pc->set_frames(c.frames);
+      pc->set_rms_m(c.rms_m);
+      pc->set_noise_rms_m(c.noise_part_m);
+      pc->set_curve_rms_m(c.curve_part_m);
+      pc->set_noise_ratio(c.noise_ratio);
+      pc->set_excess_m(c.excess_m);
+      pc->set_mismatch(c.mismatch);
+      pc->set_within_curve_uncertainty(c.within_curve_uncertainty);
+    }
   }
   for (const std::string& w : result.warnings) out.add_warnings(w);
   for (const pipeline::StageTime& t : result.stage_times) {

@@ -12,6 +12,7 @@
 #include "calib/internal/batch_summary.pb.h"
 #include "calib/model.h"
 #include "calib/robot_spec_proto.h"
+#include "server/model_snapshot.h"
 #include "server/resource_names.h"
 
 namespace calib::server {
@@ -44,7 +45,8 @@ double StageStart(pipeline::Stage stage) {
 
 }  // namespace
 
-absl::StatusOr<ComposedModel> ComposeRobot(const v1::Robot& robot, const std::string& models_dir,
+absl::StatusOr<ComposedModel> ComposeRobot(storage::Database& db, const v1::Robot& robot,
+                                           const std::string& models_dir,
                                            const v1::CalibrationOptions* options) {
   absl::StatusOr<RobotSpec> spec = RobotSpecFromProto(robot.config());
   if (!spec.ok()) return spec.status();
@@ -55,18 +57,12 @@ absl::StatusOr<ComposedModel> ComposeRobot(const v1::Robot& robot, const std::st
           kind == v1::HALL ? SensorKind::kHall : SensorKind::kPotentiometer;
     }
   }
-  switch (robot.model_case()) {
-    case v1::Robot::kBuiltinModel: {
-      absl::StatusOr<BuiltinModelPaths> paths = FindBuiltinModel(models_dir, robot.builtin_model());
-      if (!paths.ok()) return paths.status();
-      return ComposeModelFromFile(paths->mjcf_path, *spec, {});
-    }
-    case v1::Robot::kMjcf:
-      return ComposeModel(robot.mjcf(), *spec, {.source_name = robot.name()});
-    case v1::Robot::MODEL_NOT_SET:
-      break;
+  if (robot.model_case() == v1::Robot::MODEL_NOT_SET) {
+    return absl::FailedPreconditionError(absl::StrCat(robot.name(), ": the robot has no model"));
   }
-  return absl::FailedPreconditionError(absl::StrCat(robot.name(), ": the robot has no model"));
+  absl::StatusOr<ModelBundle> bundle = LoadRobotModel(db, robot, models_dir);
+  if (!bundle.ok()) return bundle.status();
+  return ComposeModelBundle(*bundle, *spec, {.source_name = robot.name()});
 }
 
 pipeline::SessionWindowOptions JobSessionWindows(const v1::CalibrationOptions& options) {
@@ -329,7 +325,8 @@ absl::StatusOr<v1::CalibrationResult> RunCalibrationJob(storage::Database& db,
   if (!progress(pipeline::Stage::kLoading, 0)) {
     return absl::CancelledError("calibration cancelled while loading");
   }
-  absl::StatusOr<ComposedModel> composed = ComposeRobot(robot, models_dir, &calibration.options());
+  absl::StatusOr<ComposedModel> composed =
+      ComposeRobot(db, robot, models_dir, &calibration.options());
   if (!composed.ok()) return composed.status();
 
   // Sessions, in the order named.

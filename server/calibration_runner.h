@@ -35,10 +35,13 @@ namespace calib::server {
 // in [0, 1]. Returning false cancels the job.
 using JobProgressFn = std::function<bool(pipeline::Stage stage, double fraction)>;
 
-// The robot's composed model (built-in or uploaded MJCF) with its stored
-// config, the sensor kinds overridden by `options` (may be null).
-// INVALID_ARGUMENT naming the joint for an override of an unknown joint.
-absl::StatusOr<ComposedModel> ComposeRobot(const v1::Robot& robot, const std::string& models_dir,
+// The robot's composed model, compiled from its model snapshot in `db`
+// (LoadRobotModel: for a robot from before snapshots, its built-in model in
+// `models_dir` or its MJCF), with its stored config, the sensor kinds
+// overridden by `options` (may be null). INVALID_ARGUMENT naming the joint
+// for an override of an unknown joint.
+absl::StatusOr<ComposedModel> ComposeRobot(storage::Database& db, const v1::Robot& robot,
+                                           const std::string& models_dir,
                                            const v1::CalibrationOptions* options);
 
 // One stored session as engine input. NOT_FOUND naming the session when
@@ -96,6 +99,12 @@ void ModelFidelityToProto(const pipeline::TrackingResult& tracking, const Compos
 
 // One loop test's figures as the wire's.
 void LoopStatsToProto(const pipeline::LoopTestStats& stats, v1::LoopTestStats* out);
+
+// One session's loop test, manual vs new (the two evaluated on the same
+// frames), with its contact error over time: the result's and the
+// ValidateCalibration RPC's. `session` is the session's resource name.
+void LoopTestToProto(const std::string& session, const pipeline::LoopTestStats& manual,
+                     const pipeline::LoopTestStats& calibrated, v1::LoopTestResult* out);
 
 // OK when every sensor-kind override names a sensor joint of `config` and
 // is POTENTIOMETER or HALL; INVALID_ARGUMENT naming the joint otherwise.

@@ -114,6 +114,10 @@ absl::Status ServerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrFormat("shutdown_grace_s is %f; must be >= 0", shutdown_grace_s));
   }
+  if (background_nice < 0 || background_nice > 19) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("background_nice is %d; must be in 0..19", background_nice));
+  }
   if (max_job_attempts < 1) {
     return absl::InvalidArgumentError(
         absl::StrFormat("max_job_attempts is %d; must be >= 1", max_job_attempts));
@@ -130,8 +134,9 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
 
   std::unique_ptr<Server> server(new Server(*budget));
   server->shutdown_grace_s_ = options.shutdown_grace_s;
+  const std::function<void()> background = BackgroundThreadStart(options.background_nice);
   absl::StatusOr<std::unique_ptr<storage::Database>> db =
-      storage::Database::Open({.path = options.db_path});
+      storage::Database::Open({.path = options.db_path, .writer_thread_start = background});
   if (!db.ok()) return db.status();
   server->db_ = std::move(*db);
   if (absl::Status s = BootstrapAdminToken(*server->db_, options.db_path); !s.ok()) return s;
@@ -139,6 +144,7 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   // of the one storage writer they feed.
   ServiceOptions service_options = options.service;
   service_options.upload_workers = std::min(budget->cores(), kMaxUploadWorkers);
+  service_options.worker_thread_start = background;
   server->service_ = std::make_unique<CalibServiceImpl>(server->db_.get(), service_options);
   // Calibration workers: the whole core budget, one slot each; a job's
   // parallel passes borrow the idle workers' slots (calib/thread_budget.h).
@@ -146,7 +152,8 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
       server->db_.get(),
       JobsOptions{.workers = budget->cores(),
                   .models_dir = options.service.models_dir,
-                  .max_attempts = options.max_job_attempts});
+                  .max_attempts = options.max_job_attempts,
+                  .worker_thread_start = background});
   if (absl::Status s = server->jobs_->Start(); !s.ok()) return s;
   server->service_->AttachJobs(server->jobs_.get());
   // Health says NOT_SERVING while every stream slot is taken.
@@ -172,9 +179,14 @@ absl::StatusOr<std::unique_ptr<Server>> Server::Start(const ServerOptions& optio
   builder.AddListeningPort(options.listen, credentials, &server->port_);
   builder.RegisterService(server->service_.get());
   // gRPC's own size check sits above ours so that clients get calib's
-  // clearer RESOURCE_EXHAUSTED message naming the limit.
-  builder.SetMaxReceiveMessageSize(static_cast<int>(
-      std::min<int64_t>(2 * options.service.limits.max_batch_bytes + (1 << 20), INT32_MAX)));
+  // clearer RESOURCE_EXHAUSTED message naming the limit: above twice the
+  // largest batch, and above the largest model bundle a CreateRobot carries
+  // (its config and framing within the 1 MB margin).
+  builder.SetMaxReceiveMessageSize(static_cast<int>(std::min<int64_t>(
+      std::max(2 * options.service.limits.max_batch_bytes,
+               options.service.bundle_limits.max_total_bytes) +
+          (1 << 20),
+      INT32_MAX)));
   // HTTP/2 flow control is the backpressure on uploads: a stream gets the
   // window for the message its reactor is reading plus this lookahead, and
   // no more (BDP probing would widen it to megabytes per connection, which

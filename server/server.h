@@ -26,6 +26,7 @@
 #include "server/calib_service.h"
 #include "server/calibration_jobs.h"
 #include "server/core_budget.h"
+#include "server/thread_priority.h"
 
 namespace calib::server {
 
@@ -53,6 +54,10 @@ struct ServerOptions {
   // under it) ends FAILED at the next start instead of running again, so a
   // job that crashes calibd cannot crash-loop it (>= 1).
   int max_job_attempts = 3;
+  // Nice levels the bulk-work threads (storage writer, stream workers,
+  // calibration workers) run below gRPC's threads, so that calls, health
+  // included, preempt bulk work (thread_priority.h); 0..19, 0 = same.
+  int background_nice = kDefaultBackgroundNice;
   ServiceOptions service;
 
   absl::Status Validate() const;

@@ -1,12 +1,10 @@
-// The streaming calls of CalibServiceImpl on gRPC's callback API:
-// UploadSamples (bidi), ReadSamples and WatchCalibration (server streams).
+// The server-streaming calls of CalibServiceImpl on gRPC's callback API:
+// ReadSamples and WatchCalibration (UploadSamples is in upload_reactor.cc).
 //
-// Each call is a reactor object: gRPC invokes its reactions (OnReadDone,
-// OnWriteDone, OnDone) on its own threads, the storage writer invokes commit
-// callbacks, the upload workers decode uploaded batches and the
-// StreamSupervisor ticks it; no thread waits on a client.
-// Each reactor guards its state with one mutex, never held while calling into
-// storage's writer (whose callback may run inline) or admitting to the
+// Each call is a reactor object: gRPC invokes its reactions (OnWriteDone,
+// OnDone) on its own threads, the read workers fill ReadSamples' chunks and
+// the StreamSupervisor ticks it; no thread waits on a client. Each reactor
+// guards its state with one mutex, never held while admitting to the
 // supervisor (whose ticks lock the supervisor, then the reactor).
 #include <deque>
 #include <optional>
@@ -24,321 +22,12 @@
 namespace calib::server {
 namespace {
 
-std::string FullName(const SessionName& name) {
-  return SessionResourceName(name.robot_id, name.session_id);
-}
-
 bool Terminal(storage::CalibrationState s) {
   return s == storage::CalibrationState::kSucceeded || s == storage::CalibrationState::kFailed ||
          s == storage::CalibrationState::kCancelled;
 }
 
-// `payload` is the batch's serialized bytes (DecodeUploadRequest).
-storage::BatchRow ToBatchRow(const SessionName& name, const v1::SampleBatch& batch,
-                             std::string payload, const BatchChecker& checker) {
-  storage::BatchRow row;
-  row.robot_id = name.robot_id;
-  row.session_id = name.session_id;
-  row.seq = batch.seq();
-  row.payload = std::move(payload);
-  row.content_hash = ContentHash(row.payload);
-  row.summary = checker.Summarize(batch).SerializeAsString();
-  row.mocap_frames = batch.mocap().timestamps_s_size();
-  row.sensor_samples = batch.sensors().timestamps_s_size();
-  if (row.mocap_frames > 0) {
-    row.mocap_first_s = batch.mocap().timestamps_s(0);
-    row.mocap_last_s = batch.mocap().timestamps_s(row.mocap_frames - 1);
-  }
-  if (row.sensor_samples > 0) {
-    row.sensor_first_s = batch.sensors().timestamps_s(0);
-    row.sensor_last_s = batch.sensors().timestamps_s(row.sensor_samples - 1);
-  }
-  return row;
-}
-
-std::string IdleMessage(const StreamLimits& limits) {
-  return absl::StrFormat("stream idle for %s, the limit (--stream-idle-timeout-s)",
-                         absl::FormatDuration(limits.idle_timeout));
-}
-
 }  // namespace
-
-// --- UploadSamples ----------------------------------------------------------
-
-// Reads batches, has the upload workers decode, check and queue each to
-// storage (at most `upload_window` awaiting their commit: past that it stops reading, which is
-// backpressure on the client), and acks each in order as its commit completes.
-// All of a stream's batches form one storage AppendChain, so once one is
-// refused nothing after it is stored: every stored batch was acked, unless
-// the client went away before reading its ack (then GetUploadStatus tells).
-// gRPC's callback threads only move bytes: the CPU work on a batch runs on
-// the upload workers, so other calls' reactions never wait behind it.
-// The stream ends when the client half-closes, on the first refusal, on
-// shutdown (after the batches in flight, with where to resume) or when idle.
-class UploadReactor final
-    : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>,
-      public SupervisedStream {
- public:
-  UploadReactor(CalibServiceImpl* service, grpc::CallbackServerContext* context)
-      : service_(service), context_(context), last_progress_(absl::Now()) {
-    absl::StatusOr<Principal> who = service_->Authenticate(context_);
-    absl::Status admitted = who.status();
-    if (admitted.ok()) {
-      who_ = *who;
-      admitted = service_->shutting_down_.load()
-                     ? absl::UnavailableError(
-                           "calibd is shutting down; retry against the restarted server")
-                     : service_->streams_.Admit(who_.token_id, this);
-    }
-    absl::MutexLock lock(&mu_);
-    if (!admitted.ok()) {
-      finished_ = true;
-      Finish(ToGrpcStatus(admitted));
-      return;
-    }
-    reading_ = true;
-    StartRead(&received_);
-  }
-
-  void OnReadDone(bool ok) override {
-    {
-      absl::MutexLock lock(&mu_);
-      reading_ = false;
-      last_progress_ = absl::Now();
-      if (!ok) {
-        client_done_ = true;  // half-close, or the call was cancelled
-        MaybeFinishLocked();
-        return;
-      }
-      // No next read (and no finish) until this batch is queued to storage,
-      // so batches reach storage in stream order.
-      queuing_ = true;
-    }
-    service_->upload_workers_.Run([this] { Ingest(); });
-  }
-
-  void OnWriteDone(bool ok) override {
-    absl::MutexLock lock(&mu_);
-    writing_ = false;
-    last_progress_ = absl::Now();
-    if (!ok) {
-      client_gone_ = true;  // nothing more can be acked; the commits still finish
-      acks_.clear();
-    }
-    MaybeWriteLocked();
-    MaybeFinishLocked();
-  }
-
-  void OnTick(absl::Time now) override {
-    absl::MutexLock lock(&mu_);
-    if (finished_) return;
-    if (service_->shutting_down_.load()) stopping_ = true;
-    if (pending_ == 0 && now - last_progress_ > service_->streams_.limits().idle_timeout) {
-      idle_ = true;
-      // A write stuck on a client that does not read cannot be finished
-      // cleanly; cancelling fails it, and OnWriteDone then finishes.
-      if (writing_) context_->TryCancel();
-    }
-    MaybeFinishLocked();
-  }
-
-  void OnDone() override {
-    service_->streams_.Release(this);
-    delete this;
-  }
-
- private:
-  // On an upload worker: decodes, checks and queues the batch just read.
-  void Ingest() {
-    absl::StatusOr<storage::BatchRow> row = Decode();
-    {
-      absl::MutexLock lock(&mu_);
-      if (!row.ok()) {
-        queuing_ = false;
-        if (rejected_.ok()) rejected_ = row.status();
-        MaybeFinishLocked();
-        return;
-      }
-      ++pending_;
-      pending_bytes_.push_back(static_cast<int64_t>(row->payload.size()));
-      service_->inflight_bytes_.fetch_add(pending_bytes_.back());
-    }
-    // Outside the lock: a malformed row calls back at once, on this thread.
-    service_->db_->AppendBatch(
-        std::move(*row), chain_,
-        [this](absl::StatusOr<storage::AppendResult> result) { OnCommitted(std::move(result)); });
-    absl::MutexLock lock(&mu_);
-    queuing_ = false;
-    // On shutdown the batch in flight is finished, then the stream ends.
-    if (service_->shutting_down_.load()) stopping_ = true;
-    MaybeReadLocked();
-    MaybeFinishLocked();
-  }
-
-  // The stored row of the message just read, once it is checked. Runs while
-  // queuing_, which makes it the only user of the decode state.
-  absl::StatusOr<storage::BatchRow> Decode() {
-    std::string payload;
-    absl::Status decoded;
-    {
-      grpc::ProtoBufferReader wire(&received_);
-      decoded = DecodeUploadRequest(wire, received_.Length(), request_, payload);
-    }
-    received_.Clear();
-    if (!decoded.ok()) return decoded;
-    if (absl::Status s = Accept(); !s.ok()) return s;
-    return ToBatchRow(*name_, request_.batch(), std::move(payload), *checker_);
-  }
-
-  // Checks the message just decoded; on the first one, sets up the stream.
-  absl::Status Accept() {
-    if (!name_.has_value()) {
-      // The first message names the session; everything about it is checked once.
-      absl::StatusOr<SessionName> name = ParseSessionName(request_.session(), "session");
-      if (!name.ok()) return name.status();
-      if (absl::Status s = Authorize(who_, Action::kWriteSession, name->robot_id); !s.ok()) {
-        return s;
-      }
-      absl::StatusOr<v1::Robot> robot = service_->LoadRobot(name->robot_id);
-      if (!robot.ok()) return robot.status();
-      absl::StatusOr<storage::SessionRow> session =
-          service_->db_->GetSession(name->robot_id, name->session_id);
-      if (!session.ok()) return session.status();
-      if (session->state == storage::SessionState::kSealed) {
-        return absl::FailedPreconditionError(absl::StrFormat(
-            "session \"%s\" is sealed; uploads are refused", FullName(*name)));
-      }
-      name_ = *name;
-      checker_.emplace(robot->config(), service_->options_.limits);
-    }
-    if (!request_.session().empty() && request_.session() != FullName(*name_)) {
-      return absl::InvalidArgumentError(
-          absl::StrFormat("batch seq=%d: session %s differs from the stream's session \"%s\"",
-                          request_.batch().seq(), QuoteForError(request_.session()),
-                          FullName(*name_)));
-    }
-    return checker_->Check(request_.batch());
-  }
-
-  // Runs on the storage writer thread (or inline for a malformed row).
-  void OnCommitted(absl::StatusOr<storage::AppendResult> result) {
-    absl::MutexLock lock(&mu_);
-    --pending_;
-    // Commits complete in queue order, so this is the oldest pending batch.
-    service_->inflight_bytes_.fetch_sub(pending_bytes_.front());
-    pending_bytes_.pop_front();
-    last_progress_ = absl::Now();
-    if (!failure_.ok()) {
-      // Past a refusal nothing is acked (and the chain stored nothing).
-    } else if (!result.ok()) {
-      failure_ = result.status();
-    } else if (!client_gone_) {
-      v1::UploadSamplesResponse ack;
-      ack.set_seq(result->seq);
-      ack.set_duplicate(result->duplicate);
-      ack.set_mocap_frames(result->mocap_frames);
-      ack.set_sensor_samples(result->sensor_samples);
-      bool own_buffer;
-      // Serializing a message of four scalars into a fresh buffer cannot fail.
-      CALIB_CHECK(grpc::SerializationTraits<v1::UploadSamplesResponse>::Serialize(
-                      ack, &acks_.emplace_back(), &own_buffer)
-                      .ok());
-    }
-    MaybeWriteLocked();
-    MaybeReadLocked();
-    MaybeFinishLocked();
-  }
-
-  bool StoppingLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    return client_done_ || client_gone_ || stopping_ || idle_ || !rejected_.ok() ||
-           !failure_.ok();
-  }
-
-  void MaybeReadLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (reading_ || queuing_ || finished_ || StoppingLocked()) return;
-    if (pending_ >= service_->options_.upload_window) return;  // resumed by OnCommitted
-    // Past the server's in-flight budget a stream waits for its own commits
-    // (so every stream keeps at least one batch in flight and never stalls).
-    if (pending_ > 0 &&
-        service_->inflight_bytes_.load() > service_->options_.max_inflight_bytes) {
-      return;  // resumed by OnCommitted
-    }
-    reading_ = true;
-    StartRead(&received_);
-  }
-
-  void MaybeWriteLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (writing_ || acks_.empty() || finished_) return;
-    writing_ = true;
-    current_ack_ = std::move(acks_.front());
-    acks_.pop_front();
-    StartWrite(&current_ack_);
-  }
-
-  // Finishes once the stream is stopping and nothing is in flight: no batch
-  // being decoded or committed (their tasks and callbacks need this object),
-  // no ack left to write.
-  void MaybeFinishLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (finished_ || !StoppingLocked()) return;
-    if (queuing_ || pending_ > 0 || writing_ || !acks_.empty()) return;
-    finished_ = true;
-    Finish(ToGrpcStatus(FinalStatusLocked()));
-  }
-
-  absl::Status FinalStatusLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    // A refused commit explains the session's state better than a later
-    // batch's own refusal.
-    if (!failure_.ok()) return failure_;
-    if (!rejected_.ok()) return rejected_;
-    if (client_done_ || client_gone_) return absl::OkStatus();
-    std::string resume;
-    if (name_.has_value()) {
-      absl::StatusOr<storage::UploadStatusRow> status =
-          service_->db_->GetUploadStatus(name_->robot_id, name_->session_id);
-      if (status.ok()) {
-        resume = absl::StrFormat("; batches up to seq %d are committed; resume at seq %d",
-                                 status->next_seq - 1, status->next_seq);
-      }
-    }
-    if (stopping_) return absl::UnavailableError("calibd is shutting down" + resume);
-    return absl::UnavailableError(IdleMessage(service_->streams_.limits()) + resume);
-  }
-
-  CalibServiceImpl* const service_;
-  grpc::CallbackServerContext* const context_;
-  Principal who_;
-  const std::shared_ptr<storage::AppendChain> chain_ = std::make_shared<storage::AppendChain>();
-
-  // The decode state: filled by gRPC while reading_, then used by Decode()
-  // while queuing_; the two never overlap, and the stream finishes (reading
-  // name_) only when neither is in flight. Kept across batches, so the
-  // message's arrays are reused rather than allocated per batch.
-  grpc::ByteBuffer received_;
-  v1::UploadSamplesRequest request_;
-  std::optional<SessionName> name_;
-  std::optional<BatchChecker> checker_;
-
-  absl::Mutex mu_;
-  std::deque<grpc::ByteBuffer> acks_ ABSL_GUARDED_BY(mu_);  // serialized acks, in order
-  grpc::ByteBuffer current_ack_ ABSL_GUARDED_BY(mu_);
-  int pending_ ABSL_GUARDED_BY(mu_) = 0;  // queued to storage, not yet committed
-  std::deque<int64_t> pending_bytes_ ABSL_GUARDED_BY(mu_);  // their payload sizes, in order
-  bool reading_ ABSL_GUARDED_BY(mu_) = false;
-  bool queuing_ ABSL_GUARDED_BY(mu_) = false;  // a read batch not yet handed to storage
-  bool writing_ ABSL_GUARDED_BY(mu_) = false;
-  bool finished_ ABSL_GUARDED_BY(mu_) = false;
-  bool client_done_ ABSL_GUARDED_BY(mu_) = false;  // no more messages will come
-  bool client_gone_ ABSL_GUARDED_BY(mu_) = false;  // acks can no longer be sent
-  bool stopping_ ABSL_GUARDED_BY(mu_) = false;     // server shutdown
-  bool idle_ ABSL_GUARDED_BY(mu_) = false;
-  absl::Status rejected_ ABSL_GUARDED_BY(mu_);  // a batch refused by the checks
-  absl::Status failure_ ABSL_GUARDED_BY(mu_);   // a batch refused by storage
-  absl::Time last_progress_ ABSL_GUARDED_BY(mu_);
-};
-
-grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* CalibServiceImpl::UploadSamples(grpc::CallbackServerContext* context) {
-  return new UploadReactor(this, context);
-}
 
 // --- Server-streaming calls -------------------------------------------------
 
@@ -420,24 +109,85 @@ class SupervisedWriter : public grpc::ServerWriteReactor<Message>, public Superv
 
 // --- ReadSamples ------------------------------------------------------------
 
-// Reads a few batches at a time and writes them with no storage connection
-// held, so slow clients cannot pin the reader pool or the WAL. Committed
-// batches never change, so chunked reads see the same data one read would.
-class ReadSamplesReactor final : public SupervisedWriter<v1::SampleBatch> {
+// Streams a session's batches as stored: each stored payload is the batch's
+// serialized bytes, so it is written as is, never re-serialized. The read
+// workers do the storage work, a few batches at a time (opening the session,
+// reading a chunk, checking that each payload parses); gRPC's callback
+// threads only hand a prepared buffer to the transport, so large downloads
+// cannot hold them, and a client that stops reading holds no thread at all.
+// No storage connection is held while writing, so slow clients cannot pin
+// the reader pool or the WAL. Committed batches never change, so chunked
+// reads see the same data one read would.
+class ReadSamplesReactor final : public SupervisedWriter<grpc::ByteBuffer> {
  public:
+  // `request` is gRPC's until the call ends; the reactor keeps a reference
+  // of its own (a ByteBuffer copy shares the slices).
   ReadSamplesReactor(CalibServiceImpl* service, grpc::CallbackServerContext* context,
-                     const v1::ReadSamplesRequest& request)
-      : SupervisedWriter(service, context) {
-    Begin(Open(request));
+                     const grpc::ByteBuffer& request)
+      : SupervisedWriter(service, context), request_bytes_(request) {
+    absl::StatusOr<Principal> who = service_->Authenticate(context_);
+    absl::Status admitted = who.ok() ? Admit(*who) : who.status();
+    if (admitted.ok()) who_ = *who;
+    // Admitted: the first fetch opens the session on a read worker.
+    Begin(admitted);
   }
 
  private:
-  absl::Status Open(const v1::ReadSamplesRequest& request) {
-    Principal who;
-    absl::StatusOr<SessionName> name =
-        service_->AuthorizeSession(context_, request.session(), "session", Action::kReadRobot,
-                                   &who);
+  // Ends the chunk read by one worker task, whatever the batches' sizes.
+  static constexpr int kBatchesPerRead = 8;
+  static constexpr int64_t kBytesPerRead = int64_t{4} << 20;
+
+  void AfterWriteLocked() override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (started_) chunk_.pop_front();  // the batch just written
+    started_ = true;
+    if (!chunk_.empty()) return WriteLocked(&chunk_.front());
+    if (last_chunk_) return FinishLocked(grpc::Status::OK);
+    service_->read_workers_.Run([this] { Fetch(); });
+  }
+
+  // On a read worker, while no write is in flight and no other fetch runs
+  // (so it alone uses the fetch state): opens the stream on the first call,
+  // reads the next chunk, then writes its first batch or finishes.
+  void Fetch() {
+    std::deque<grpc::ByteBuffer> chunk;
+    absl::Status read = opened_ ? absl::OkStatus() : Open();
+    opened_ = true;
+    if (read.ok()) read = ReadChunk(chunk);
+    const grpc::ByteBuffer* first = nullptr;
+    grpc::Status end;
+    {
+      absl::MutexLock lock(&mu_);
+      chunk_ = std::move(chunk);
+      last_chunk_ = no_more_;
+      // The state as if the call below were made under the lock.
+      if (read.ok() && !chunk_.empty()) {
+        first = &chunk_.front();
+        writing_ = true;
+        write_start_ = absl::Now();
+      } else {
+        end = ToGrpcStatus(read);  // OK: the session has no more batches
+        finished_ = true;
+      }
+    }
+    // Outside the lock and the last use of `this`: once the write completes
+    // or the call finishes, a gRPC thread may run OnDone and delete it.
+    if (first != nullptr) {
+      StartWrite(first);
+    } else {
+      Finish(std::move(end));
+    }
+  }
+
+  // The checks ReadSamples makes before streaming; sets name_ and next_seq_.
+  absl::Status Open() {
+    v1::ReadSamplesRequest request;
+    if (!grpc::SerializationTraits<v1::ReadSamplesRequest>::Deserialize(&request_bytes_, &request)
+             .ok()) {
+      return absl::InvalidArgumentError("ReadSamplesRequest does not parse");
+    }
+    absl::StatusOr<SessionName> name = ParseSessionName(request.session(), "session");
     if (!name.ok()) return name.status();
+    if (absl::Status s = Authorize(who_, Action::kReadRobot, name->robot_id); !s.ok()) return s;
     if (request.start_seq() < 0) {
       return absl::InvalidArgumentError(
           absl::StrFormat("start_seq is %d; must be >= 0", request.start_seq()));
@@ -447,50 +197,60 @@ class ReadSamplesReactor final : public SupervisedWriter<v1::SampleBatch> {
         service_->db_->GetSession(name->robot_id, name->session_id);
     if (!session.ok()) return session.status();
     name_ = *name;
-    {
-      absl::MutexLock lock(&mu_);
-      next_seq_ = request.start_seq();
-    }
-    return Admit(who);
+    next_seq_ = request.start_seq();
+    return absl::OkStatus();
   }
 
-  // Writes the next batch, reading the next chunk when the current one is
-  // done; finishes after the last.
-  void AfterWriteLocked() override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (started_) {
-      chunk_.pop_front();  // the batch just written
-    }
-    started_ = true;
-    if (chunk_.empty() && !last_chunk_) {
-      absl::Status corrupt;
-      absl::Status read = service_->db_->ReadBatches(
-          name_.robot_id, name_.session_id, next_seq_, [&](storage::BatchRow& row) {
-            if (!chunk_.emplace_back().ParseFromString(row.payload)) {
-              corrupt = absl::DataLossError(
-                  absl::StrFormat("batch seq=%d: stored payload is corrupt", row.seq));
-              return false;
-            }
-            return static_cast<int>(chunk_.size()) < kBatchesPerRead;
-          });
-      if (read.ok()) read = corrupt;
-      if (!read.ok()) return FinishLocked(ToGrpcStatus(read));
-      last_chunk_ = static_cast<int>(chunk_.size()) < kBatchesPerRead;
-      if (!chunk_.empty()) next_seq_ = chunk_.back().seq() + 1;
-    }
-    if (chunk_.empty()) return FinishLocked(grpc::Status::OK);
-    WriteLocked(&chunk_.front());
+  // The next batches from next_seq_, each checked to parse as a SampleBatch
+  // (a stored payload that does not is DATA_LOSS) and sent as stored.
+  // A chunk shorter than the limits means the session has no more.
+  absl::Status ReadChunk(std::deque<grpc::ByteBuffer>& chunk) {
+    absl::Status corrupt;
+    int64_t bytes = 0;
+    absl::Status read = service_->db_->ReadBatches(
+        name_.robot_id, name_.session_id, next_seq_, [&](storage::BatchRow& row) {
+          if (!check_.ParseFromString(row.payload)) {
+            corrupt = absl::DataLossError(
+                absl::StrFormat("batch seq=%d: stored payload is corrupt", row.seq));
+            return false;
+          }
+          next_seq_ = row.seq + 1;
+          bytes += static_cast<int64_t>(row.payload.size());
+          chunk.push_back(OwningBuffer(std::move(row.payload)));
+          return static_cast<int>(chunk.size()) < kBatchesPerRead && bytes < kBytesPerRead;
+        });
+    if (!read.ok()) return read;
+    if (!corrupt.ok()) return corrupt;
+    // A full chunk may have more after it (if not, the next one is empty).
+    no_more_ = static_cast<int>(chunk.size()) < kBatchesPerRead && bytes < kBytesPerRead;
+    return absl::OkStatus();
   }
 
-  static constexpr int kBatchesPerRead = 8;
+  // A buffer over `bytes` without copying them.
+  static grpc::ByteBuffer OwningBuffer(std::string bytes) {
+    auto* owned = new std::string(std::move(bytes));
+    grpc::Slice slice(
+        owned->data(), owned->size(), [](void* p) { delete static_cast<std::string*>(p); },
+        owned);
+    return grpc::ByteBuffer(&slice, 1);
+  }
+
+  Principal who_;
+  // The fetch state: used only by Fetch(), one at a time.
+  grpc::ByteBuffer request_bytes_;
+  bool opened_ = false;
+  bool no_more_ = false;  // the last chunk read was the session's end
   SessionName name_;
+  int64_t next_seq_ = 0;
+  v1::SampleBatch check_;  // reused by the parse check
+  // The stream state.
   bool started_ ABSL_GUARDED_BY(mu_) = false;
-  std::deque<v1::SampleBatch> chunk_ ABSL_GUARDED_BY(mu_);
-  int64_t next_seq_ ABSL_GUARDED_BY(mu_) = 0;
+  std::deque<grpc::ByteBuffer> chunk_ ABSL_GUARDED_BY(mu_);
   bool last_chunk_ ABSL_GUARDED_BY(mu_) = false;
 };
 
-grpc::ServerWriteReactor<v1::SampleBatch>* CalibServiceImpl::ReadSamples(
-    grpc::CallbackServerContext* context, const v1::ReadSamplesRequest* request) {
+grpc::ServerWriteReactor<grpc::ByteBuffer>* CalibServiceImpl::ReadSamples(
+    grpc::CallbackServerContext* context, const grpc::ByteBuffer* request) {
   return new ReadSamplesReactor(this, context, *request);
 }
 
@@ -570,3 +330,4 @@ grpc::ServerWriteReactor<v1::Calibration>* CalibServiceImpl::WatchCalibration(
 }
 
 }  // namespace calib::server
+

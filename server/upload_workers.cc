@@ -4,10 +4,15 @@
 
 namespace calib::server {
 
-UploadWorkers::UploadWorkers(int threads) {
+UploadWorkers::UploadWorkers(int threads, std::function<void()> on_thread_start) {
   CALIB_CHECK(threads >= 1);
   threads_.reserve(threads);
-  for (int i = 0; i < threads; ++i) threads_.emplace_back([this] { Loop(); });
+  for (int i = 0; i < threads; ++i) {
+    threads_.emplace_back([this, on_thread_start] {
+      if (on_thread_start) on_thread_start();
+      Loop();
+    });
+  }
 }
 
 UploadWorkers::~UploadWorkers() {

@@ -29,8 +29,9 @@ namespace calib::server {
 
 class UploadWorkers {
  public:
-  // Starts `threads` (>= 1) threads.
-  explicit UploadWorkers(int threads);
+  // Starts `threads` (>= 1) threads, each first running `on_thread_start`
+  // if set (calibd lowers their priority there: thread_priority.h).
+  explicit UploadWorkers(int threads, std::function<void()> on_thread_start = {});
   // Runs every task queued so far, then joins the threads.
   ~UploadWorkers();
 

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <set>
+#include <thread>
 #include <vector>
 
 #include "absl/synchronization/mutex.h"
@@ -49,6 +51,28 @@ TEST(UploadWorkersTest, ATaskMayQueueAnotherDuringTheDrain) {
     });
   }
   EXPECT_EQ(runs, 2);
+}
+
+TEST(UploadWorkersTest, EachThreadRunsTheStartHookBeforeAnyTask) {
+  constexpr int kThreads = 3;
+  absl::Mutex mu;
+  std::set<std::thread::id> started;  // threads that ran the hook
+  bool task_saw_hook = true;
+  {
+    UploadWorkers workers(kThreads, [&] {
+      absl::MutexLock lock(&mu);
+      started.insert(std::this_thread::get_id());
+    });
+    for (int i = 0; i < 50; ++i) {
+      workers.Run([&] {
+        absl::MutexLock lock(&mu);
+        task_saw_hook = task_saw_hook && started.count(std::this_thread::get_id()) == 1;
+      });
+    }
+  }
+  EXPECT_EQ(started.size(), static_cast<size_t>(kThreads));
+  EXPECT_EQ(started.count(std::this_thread::get_id()), 0u);
+  EXPECT_TRUE(task_saw_hook);
 }
 
 }  // namespace

@@ -13,6 +13,8 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "absl/strings/escaping.h"
+#include "absl/strings/str_cat.h"
 #include "storage/database.h"
 #include "storage/migrations.h"
 #include "storage/ops.h"
@@ -619,7 +621,9 @@ TEST_F(CalibrationTest, RequeueFailsAJobInterruptedMaxAttemptsTimes) {
       EXPECT_EQ(recovered->failed, 0) << "attempt " << attempt;
       EXPECT_EQ(Get("poison").state, CalibrationState::kQueued);
       ASSERT_TRUE(db_->StartCalibration("hand-1", "poison").get().ok());
-      if (attempt == 1) ASSERT_TRUE(db_->StartCalibration("hand-1", "other").get().ok());
+      if (attempt == 1) {
+        ASSERT_TRUE(db_->StartCalibration("hand-1", "other").get().ok());
+      }
     } else {
       EXPECT_EQ(recovered->failed, 1);
       EXPECT_EQ(recovered->requeued, 0);  // "other" waits QUEUED after two interruptions
@@ -784,11 +788,32 @@ TEST(CalibrationMigrationTest, VersionOneFileMigratesAndKeepsData) {
     ASSERT_TRUE((*conn)->Exec("PRAGMA journal_mode = WAL").ok());
     ASSERT_TRUE(internal::ApplyMigrations(**conn, internal::SchemaMigrations().first(1)).ok());
     ASSERT_EQ(*internal::SchemaVersion(**conn), 1);
-    absl::StatusOr<RobotRow> robot = internal::InsertRobot(**conn, Robot("hand-1", "req-r"));
-    ASSERT_TRUE(robot.ok()) << robot.status();
-    robot_time_us = robot->create_time_us;
-    ASSERT_TRUE(internal::InsertSession(**conn, Session("hand-1", "s1")).ok());
-    ASSERT_TRUE(internal::InsertSession(**conn, Session("hand-1", "s2")).ok());
+    // The robot row as version 1 laid it out (today's InsertRobot also
+    // writes model_sha256, which version 4 adds).
+    const RobotRow robot = Robot("hand-1", "req-r");
+    robot_time_us = 1'700'000'000'000'000;
+    absl::StatusOr<internal::Statement> insert_robot = (*conn)->Prepare(
+        "INSERT INTO robots (id, request_id, body, create_time_us) VALUES (?1, ?2, ?3, ?4)");
+    ASSERT_TRUE(insert_robot.ok()) << insert_robot.status();
+    insert_robot->BindText(1, robot.id)
+        .BindText(2, robot.request_id)
+        .BindBlob(3, robot.body)
+        .Bind(4, robot_time_us);
+    ASSERT_TRUE(insert_robot->Run().ok());
+    // Sessions and their counters as version 1 wrote them (InsertSession
+    // now reads the robot's version-4 column).
+    for (const char* id : {"s1", "s2"}) {
+      const SessionRow session = Session("hand-1", id);
+      ASSERT_TRUE((*conn)
+                      ->Exec(absl::StrCat("INSERT INTO sessions VALUES ('hand-1', '", id,
+                                          "', '', x'", absl::BytesToHexString(session.body),
+                                          "', 1, ", robot_time_us, ", 0)"))
+                      .ok());
+      ASSERT_TRUE((*conn)
+                      ->Exec(absl::StrCat("INSERT INTO session_counters VALUES ('hand-1', '", id,
+                                          "', 0, 0, 0, 0, NULL, NULL)"))
+                      .ok());
+    }
     // Batches as the version-1 writer laid them out (today's AppendBatch
     // writes a column version 1 does not have).
     for (int seq = 0; seq < 3; ++seq) {

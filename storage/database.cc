@@ -183,7 +183,8 @@ absl::StatusOr<std::unique_ptr<Database>> Database::Open(const Options& options)
                                  options.busy_timeout_ms));
   auto writer = std::make_unique<internal::Writer>(
       std::move(conn), internal::Writer::Limits{.max_ops = options.max_coalesced_writes,
-                                                .max_bytes = options.max_coalesced_bytes});
+                                                .max_bytes = options.max_coalesced_bytes},
+      options.writer_thread_start);
   return std::unique_ptr<Database>(
       new Database(std::make_unique<Impl>(std::move(readers), std::move(writer))));
 }
@@ -200,9 +201,17 @@ std::future<absl::StatusOr<RobotRow>> Database::CreateRobot(RobotRow row) {
   if (absl::Status s = CheckId("robot id", row.id); !s.ok()) {
     return Ready<absl::StatusOr<RobotRow>>(s);
   }
-  const int64_t bytes = static_cast<int64_t>(row.body.size());
+  if (row.model_snapshot.empty() != row.model_sha256.empty()) {
+    return Ready<absl::StatusOr<RobotRow>>(absl::InvalidArgumentError(
+        "robot row: model_sha256 and model_snapshot are given together or not at all"));
+  }
+  const int64_t bytes = static_cast<int64_t>(row.body.size() + row.model_snapshot.size());
   return impl_->writer().Submit(
       bytes, [row = std::move(row)](Connection& conn) { return internal::InsertRobot(conn, row); });
+}
+
+absl::StatusOr<std::string> Database::GetModelSnapshot(const std::string& sha256) {
+  return impl_->Read([&](Connection& conn) { return internal::GetModelSnapshot(conn, sha256); });
 }
 
 absl::StatusOr<RobotRow> Database::GetRobot(const std::string& id) {

@@ -53,6 +53,9 @@ struct Options {
   int64_t max_coalesced_bytes = 64 << 20;
   // How long a connection waits on a lock before SQLITE_BUSY (>= 0 ms).
   int busy_timeout_ms = 10000;
+  // If set, runs first on the writer thread (calibd lowers its scheduling
+  // priority there: server/thread_priority.h).
+  std::function<void()> writer_thread_start = nullptr;
 
   // OK, or INVALID_ARGUMENT naming the field, its value and the rule.
   absl::Status Validate() const;
@@ -63,6 +66,13 @@ struct RobotRow {
   std::string request_id;      // idempotency key of the create, may be empty
   std::string body;            // serialized calib.v1.Robot, opaque here
   int64_t create_time_us = 0;  // set by CreateRobot
+  // The robot's model snapshot: its content hash (64 hex digits), or empty
+  // for a robot created before snapshots (schema version 4).
+  std::string model_sha256;
+  // CreateRobot only (empty when read): the snapshot's body, stored under
+  // model_sha256 unless a snapshot with that hash is stored already (the
+  // hash is of the content, so it is the same snapshot).
+  std::string model_snapshot;
 };
 
 enum class SessionState : int { kOpen = 1, kSealed = 2 };
@@ -231,6 +241,10 @@ class Database {
   // and results go too. Its robot tokens always go, in the same transaction,
   // so they cannot reach a later robot created under the same id.
   std::future<absl::Status> DeleteRobot(const std::string& id, bool force);
+  // The body of the model snapshot stored under `sha256` (RobotRow). Stored
+  // snapshots never change; one goes when the last robot using it does.
+  // NOT_FOUND when absent.
+  absl::StatusOr<std::string> GetModelSnapshot(const std::string& sha256);
 
   // --- Sessions -------------------------------------------------------------
   // NOT_FOUND if the robot is absent; ALREADY_EXISTS / idempotent retry as for

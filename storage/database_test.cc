@@ -159,6 +159,31 @@ TEST_F(RobotTest, BinaryBodyRoundTrips) {
   EXPECT_EQ(db_->GetRobot("hand-1")->body, row.body);
 }
 
+// Snapshots are stored once per hash, shared by the robots naming it, and go
+// with the last of them.
+TEST_F(RobotTest, ModelSnapshotsAreSharedAndGoWithTheLastRobot) {
+  const std::string hash(64, 'a');
+  for (const char* id : {"hand-1", "hand-2"}) {
+    RobotRow row = Robot(id);
+    row.model_sha256 = hash;
+    row.model_snapshot = std::string("snap\0shot", 9);
+    absl::StatusOr<RobotRow> created = db_->CreateRobot(row).get();
+    ASSERT_TRUE(created.ok()) << created.status();
+    EXPECT_TRUE(created->model_snapshot.empty());
+  }
+  ASSERT_TRUE(db_->CreateRobot(Robot("legacy")).get().ok());
+  EXPECT_EQ(db_->GetRobot("hand-2")->model_sha256, hash);
+  EXPECT_EQ(db_->GetRobot("legacy")->model_sha256, "");
+  EXPECT_EQ(*db_->GetModelSnapshot(hash), std::string("snap\0shot", 9));
+  ASSERT_TRUE(db_->DeleteRobot("hand-1", false).get().ok());
+  EXPECT_TRUE(db_->GetModelSnapshot(hash).ok()) << "hand-2 still uses it";
+  ASSERT_TRUE(db_->DeleteRobot("hand-2", false).get().ok());
+  EXPECT_EQ(db_->GetModelSnapshot(hash).status().code(), absl::StatusCode::kNotFound);
+  RobotRow half = Robot("half");
+  half.model_sha256 = hash;
+  EXPECT_EQ(db_->CreateRobot(half).get().status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST_F(RobotTest, RetryWithSameRequestIdReturnsStoredRow) {
   absl::StatusOr<RobotRow> first = db_->CreateRobot(Robot("hand-1", "req-1")).get();
   ASSERT_TRUE(first.ok());

@@ -124,10 +124,27 @@ constexpr absl::string_view kV3ContentSha256 = R"sql(
 ALTER TABLE batches ADD COLUMN content_sha256 BLOB;
 )sql";
 
+// Version 4: model snapshots. A robot compiles the exact files it was
+// created with, held here once per content (sha256: the hex SHA-256 of the
+// bundle's canonical encoding, calib/model_bundle.h), however many robots
+// share them; the body is opaque here (a serialized
+// calib.internal.ModelSnapshot). robots.model_sha256 names a robot's
+// snapshot; robots from before keep it NULL and compile as they did (the
+// built-in model by name, the stored MJCF document).
+constexpr absl::string_view kV4ModelSnapshots = R"sql(
+CREATE TABLE model_snapshots(
+  sha256 TEXT PRIMARY KEY NOT NULL,
+  create_time_us INTEGER NOT NULL,
+  body BLOB NOT NULL
+);
+ALTER TABLE robots ADD COLUMN model_sha256 TEXT REFERENCES model_snapshots(sha256);
+)sql";
+
 constexpr Migration kMigrations[] = {
     {1, "create robots, sessions, batches and tokens", kV1Schema},
     {2, "create calibrations and calibration_results", kV2Calibrations},
     {3, "add batches.content_sha256", kV3ContentSha256},
+    {4, "create model_snapshots, add robots.model_sha256", kV4ModelSnapshots},
 };
 
 // Runs one migration and bumps user_version, all in one transaction.

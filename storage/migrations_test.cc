@@ -43,7 +43,8 @@ TEST(MigrationsTest, FreshDatabaseGetsEveryTable) {
 
   RawDb raw(dir.File("db"));
   for (const char* table : {"robots", "sessions", "session_counters", "batches", "tokens",
-                            "calibrations", "calibration_results", "calibrations_by_state"}) {
+                            "calibrations", "calibration_results", "calibrations_by_state",
+                            "model_snapshots"}) {
     EXPECT_EQ(
         raw.QueryText(std::string("SELECT name FROM sqlite_master WHERE name = '") + table + "'"),
         table);
@@ -54,7 +55,7 @@ TEST(MigrationsTest, SecondRunIsANoOpAndKeepsData) {
   ScratchDir dir;
   std::unique_ptr<Connection> conn = OpenConn(dir.File("db"));
   ASSERT_TRUE(ApplyMigrations(*conn, SchemaMigrations()).ok());
-  ASSERT_TRUE(conn->Exec("INSERT INTO robots VALUES ('hand-1', '', x'00', 1)").ok());
+  ASSERT_TRUE(conn->Exec("INSERT INTO robots VALUES ('hand-1', '', x'00', 1, NULL)").ok());
   conn.reset();
 
   conn = OpenConn(dir.File("db"));
@@ -129,7 +130,7 @@ TEST(MigrationsTest, VersionTwoBatchesKeepTheirHashes) {
   ASSERT_TRUE(db.ok()) << db.status();
   {
     RawDb raw(path);
-    EXPECT_EQ(raw.QueryText("PRAGMA user_version"), "3");
+    EXPECT_EQ(raw.QueryText("PRAGMA user_version"), std::to_string(LatestSchemaVersion()));
   }
 
   BatchRow resent = ::calib::storage::testing::Batch(0);

@@ -33,6 +33,7 @@ int64_t NowMicros();
 absl::StatusOr<RobotRow> InsertRobot(Connection& conn, const RobotRow& row);
 absl::Status DeleteRobot(Connection& conn, const std::string& id, bool force);
 absl::StatusOr<RobotRow> GetRobot(Connection& conn, const std::string& id);
+absl::StatusOr<std::string> GetModelSnapshot(Connection& conn, const std::string& sha256);
 absl::StatusOr<std::vector<RobotRow>> ListRobots(Connection& conn, const std::string& after_id,
                                                  int limit);
 

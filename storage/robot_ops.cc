@@ -8,7 +8,8 @@
 namespace calib::storage::internal {
 namespace {
 
-constexpr absl::string_view kRobotColumns = "id, request_id, body, create_time_us";
+constexpr absl::string_view kRobotColumns =
+    "id, request_id, body, create_time_us, model_sha256";
 constexpr absl::string_view kSessionColumns =
     "robot_id, id, request_id, body, state, create_time_us, seal_time_us";
 
@@ -16,7 +17,9 @@ RobotRow ReadRobot(const Statement& stmt) {
   return RobotRow{.id = stmt.ColumnString(0),
                   .request_id = stmt.ColumnString(1),
                   .body = stmt.ColumnString(2),
-                  .create_time_us = stmt.ColumnInt64(3)};
+                  .create_time_us = stmt.ColumnInt64(3),
+                  .model_sha256 = stmt.ColumnIsNull(4) ? "" : stmt.ColumnString(4),
+                  .model_snapshot = {}};
 }
 
 SessionRow ReadSession(const Statement& stmt) {
@@ -75,14 +78,28 @@ absl::StatusOr<RobotRow> InsertRobot(Connection& conn, const RobotRow& row) {
   }
   RobotRow created = row;
   created.create_time_us = NowMicros();
+  if (!created.model_sha256.empty()) {
+    // Content-addressed: a stored snapshot with this hash is this snapshot.
+    CALIB_STORAGE_ASSIGN_OR_RETURN(
+        Statement snapshot,
+        conn.Prepare("INSERT OR IGNORE INTO model_snapshots (sha256, create_time_us, body) "
+                     "VALUES (?1, ?2, ?3)"));
+    snapshot.BindText(1, created.model_sha256)
+        .Bind(2, created.create_time_us)
+        .BindBlob(3, created.model_snapshot);
+    CALIB_STORAGE_RETURN_IF_ERROR(snapshot.Run());
+  }
   CALIB_STORAGE_ASSIGN_OR_RETURN(
-      Statement stmt, conn.Prepare("INSERT INTO robots (id, request_id, body, create_time_us) "
-                                   "VALUES (?1, ?2, ?3, ?4)"));
+      Statement stmt,
+      conn.Prepare("INSERT INTO robots (id, request_id, body, create_time_us, model_sha256) "
+                   "VALUES (?1, ?2, ?3, ?4, NULLIF(?5, ''))"));
   stmt.BindText(1, created.id)
       .BindText(2, created.request_id)
       .BindBlob(3, created.body)
-      .Bind(4, created.create_time_us);
+      .Bind(4, created.create_time_us)
+      .BindText(5, created.model_sha256);
   CALIB_STORAGE_RETURN_IF_ERROR(stmt.Run());
+  created.model_snapshot.clear();
   return created;
 }
 
@@ -119,6 +136,15 @@ absl::Status DeleteRobot(Connection& conn, const std::string& id, bool force) {
   CALIB_STORAGE_ASSIGN_OR_RETURN(Statement del, conn.Prepare("DELETE FROM robots WHERE id = ?1"));
   del.BindText(1, id);
   CALIB_STORAGE_RETURN_IF_ERROR(del.Run());
+  // Its snapshot goes with the last robot that uses it.
+  if (!stored->model_sha256.empty()) {
+    CALIB_STORAGE_ASSIGN_OR_RETURN(
+        Statement snapshot,
+        conn.Prepare("DELETE FROM model_snapshots WHERE sha256 = ?1 AND NOT EXISTS "
+                     "(SELECT 1 FROM robots WHERE model_sha256 = ?1)"));
+    snapshot.BindText(1, stored->model_sha256);
+    CALIB_STORAGE_RETURN_IF_ERROR(snapshot.Run());
+  }
   // The robot's tokens die with it, in the same transaction: a robot created
   // later under the same id is another robot, and must not be reachable with
   // a token handed to the first one. (tokens has no foreign key: a token may
@@ -133,6 +159,17 @@ absl::StatusOr<RobotRow> GetRobot(Connection& conn, const std::string& id) {
   CALIB_STORAGE_ASSIGN_OR_RETURN(std::optional<RobotRow> stored, FindRobot(conn, id));
   if (!stored.has_value()) return absl::NotFoundError(absl::StrCat(RobotName(id), " not found"));
   return *std::move(stored);
+}
+
+absl::StatusOr<std::string> GetModelSnapshot(Connection& conn, const std::string& sha256) {
+  CALIB_STORAGE_ASSIGN_OR_RETURN(
+      Statement stmt, conn.Prepare("SELECT body FROM model_snapshots WHERE sha256 = ?1"));
+  stmt.BindText(1, sha256);
+  CALIB_STORAGE_ASSIGN_OR_RETURN(bool found, stmt.Step());
+  if (!found) {
+    return absl::NotFoundError(absl::StrCat("model snapshot ", sha256, " not found"));
+  }
+  return stmt.ColumnString(0);
 }
 
 absl::StatusOr<std::vector<RobotRow>> ListRobots(Connection& conn, const std::string& after_id,

@@ -16,10 +16,14 @@ constexpr auto kFirstBusyPause = std::chrono::milliseconds(2);
 
 }  // namespace
 
-Writer::Writer(std::unique_ptr<Connection> conn, Limits limits)
+Writer::Writer(std::unique_ptr<Connection> conn, Limits limits,
+               std::function<void()> on_thread_start)
     : limits_(limits), conn_(std::move(conn)) {
   CALIB_CHECK(conn_ != nullptr && limits_.max_ops >= 1 && limits_.max_bytes >= 1);
-  thread_ = std::thread([this] { Run(); });
+  thread_ = std::thread([this, start = std::move(on_thread_start)] {
+    if (start) start();
+    Run();
+  });
 }
 
 Writer::~Writer() { Shutdown(); }

@@ -55,8 +55,10 @@ class Writer {
     int64_t ops = 0;           // closures finished
   };
 
-  // Starts the thread, which owns `conn` from now on.
-  Writer(std::unique_ptr<Connection> conn, Limits limits);
+  // Starts the thread, which owns `conn` from now on and first runs
+  // `on_thread_start` if set (calibd lowers the thread's priority there).
+  Writer(std::unique_ptr<Connection> conn, Limits limits,
+         std::function<void()> on_thread_start = {});
   // Drains the queue (every queued op is finished), then joins the thread.
   // Idempotent; later Enqueue()s fail at once. The connection stays open
   // until destruction.

@@ -17,6 +17,8 @@ add_test(NAME job_cores_test
 set_tests_properties(job_cores_test PROPERTIES
   ENVIRONMENT "CALIBD=$<TARGET_FILE:calibd>;CALIBCTL=$<TARGET_FILE:calibctl>;CALIB_MODELS_DIR=${CALIB_MODELS_DIR}"
   LABELS integration RUN_SERIAL TRUE TIMEOUT 600)
+# Multi-file robot models: create, calibrate, hostile bundles, built-in snapshots.
+calib_test(model_bundle_e2e_test DEPS calib_test_support calib_test_hand LABELS integration)
 # kill -9 at seeded points of an upload and of jobs (simulates with $CALIBCTL).
 calib_test(crash_recovery_test DEPS calib_test_support calib_client LABELS integration)
 # calibctl report rendered by headless Chromium (skips without /usr/bin/chromium).
@@ -37,3 +39,19 @@ add_test(NAME python_calibration_test
 set_tests_properties(python_calibration_test PROPERTIES
   ENVIRONMENT "CALIBD=$<TARGET_FILE:calibd>;CALIBCTL=$<TARGET_FILE:calibctl>;CALIB_MODELS_DIR=${CALIB_MODELS_DIR};CALIB_PYTHON_STUBS=${CMAKE_BINARY_DIR}/python"
   LABELS integration TIMEOUT 300)
+
+# calib_client's sample tables, CSV readers and batching, without a server.
+add_test(NAME python_samples_test
+  COMMAND ${Python3_EXECUTABLE} -m unittest -v tests.python.test_samples
+  WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+set_tests_properties(python_samples_test PROPERTIES
+  ENVIRONMENT "CALIB_PYTHON_STUBS=${CMAKE_BINARY_DIR}/python" TIMEOUT 60)
+
+# calib_client pip-installed (offline) into a fresh venv runs the full flow;
+# a --user install on Debian's python3 imports (docs/python.md).
+add_test(NAME python_package_test
+  COMMAND ${Python3_EXECUTABLE} -m unittest -v tests.python.test_package
+  WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+set_tests_properties(python_package_test PROPERTIES
+  ENVIRONMENT "CALIBD=$<TARGET_FILE:calibd>;CALIBCTL=$<TARGET_FILE:calibctl>;CALIB_MODELS_DIR=${CALIB_MODELS_DIR};CALIB_PYTHON_STUBS=${CMAKE_BINARY_DIR}/python"
+  LABELS integration TIMEOUT 600)

@@ -157,15 +157,24 @@ TEST_F(CalibrationE2eTest, SucceedsAndMatchesTruth) {
   std::vector<v1::CalibrationStage> stages;
   const v1::Calibration done = Watch(*stub, calibd, created.name(), &stages);
   ASSERT_EQ(done.state(), v1::Calibration::SUCCEEDED) << done.error_message();
-  EXPECT_THAT(stages,
-              ::testing::IsSupersetOf({v1::STAGE_ALIGNMENT, v1::STAGE_SENSOR_FIT, v1::STAGE_DONE}));
-  // Stages arrive in the order the job runs them.
+  // The watch sends the job's state as it changes; a stage that takes
+  // milliseconds may be passed between two messages, so only the end is
+  // certain here. Stages arrive in the order the job runs them, and the
+  // result's stage times (below) list every one.
+  ASSERT_FALSE(stages.empty());
+  EXPECT_EQ(stages.back(), v1::STAGE_DONE);
   EXPECT_TRUE(std::is_sorted(stages.begin(), stages.end()));
   EXPECT_EQ(done.attempts(), 1);
   EXPECT_EQ(done.summary().joints_calibrated(), 24);
   EXPECT_LT(done.summary().loop_mean_new_m(), done.summary().loop_mean_manual_m());
 
   const v1::CalibrationResult result = Result(*stub, calibd, created.name());
+  std::vector<v1::CalibrationStage> timed;
+  for (const v1::StageTime& t : result.stage_times()) timed.push_back(t.stage());
+  EXPECT_THAT(timed, ::testing::ElementsAre(v1::STAGE_TIME_ALIGNMENT, v1::STAGE_ALIGNMENT,
+                                            v1::STAGE_CLOCK_OFFSET, v1::STAGE_SENSOR_FIT,
+                                            v1::STAGE_REFINEMENT, v1::STAGE_LOOP_CLOSURE,
+                                            v1::STAGE_UNCERTAINTY, v1::STAGE_VALIDATION));
   const std::map<std::string, double> errors = ErrorsVsTruth(result, dir + "/sim/truth.json");
   ASSERT_EQ(errors.size(), 24u);
   double worst = 0;

@@ -2,8 +2,9 @@
 // file, sessions simulated and uploaded by calibctl, calibrated on the
 // server, the report written by calibctl and rendered by headless Chromium
 // (Debian's `chromium`) with name resolution switched off. Checks the
-// rendered DOM's sections, one set of charts per joint, the loop-test pairs,
-// that the page fetched nothing (Chromium's net log) and that a screenshot
+// rendered DOM's sections, one set of charts per joint with its 1-sigma band
+// and verdict, the loop-test pairs and their contact error over time, that
+// every counted warning is listed, that the page fetched nothing (Chromium's net log) and that a screenshot
 // renders. Skips when Chromium is not installed.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -12,6 +13,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -183,6 +185,34 @@ TEST_F(ReportE2eTest, ReportRendersInChromiumWithoutFetching) {
   EXPECT_EQ(PageFetches(dir + "/dom.netlog.json"), std::vector<std::string>{});
   // The report reads each curve as the server sampled it (curve_points).
   EXPECT_THAT(dom, ::testing::Not(HasSubstr("curve_points differ")));
+  // Accuracy: each calibrated joint's 1-sigma band on both curve plots and
+  // its verdict; the loop test's contact error over time per pair, manual
+  // and new (the series calibd's engine recorded); every warning listed.
+  const int verdicts = Count(dom, "<p class=\"verdict\"");
+  std::printf("%d joints with a verdict, %d new recommended, %d no measurable difference\n",
+              verdicts, Count(dom, "data-verdict=\"new_recommended\""),
+              Count(dom, "data-verdict=\"no_measurable_difference\""));
+  EXPECT_GE(verdicts, joints - 2);
+  EXPECT_EQ(Count(dom, "data-verdict=\"no_band\""), 0);
+  EXPECT_EQ(Count(dom, "<title>new ± 1σ</title>"), 2 * verdicts);
+  EXPECT_EQ(Count(dom, "class=\"chart loop-time\""), 2);
+  EXPECT_THAT(dom, HasSubstr("th–ff: contact error over time (loop-th-ff)"));
+  EXPECT_THAT(dom, HasSubstr("th–mf: contact error over time (loop-th-mf)"));
+  const size_t loops = dom.find("<div class=\"loops\">");
+  ASSERT_NE(loops, std::string::npos);
+  const std::string loop_charts = dom.substr(loops, dom.find("</div>", loops) - loops);
+  EXPECT_EQ(Count(loop_charts, "<title>manual</title>"), 2);
+  EXPECT_EQ(Count(loop_charts, "<title>new</title>"), 2);
+  EXPECT_THAT(loop_charts, ::testing::Not(HasSubstr("no time series")));
+  const size_t warnings = dom.find("<section id=\"warnings\">");
+  ASSERT_NE(warnings, std::string::npos);
+  const std::string listed = dom.substr(warnings, dom.find("</section>", warnings) - warnings);
+  const size_t counted = dom.find("<a href=\"#warnings\">");
+  ASSERT_NE(counted, std::string::npos);
+  const int header_count = std::atoi(dom.c_str() + counted + std::strlen("<a href=\"#warnings\">"));
+  std::printf("warnings: %d in the header, %d listed\n", header_count, Count(listed, "<li>"));
+  EXPECT_EQ(Count(listed, "<li>"), header_count);
+  EXPECT_THAT(listed, HasSubstr("<h2>Warnings (" + std::to_string(header_count) + ")</h2>"));
 
   const std::string shot = dir + "/report.png";
   RunChromium(dir, "shot", page, "--screenshot=" + shot + " --window-size=1366,900");

@@ -94,6 +94,24 @@ class StreamLimitsTest : public ::testing::Test {
     return ms;
   }
 
+  // ReadSamples of `session` from `start_seq` with `token`, given 30 s: the
+  // batches received (when `batches` is given) and the final status.
+  grpc::Status ReadSession(const std::string& token, const std::string& session,
+                           int64_t start_seq, std::vector<v1::SampleBatch>* batches = nullptr) {
+    grpc::ClientContext context;
+    CalibdProcess::AuthorizeWith(context, token);
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    v1::ReadSamplesRequest request;
+    request.set_session(session);
+    request.set_start_seq(start_seq);
+    auto reader = stub_->ReadSamples(&context, request);
+    v1::SampleBatch batch;
+    while (reader->Read(&batch)) {
+      if (batches != nullptr) batches->push_back(batch);
+    }
+    return reader->Finish();
+  }
+
   grpc::health::v1::HealthCheckResponse::ServingStatus Health() {
     auto health = grpc::health::v1::Health::NewStub(calibd_->Channel());
     grpc::ClientContext context;
@@ -206,6 +224,121 @@ TEST_F(StreamLimitsTest, UploadsPastTheInflightBudgetWaitAndLoseNothing) {
     ASSERT_EQ(outcome->acks.size(), batches.size());
     for (size_t i = 0; i < batches.size(); ++i) EXPECT_EQ(outcome->acks[i].seq(), i);
   }
+}
+
+// Health checks from another client, in ms; every one must say SERVING.
+std::vector<double> HealthLatenciesMs(const std::shared_ptr<grpc::Channel>& channel, int n) {
+  auto health = grpc::health::v1::Health::NewStub(channel);
+  std::vector<double> ms;
+  for (int i = 0; i < n; ++i) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    grpc::health::v1::HealthCheckResponse response;
+    const auto start = std::chrono::steady_clock::now();
+    grpc::Status status = health->Check(&context, grpc::health::v1::HealthCheckRequest(), &response);
+    ms.push_back(
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+    EXPECT_TRUE(status.ok()) << "health check " << i << ": " << status.error_message();
+    EXPECT_EQ(response.status(), grpc::health::v1::HealthCheckResponse::SERVING);
+  }
+  std::sort(ms.begin(), ms.end());
+  return ms;
+}
+
+// Downloads of a large session whose clients stop reading after the first
+// batch hold neither a gRPC thread nor a read worker: with more of them
+// open than calibd has threads of any kind, health and unary calls from
+// another client succeed, another download of the whole session completes
+// byte for byte, and each stalled stream, read again, delivers every batch.
+TEST_F(StreamLimitsTest, StalledLargeDownloadsDoNotStarveOtherCalls) {
+  constexpr int kStalled = 40;  // above the sync server's 32 threads of the past
+  constexpr int kBatches = 24;  // ~0.5 MB each: three read chunks per stream
+  Start({"--max-streams-per-token", "64"});
+  const std::string session = CreateSession(0);
+  std::vector<v1::SampleBatch> batches;
+  for (int i = 0; i < kBatches; ++i) batches.push_back(MakeBatch(BuiltinConfig(), {.seq = i}));
+  UploadOutcome uploaded = UploadBatches(*stub_, robot_token_, session, batches);
+  ASSERT_TRUE(uploaded.status.ok()) << uploaded.status.error_message();
+
+  // The stalled clients on a connection of their own, so that their full
+  // flow-control windows cannot block the other calls' connection.
+  grpc::ChannelArguments args;
+  args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  auto stalled_stub = v1::CalibService::NewStub(grpc::CreateCustomChannel(
+      absl::StrCat("127.0.0.1:", calibd_->port()), grpc::InsecureChannelCredentials(), args));
+  struct Download {
+    grpc::ClientContext context;
+    std::unique_ptr<grpc::ClientReader<v1::SampleBatch>> reader;
+  };
+  std::vector<Download> stalled(kStalled);
+  v1::ReadSamplesRequest request;
+  request.set_session(session);
+  for (Download& d : stalled) {
+    calibd_->Authorize(d.context);
+    // A server that held a thread per stalled stream would hang here, not fail.
+    d.context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    d.reader = stalled_stub->ReadSamples(&d.context, request);
+    v1::SampleBatch first;
+    ASSERT_TRUE(d.reader->Read(&first));
+    EXPECT_EQ(first.SerializeAsString(), batches[0].SerializeAsString());
+  }
+
+  // All stalled now: the server has a batch written to each that no one takes.
+  const std::vector<double> health = HealthLatenciesMs(calibd_->Channel(), 100);
+  const std::vector<double> unary = UnaryLatenciesMs(100);
+  PrintLatencies("with 40 stalled downloads open", unary);
+  std::printf("health checks: p50 %.2f ms, p99 %.2f ms, max %.2f ms\n", health[50], health[99],
+              health.back());
+  std::vector<v1::SampleBatch> whole;
+  grpc::Status status = ReadSession(calibd_->admin_token(), session, 0, &whole);
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  ASSERT_EQ(whole.size(), batches.size());
+  for (int i = 0; i < kBatches; ++i) {
+    EXPECT_EQ(whole[i].SerializeAsString(), batches[i].SerializeAsString()) << "batch " << i;
+  }
+
+  for (Download& d : stalled) {
+    int read = 1;
+    v1::SampleBatch batch;
+    while (d.reader->Read(&batch)) {
+      EXPECT_EQ(batch.seq(), read);
+      ++read;
+    }
+    EXPECT_EQ(read, kBatches);
+    EXPECT_TRUE(d.reader->Finish().ok());
+  }
+}
+
+// What ReadSamples checks, now made on a read worker, still ends the call
+// with the right code; start_seq starts mid-session.
+TEST_F(StreamLimitsTest, ReadSamplesChecksTheRequestBeforeStreaming) {
+  Start({});
+  const std::string session = CreateSession(0);
+  std::vector<v1::SampleBatch> batches;
+  for (int i = 0; i < 10; ++i) {
+    batches.push_back(MakeBatch(BuiltinConfig(), {.seq = i, .mocap_frames = 20, .sensor_samples = 40}));
+  }
+  ASSERT_TRUE(UploadBatches(*stub_, robot_token_, session, batches).status.ok());
+  auto read = [&](const std::string& token, const std::string& name, int64_t start_seq) {
+    return ReadSession(token, name, start_seq).error_code();
+  };
+  std::vector<v1::SampleBatch> tail;
+  ASSERT_TRUE(ReadSession(robot_token_, session, 7, &tail).ok());
+  ASSERT_EQ(tail.size(), 3u);
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(tail[i].SerializeAsString(), batches[7 + i].SerializeAsString());
+  EXPECT_EQ(read(robot_token_, session, -1), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(read(robot_token_, "robots/hand-1/sessions/nope", 0), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(read(robot_token_, "not a name", 0), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(read("calib_bogus", session, 0), grpc::StatusCode::UNAUTHENTICATED);
+  grpc::ClientContext create;
+  calibd_->Authorize(create);
+  v1::CreateRobotRequest robot;
+  robot.set_robot_id("hand-2");
+  robot.mutable_robot()->set_builtin_model("shadow_hand");
+  v1::Robot created;
+  ASSERT_TRUE(stub_->CreateRobot(&create, robot, &created).ok());
+  const std::string other = calibd_->CreateToken("robot", "hand-2");
+  EXPECT_EQ(read(other, session, 0), grpc::StatusCode::PERMISSION_DENIED);
 }
 
 TEST_F(StreamLimitsTest, HealthIsNotServingWhileEveryStreamSlotIsTaken) {

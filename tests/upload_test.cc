@@ -27,14 +27,19 @@ class UploadTest : public ::testing::Test {
     robot.mutable_robot()->set_builtin_model("shadow_hand");
     v1::Robot created;
     ASSERT_TRUE(stub_->CreateRobot(&c1, robot, &created).ok());
-    grpc::ClientContext c2;
-    calibd_->Authorize(c2);
-    v1::CreateSessionRequest session;
-    session.set_parent("robots/hand-1");
-    session.set_session_id("s1");
-    session.mutable_session()->set_kind(v1::Session::TRACKING);
+    ASSERT_TRUE(CreateTrackingSession("s1").ok());
+  }
+
+  // A TRACKING session `id` of hand-1.
+  grpc::Status CreateTrackingSession(const std::string& id) {
+    grpc::ClientContext context;
+    calibd_->Authorize(context);
+    v1::CreateSessionRequest create;
+    create.set_parent("robots/hand-1");
+    create.set_session_id(id);
+    create.mutable_session()->set_kind(v1::Session::TRACKING);
     v1::Session out;
-    ASSERT_TRUE(stub_->CreateSession(&c2, session, &out).ok());
+    return stub_->CreateSession(&context, create, &out);
   }
 
   std::vector<v1::SampleBatch> Batches(int first, int count, uint32_t seed = 1) {
@@ -169,14 +174,7 @@ TEST_F(UploadTest, NothingBehindARefusedBatchIsStored) {
   for (const Case& c : cases) {
     // A fresh session per case.
     const std::string id = absl::StrCat("seq", session++);
-    grpc::ClientContext context;
-    calibd_->Authorize(context);
-    v1::CreateSessionRequest create;
-    create.set_parent("robots/hand-1");
-    create.set_session_id(id);
-    create.mutable_session()->set_kind(v1::Session::TRACKING);
-    v1::Session out;
-    ASSERT_TRUE(stub_->CreateSession(&context, create, &out).ok());
+    ASSERT_TRUE(CreateTrackingSession(id).ok());
     const std::string name = "robots/hand-1/sessions/" + id;
     UploadOutcome outcome = UploadBatches(*stub_, calibd_->admin_token(), name, c.batches);
     EXPECT_EQ(outcome.status.error_code(), c.code) << c.name << ": " << outcome.status.error_message();
@@ -186,8 +184,31 @@ TEST_F(UploadTest, NothingBehindARefusedBatchIsStored) {
     v1::GetUploadStatusRequest request;
     request.set_session(name);
     v1::UploadStatus status;
-    ASSERT_TRUE(stub_->GetUploadStatus(&status_context, request, &status).ok());
+    const grpc::Status got = stub_->GetUploadStatus(&status_context, request, &status);
+    ASSERT_TRUE(got.ok()) << c.name << ": " << got.error_message();
     EXPECT_EQ(status.next_seq(), c.acks) << c.name << ": stored batches must equal acked ones";
+  }
+}
+
+// A commit refused while the stream's next read is already in flight
+// ([1, 0, 0, ...] to an empty session: seq 1 is refused at commit, after
+// the read of the next batch started) ends the stream with that read
+// pending. Its batch must be dropped, not ingested: once calibd aborted on
+// the freed reactor in about 1 of 10 such streams. Many streams in a row,
+// then the server must still answer.
+TEST_F(UploadTest, RefusalWithAReadInFlightDoesNotTakeTheServerDown) {
+  std::vector<v1::SampleBatch> refused_first = Batches(1, 1);
+  for (int i = 0; i < 6; ++i) refused_first.push_back(Batches(0, 1, /*seed=*/i)[0]);
+  for (int round = 0; round < 60; ++round) {
+    const std::string id = absl::StrCat("race", round);
+    const grpc::Status created = CreateTrackingSession(id);
+    ASSERT_TRUE(created.ok()) << "round " << round << ": " << created.error_message();
+    const UploadOutcome outcome =
+        UploadBatches(*stub_, calibd_->admin_token(), "robots/hand-1/sessions/" + id,
+                      refused_first);
+    ASSERT_EQ(outcome.status.error_code(), grpc::StatusCode::FAILED_PRECONDITION)
+        << "round " << round << ": " << outcome.status.error_message();
+    EXPECT_TRUE(outcome.acks.empty()) << "round " << round;
   }
 }
 

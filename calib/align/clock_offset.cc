@@ -6,6 +6,7 @@
 #include <limits>
 #include <string>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "calib/align/interpolate_internal.h"
 #include "calib/align/resample.h"
@@ -224,11 +225,14 @@ absl::StatusOr<ClockOffsetEstimate> Estimate(absl::Span<const double> mocap_time
     used.push_back(std::move(joint));
   }
   if (used.empty()) {
+    const std::string joint = static_cast<int>(options.joint_names.size()) == J
+                                  ? options.joint_names[best_spread_joint]
+                                  : absl::StrCat("joint ", best_spread_joint);
+    constexpr double kDeg = M_PI / 180;
     return absl::FailedPreconditionError(absl::StrFormat(
         "motion too small to estimate the clock offset: no joint with >= %d marker frames has a "
-        "sensor-angle spread (5th-95th percentile) >= min_motion_rad = %g rad (largest: %g rad, "
-        "joint %d)",
-        options.min_frames, options.min_motion_rad, best_spread, best_spread_joint));
+        "sensor-angle spread (5th-95th percentile) of at least %.2g deg (largest: %.2g deg, %s)",
+        options.min_frames, options.min_motion_rad / kDeg, best_spread / kDeg, joint));
   }
   e.frames_used = std::count(frame_used.begin(), frame_used.end(), uint8_t{1});
 

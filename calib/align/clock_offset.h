@@ -42,6 +42,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -81,6 +82,9 @@ struct ClockOffsetOptions {
   // The "second-best" offset is the best grid value farther than this from
   // the minimum (the confidence ratio compares the two).
   double second_best_exclusion_s = 0.020;
+  // Names of marker_angles_rad's rows (e.g. "FFJ3"), for messages a user
+  // reads; empty: rows are named by index. When set, one per row.
+  std::vector<std::string> joint_names;
 
   // OK, or INVALID_ARGUMENT naming the field, its value and the rule.
   absl::Status Validate() const;

@@ -154,12 +154,26 @@ TEST(ClockOffsetTest, StaticMotionIsAClearError) {
     for (int j = 0; j < joints; ++j) marker(j, f) = 0.1 * j + noise(rng);
   for (int i = 0; i < 1000 * 10; ++i) {
     sensor_t.push_back(0.008 + i * 1e-3);
-    for (int j = 0; j < joints; ++j) sensor.push_back(0.1 * j + 0.02 + noise(rng));
+    for (int j = 0; j < joints; ++j) {
+      // Joint 2 moves, by +-0.5 deg: the largest spread, still too small.
+      const double wiggle = j == 2 ? 0.5 * kDegToRad * std::sin(i * 1e-3) : 0.0;
+      sensor.push_back(0.1 * j + 0.02 + wiggle + noise(rng));
+    }
   }
   absl::StatusOr<ClockOffsetEstimate> e = EstimateClockOffset(mocap_t, marker, sensor_t, sensor);
   ASSERT_FALSE(e.ok());
   EXPECT_EQ(e.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_THAT(e.status().message(), HasSubstr("motion too small"));
+  EXPECT_THAT(e.status().message(), HasSubstr("of at least 2 deg (largest: "));
+  EXPECT_THAT(e.status().message(), HasSubstr(" deg, joint 2)"));
+  // With the rows' names, the message names the joint as a user knows it,
+  // and no option field.
+  ClockOffsetOptions named;
+  named.joint_names = {"FFJ1", "FFJ2", "FFJ3", "FFJ4"};
+  e = EstimateClockOffset(mocap_t, marker, sensor_t, sensor, named);
+  ASSERT_FALSE(e.ok());
+  EXPECT_THAT(e.status().message(), HasSubstr(" deg, FFJ3)"));
+  EXPECT_THAT(e.status().message(), ::testing::Not(HasSubstr("min_motion_rad")));
 }
 
 // An offset beyond the search window is reported, not clipped to the edge.

@@ -30,6 +30,12 @@ constexpr double kPass1Trim = 0.02;
 // can still land within the outlier threshold of it; pass 2 therefore also
 // drops samples more than this fraction of the trimmed raw span beyond it.
 constexpr double kTailMarginFraction = 0.1;
+// Pass 1 of the rational fit runs on at most this many samples (an even
+// subset): it only finds the inliers and pass 2's start. On engine_bench's
+// 2-minute seed 7 (4688 samples per joint) this and pass 2's warm start cut
+// the Hall fits' samples x iterations ~3x at unchanged error (worst Hall
+// joint 0.161 deg before and after).
+constexpr int kPass1MaxSamples = 1500;
 
 double Weight(const SensorFitOptions& o, double r_deg) {
   const double s = o.loss_scale_deg;
@@ -104,12 +110,42 @@ double Quantile(const std::vector<double>& sorted, double f) {
   return sorted[static_cast<size_t>(std::lround(f * (sorted.size() - 1)))];
 }
 
+// The parameters (p, c, e) of `from`'s rational form re-expressed in the
+// normalisation (mu, sigma) of `to`: with x = a x' + b the numerator is
+// expanded in x' and numerator and denominator are divided by a^2, so that
+// the denominator is monic again. Only a start: where the new e^2 would fall
+// below 0 (the floor does not scale) it is clamped.
+void Renormalised(const RationalHallModel& from, const RationalHallModel& to, double p[4],
+                  double ce[2]) {
+  const double a = to.sigma / from.sigma;
+  const double b = (to.mu - from.mu) / from.sigma;
+  // (a x' + b)^k for k = 0..3, coefficients highest power first, padded to 4.
+  double num[4] = {0, 0, 0, 0};
+  for (int k = 0; k <= 3; ++k) {
+    const double coefficient = from.p[3 - k];  // of x^k
+    // binomial expansion of (a x' + b)^k
+    double binom = 1;
+    for (int j = 0; j <= k; ++j) {  // term a^j b^(k-j) x'^j
+      num[3 - j] += coefficient * binom * std::pow(a, j) * std::pow(b, k - j);
+      binom = binom * (k - j) / (j + 1);
+    }
+  }
+  const double q0 = (2 * a * b + from.q[0] * a) / (a * a);
+  const double q1 = (b * b + from.q[0] * b + from.q[1]) / (a * a);
+  for (int k = 0; k < 4; ++k) p[k] = num[k] / (a * a);
+  ce[0] = -q0 / 2;
+  ce[1] = std::sqrt(std::max(0.0, q1 - ce[0] * ce[0] - kDenominatorFloor));
+}
+
 // The rational form is fitted over the raw range between the quantiles
 // trim and 1 - trim of `raw` (mu, sigma from the samples inside it); samples
-// beyond it see the linear extension.
+// beyond it see the linear extension. Starts from `warm` (pass 2 starts from
+// pass 1's fit, a few iterations from its optimum) or else from the LS fit
+// of the rational form to the start curve.
 absl::StatusOr<SensorFit> FitRational(const std::vector<double>& raw, const std::vector<double>& y,
                                       const SensorFitOptions& o,
-                                      const PiecewiseLinearCalibration* start, double trim) {
+                                      const PiecewiseLinearCalibration* start, double trim,
+                                      const RationalHallModel* warm) {
   const size_t n = raw.size();
   RationalHallModel m;
   {
@@ -128,25 +164,30 @@ absl::StatusOr<SensorFit> FitRational(const std::vector<double>& raw, const std:
   }
   if (!(m.sigma > 0)) return absl::FailedPreconditionError("rational fit: raw values do not vary");
 
-  // Start curve: the manual table, else the robust affine fit of the data.
-  AffineModel affine;
-  if (start == nullptr) {
-    absl::StatusOr<SensorFit> af = FitAffine(raw, y, o);
-    if (!af.ok()) return af.status();
-    affine = af->affine;
-  }
+  double p[4];
   double ce[2] = {0.0, 1.0};  // denominator x^2 + 1 (+ floor) to start
-  Eigen::MatrixXd A(kStartSamples, 4);
-  Eigen::VectorXd rhs(kStartSamples);
-  for (int k = 0; k < kStartSamples; ++k) {
-    const double r = m.raw_min + (m.raw_max - m.raw_min) * k / (kStartSamples - 1);
-    const double x = m.X(r);
-    const double den = x * x + 1 + kDenominatorFloor;
-    A.row(k) << x * x * x / den, x * x / den, x / den, 1 / den;
-    rhs(k) = start != nullptr ? start->AngleRadFromRaw(r) : affine.AngleRadFromRaw(r);
+  if (warm != nullptr) {
+    Renormalised(*warm, m, p, ce);
+  } else {
+    // Start curve: the manual table, else the robust affine fit of the data.
+    AffineModel affine;
+    if (start == nullptr) {
+      absl::StatusOr<SensorFit> af = FitAffine(raw, y, o);
+      if (!af.ok()) return af.status();
+      affine = af->affine;
+    }
+    Eigen::MatrixXd A(kStartSamples, 4);
+    Eigen::VectorXd rhs(kStartSamples);
+    for (int k = 0; k < kStartSamples; ++k) {
+      const double r = m.raw_min + (m.raw_max - m.raw_min) * k / (kStartSamples - 1);
+      const double x = m.X(r);
+      const double den = x * x + 1 + kDenominatorFloor;
+      A.row(k) << x * x * x / den, x * x / den, x / den, 1 / den;
+      rhs(k) = start != nullptr ? start->AngleRadFromRaw(r) : affine.AngleRadFromRaw(r);
+    }
+    const Eigen::Vector4d p0 = A.colPivHouseholderQr().solve(rhs);
+    for (int k = 0; k < 4; ++k) p[k] = p0(k);
   }
-  Eigen::Vector4d p0 = A.colPivHouseholderQr().solve(rhs);
-  double p[4] = {p0(0), p0(1), p0(2), p0(3)};
   for (double v : p) {
     if (!std::isfinite(v)) return absl::FailedPreconditionError("rational fit: start not finite");
   }
@@ -232,9 +273,10 @@ absl::Status CheckCurve(SensorFit* f, double raw_lo, double raw_hi) {
 
 absl::StatusOr<SensorFit> FitOnce(SensorKind kind, const std::vector<double>& raw,
                                   const std::vector<double>& y, const SensorFitOptions& o,
-                                  const PiecewiseLinearCalibration* start, double trim) {
-  absl::StatusOr<SensorFit> f =
-      kind == SensorKind::kHall ? FitRational(raw, y, o, start, trim) : FitAffine(raw, y, o);
+                                  const PiecewiseLinearCalibration* start, double trim,
+                                  const RationalHallModel* warm = nullptr) {
+  absl::StatusOr<SensorFit> f = kind == SensorKind::kHall ? FitRational(raw, y, o, start, trim, warm)
+                                                          : FitAffine(raw, y, o);
   if (!f.ok()) return f;
   const auto [lo, hi] = std::minmax_element(raw.begin(), raw.end());
   const bool hall = kind == SensorKind::kHall;
@@ -329,7 +371,17 @@ absl::StatusOr<SensorFit> FitSensor(SensorKind kind, const std::vector<double>& 
   }
 
   // Pass 1 on everything, pass 2 on pass 1's inliers.
-  absl::StatusOr<SensorFit> first = FitOnce(kind, raw, angle_rad, options, start, kPass1Trim);
+  // Pass 1 only finds the inliers and pass 2's start: for the rational form,
+  // which takes ~100 iterations from the start curve, an even subset does.
+  std::vector<double> pass1_raw, pass1_angle;
+  const int pass1_stride =
+      kind == SensorKind::kHall ? (n + kPass1MaxSamples - 1) / kPass1MaxSamples : 1;
+  for (int i = 0; i < n; i += pass1_stride) {
+    pass1_raw.push_back(raw[i]);
+    pass1_angle.push_back(angle_rad[i]);
+  }
+  absl::StatusOr<SensorFit> first =
+      FitOnce(kind, pass1_raw, pass1_angle, options, start, kPass1Trim);
   if (!first.ok()) return first.status();
   std::vector<double> in_raw, in_angle;
   double keep_lo = -INFINITY, keep_hi = INFINITY;
@@ -352,7 +404,9 @@ absl::StatusOr<SensorFit> FitSensor(SensorKind kind, const std::vector<double>& 
                         "options.min_samples is %d",
                         in_raw.size(), n, options.outlier_threshold_deg, options.min_samples));
   }
-  absl::StatusOr<SensorFit> fit = FitOnce(kind, in_raw, in_angle, options, start, 0.0);
+  absl::StatusOr<SensorFit> fit =
+      FitOnce(kind, in_raw, in_angle, options, start, 0.0,
+              kind == SensorKind::kHall ? &first->rational : nullptr);
   if (!fit.ok()) return fit.status();
 
   const auto [rlo, rhi] = std::minmax_element(in_raw.begin(), in_raw.end());

@@ -24,6 +24,8 @@
 //    pass 1 fits the rational form between the 2nd and 98th raw percentiles
 //    only (linear extension beyond, so spikes beyond the true range cannot
 //    bend it), and a Hall inlier must also lie within 10% of that span of it.
+//    Rational pass 1 runs on an even subset of at most 1500 samples, and
+//    pass 2 starts from its result (re-expressed in pass 2's mu, sigma).
 //
 // Errors (never garbage): InvalidArgument for bad options, mismatched sizes,
 // a NaN/inf value or an empty/inverted joint range; FailedPrecondition for

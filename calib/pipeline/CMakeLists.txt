@@ -52,7 +52,7 @@ calib_test(session_data_test DEPS calib_pipeline)
 add_subdirectory(loop)
 
 # The whole pipeline.
-add_library(calib_calibrate STATIC calibrate.cc calibrate_stages.cc)
+add_library(calib_calibrate STATIC calibrate.cc calibrate_stages.cc calibrate_stages_after_fit.cc)
 target_link_libraries(calib_calibrate PUBLIC calib_loop calib_pipeline)
 calib_test(calibrate_test DEPS calib_calibrate calib_test_sessions)
 calib_test(uncertainty_test DEPS calib_calibrate calib_test_sessions)

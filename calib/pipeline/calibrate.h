@@ -55,6 +55,7 @@
 #include "calib/pipeline/gross_outliers.h"
 #include "calib/pipeline/joint_calibration.h"
 #include "calib/pipeline/loop/loop_closure_fit.h"
+#include "calib/pipeline/loop/loop_consistency.h"
 #include "calib/pipeline/loop/loop_test.h"
 #include "calib/pipeline/session_data.h"
 #include "calib/pipeline/stage.h"
@@ -84,7 +85,8 @@ struct CalibrationOptions {
   // (Hall) fits cost time in proportion.
   int max_fit_samples = 6000;
   // At most this many of those pairs per joint are kept in the result for
-  // plots (JointResult::fit_samples; >= 0).
+  // plots (JointResult::fit_samples; >= 0), and at most this many points of
+  // each loop test's contact error over time (LoopTestStats::series_*).
   int max_plot_samples = 400;
   // Direct refinement (direct_refine.h) of every fitted joint, on at most
   // max_refine_frames frames (>= 50) strided over the final pass's frames.
@@ -173,6 +175,10 @@ struct LoopValidation {
   std::string session_id;
   LoopTestStats manual;
   LoopTestStats calibrated;
+  // The new calibration's contact residual against what noise and the
+  // curves' uncertainty predict (loop_consistency.h); unset when it could
+  // not be computed (a warning says why).
+  std::optional<LoopConsistency> consistency;
 };
 
 struct StageTime {

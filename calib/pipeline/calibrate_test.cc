@@ -114,6 +114,11 @@ TEST(Calibrate, ShortSessionsMatchTruth) {
                 v.manual.thumb.c_str(), v.manual.finger.c_str(), 1e3 * v.manual.mean_m,
                 1e3 * v.manual.p95_m, 1e3 * v.calibrated.mean_m, 1e3 * v.calibrated.p95_m);
     EXPECT_LT(v.calibrated.mean_m, v.manual.mean_m) << v.session_id;
+    // The contact error over time, for the report's figure.
+    EXPECT_EQ(v.calibrated.series_time_s.size(),
+              std::min<size_t>(v.calibrated.frames, Fast().max_plot_samples))
+        << v.session_id;
+    EXPECT_EQ(v.manual.series_error_m.size(), v.calibrated.series_time_s.size()) << v.session_id;
   }
   for (const std::string& w : r.warnings) std::printf("warning: %s\n", w.c_str());
   EXPECT_TRUE(r.clock_offset_estimated);

@@ -366,6 +366,11 @@ absl::StatusOr<TrackingResult> SolveTracking(const HandKinematics& kin,
   if (!coarse.ok()) return coarse.status();
   if (progress && !progress(Stage::kAlignment, 0.5)) return StageCancelled(Stage::kAlignment);
   if (!solve_alignment_frames(frames)) return StageCancelled(Stage::kAlignment);
+  if (options.inspect_fine_bundle) {
+    std::vector<std::pair<int, int64_t>> sources(frames.size());
+    for (size_t f = 0; f < frames.size(); ++f) sources[f] = {frame_inputs[f], frame_indices[f]};
+    options.inspect_fine_bundle(frames, result.state, bundle_options, priors, sources);
+  }
   absl::StatusOr<BundleSummary> bundle =
       SolveBundle(kin, priors, bundle_options, &frames, &result.state, threads);
   if (!bundle.ok()) return bundle.status();

@@ -28,6 +28,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -119,6 +120,15 @@ struct TrackingOptions {
   ModelTolerance model_tolerance;
   IdentifiabilityOptions identifiability;
   ConsistencyOptions consistency;
+  // For bench/bundle_solver_bench.cc, which solves the same problem with
+  // another solver: when set, called once with the fine joint solve's inputs
+  // just before it runs (its frames and starting state, its options, the
+  // priors, and each frame's (input index, session frame)). It only looks:
+  // the solve and the result are the same with or without it.
+  std::function<void(const AlignmentFrames& frames, const SiteTransformState& start,
+                     const BundleOptions& bundle, const SitePriors& priors,
+                     const std::vector<std::pair<int, int64_t>>& frame_sources)>
+      inspect_fine_bundle;
   // OK, or INVALID_ARGUMENT naming the field, its value and the rule.
   absl::Status Validate() const;
 };

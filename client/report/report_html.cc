@@ -13,7 +13,9 @@
 #include "absl/strings/str_join.h"
 #include "absl/time/time.h"
 #include "calib/pipeline/stage_proto.h"
+#include "client/report/joint_accuracy.h"
 #include "client/report/joint_series.h"
+#include "client/report/report_sections.h"
 #include "client/report/svg_plot.h"
 
 namespace calib::report {
@@ -21,15 +23,22 @@ namespace {
 
 using calib::v1::CalibrationResult;
 using calib::v1::JointResult;
+using internal::AppendCell;
+using internal::Anchor;
+using internal::E;
+using internal::kChartH;
+using internal::kManualColor;
+using internal::kNewColor;
+using internal::LastSegment;
+using internal::Mm;
+using internal::WarningCount;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-constexpr char kManualColor[] = "#e07b00";
-constexpr char kNewColor[] = "#1565c0";
 constexpr char kEstimateColor[] = "#555";
 constexpr char kDataColor[] = "#444";
 constexpr char kBandColor[] = "#e4edf8";
 // Chart sizes (px at 1:1; the page scales them to its grid cells).
-constexpr int kTimeChartW = 600, kCurveChartW = 400, kChartH = 250;
+constexpr int kTimeChartW = 600, kCurveChartW = 400;
 // Largest |parameters - curve_points| accepted as the same curve.
 constexpr double kCurvePointsToleranceDeg = 1e-3;
 // Plot-area width of the time chart, for the downsampling bins.
@@ -51,18 +60,37 @@ th{background:#eef0f4}th.l,td.l{text-align:left}
 .charts{display:grid;grid-template-columns:3fr 2fr 2fr;gap:8px}
 .pair{display:grid;grid-template-columns:minmax(0,1fr) auto;gap:16px;align-items:start}
 .pair svg.chart{max-width:640px}.pair>div{overflow-x:auto}
+.loops{display:grid;grid-template-columns:1fr 1fr;gap:8px;margin-top:8px}
+p.verdict{margin:2px 0 4px;font-weight:bold}
 svg.chart{width:100%;height:auto;display:block;background:#fff}
 .kept{background:#fff6e0;border-left:3px solid #e0a000;padding:3px 8px;margin:4px 0}
 .bad{color:#b00020}.ok{color:#1b7f3b}
 ul.warnings{margin:2px 0 4px;padding-left:20px;color:#8a5300;font-size:13px}
 .note{color:#666;font-size:13px}
 footer{color:#777;font-size:12px;margin-top:30px}
-@media (max-width:1000px){.charts,.pair{grid-template-columns:1fr}dl.meta{grid-template-columns:max-content 1fr}}
+@media (max-width:1000px){.charts,.pair,.loops{grid-template-columns:1fr}dl.meta{grid-template-columns:max-content 1fr}}
 )css";
 
-std::string E(absl::string_view text) { return EscapeXml(text); }
+// How to read the summary: the thresholds are VerdictThresholds' defaults
+// (joint_accuracy.h says why).
+constexpr char kVerdictNote[] =
+    "<p class=\"note\" id=\"verdicts\">How good each new calibration is: the 1σ band is the "
+    "engine's own 1-sigma uncertainty of the new curve's angle over the raw range the data "
+    "covered (drawn around the new curve on each joint's plots). \"manual − new\" is "
+    "|manual − new| / σ at the band's points where the manual table also covers the range, "
+    "as an RMS (and its maximum on the joint's card). Verdict: at 3σ RMS or more, "
+    "<b>new calibration recommended</b> (on simulated sessions the new curve's true RMS error "
+    "stays within 2σ for about 92% of the joints, so the manual table's difference is not the "
+    "new curve's own error); below 2σ, <b>no measurable difference</b>; in between, "
+    "<b>marginal</b>; a band wider than 1 deg RMS is too loose to judge a table: "
+    "<b>recalibrate with more range</b>. The verdicts use nothing but the result. "
+    "The marker-estimate scatter on each joint's card (the RMS of the per-frame marker "
+    "estimates about the new curve) is not the calibration's accuracy: it is mostly the noise "
+    "of the per-frame estimates, largest on the J1/J2 joints, whose middle and distal links are "
+    "only 2-3 cm long, so a millimetre of marker error is degrees of angle; the curve is fitted "
+    "to thousands of these estimates and its error is the band's, not the scatter's.</p>";
 
-std::string Mm(double metres) { return absl::StrFormat("%.2f", metres * 1e3); }
+
 std::string Deg(double deg) { return absl::StrFormat("%.3f", deg); }
 std::string Percent(double f) { return absl::StrFormat("%.0f%%", std::floor(f * 100 + 1e-9)); }
 
@@ -70,18 +98,6 @@ std::string Time(const google::protobuf::Timestamp& t) {
   if (t.seconds() == 0 && t.nanos() == 0) return "-";
   return absl::FormatTime("%Y-%m-%d %H:%M:%S UTC", absl::FromUnixSeconds(t.seconds()),
                           absl::UTCTimeZone());
-}
-
-std::string LastSegment(absl::string_view name) {
-  const size_t slash = name.rfind('/');
-  return std::string(slash == absl::string_view::npos ? name : name.substr(slash + 1));
-}
-
-// An id attribute for a joint's section: letters, digits, '-', '_'.
-std::string Anchor(absl::string_view joint) {
-  std::string id = "joint-";
-  for (char c : joint) id += std::isalnum(static_cast<unsigned char>(c)) || c == '-' ? c : '_';
-  return id;
 }
 
 // "weak_zero: markers cannot..." -> "weak_zero".
@@ -110,14 +126,13 @@ std::string KeptReason(v1::JointStatus status) {
 struct JointView {
   const JointResult* result = nullptr;
   JointCalibrations calibrations;
+  JointAccuracy accuracy;
   std::vector<std::string> problems;  // shown on the joint's card
 };
 
-void AppendCell(std::string& out, absl::string_view text, bool left = false) {
-  absl::StrAppend(&out, left ? "<td class=\"l\">" : "<td>", text, "</td>");
-}
 
-void AppendHeader(std::string& out, const ReportInput& in, const std::string& session) {
+void AppendHeader(std::string& out, const ReportInput& in, const std::string& session,
+                  const std::vector<JointView>& joints) {
   const calib::v1::Calibration& c = in.calibration;
   const CalibrationResult& r = in.result;
   const calib::v1::CalibrationSummary& s = c.summary();
@@ -154,14 +169,25 @@ void AppendHeader(std::string& out, const ReportInput& in, const std::string& se
        absl::StrCat(Mm(r.residual_rms_m()), " mm RMS over ", r.markers_size(), " markers"));
   item("joints", absl::StrFormat("%d calibrated, %d kept manual", s.joints_calibrated(),
                                  s.joints_kept_manual()));
+  std::map<Verdict, int> verdicts;
+  for (const JointView& v : joints) {
+    if (v.accuracy.verdict != Verdict::kNotFitted) ++verdicts[v.accuracy.verdict];
+  }
+  std::vector<std::string> tally;
+  for (const auto& [verdict, count] : verdicts) {
+    std::string name = VerdictName(verdict);
+    std::replace(name.begin(), name.end(), '_', ' ');
+    tally.push_back(absl::StrCat(count, " ", name));
+  }
+  item("verdicts", absl::StrCat("<a href=\"#verdicts\">",
+                                tally.empty() ? "none" : absl::StrJoin(tally, ", "), "</a>"));
   item("loop test mean", r.loop_test_size() == 0
                              ? std::string("no loop-closure session")
                              : absl::StrCat(Mm(s.loop_mean_manual_m()), " mm manual → ",
                                             Mm(s.loop_mean_new_m()), " mm new"));
-  int warnings = r.warnings_size();
-  for (const JointResult& j : r.joints()) warnings += j.warnings_size();
-  item("warnings", absl::StrCat("<a href=\"#warnings\">", r.warnings_size(), " general</a>, ",
-                                warnings - r.warnings_size(), " on joints"));
+  item("warnings", absl::StrCat("<a href=\"#warnings\">", WarningCount(r), "</a>: ",
+                                r.warnings_size(), " general, ", WarningCount(r) - r.warnings_size(),
+                                " on joints"));
   absl::StrAppend(&out, "</dl></header>");
 }
 
@@ -169,7 +195,8 @@ void AppendSummary(std::string& out, const std::vector<JointView>& joints) {
   absl::StrAppend(&out,
                   "<section id=\"summary\"><h2>Joints</h2><table class=\"summary\"><tr>"
                   "<th class=\"l\">joint</th><th class=\"l\">kind</th><th class=\"l\">status</th>"
-                  "<th>residual (deg)</th><th>samples</th><th>coverage</th>"
+                  "<th>1σ band (deg RMS)</th><th>manual − new (σ RMS)</th>"
+                  "<th class=\"l\">verdict</th><th>samples</th><th>coverage</th>"
                   "<th>max change vs manual (deg)</th><th class=\"l\">warnings</th></tr>");
   for (const JointView& v : joints) {
     const JointResult& j = *v.result;
@@ -184,14 +211,17 @@ void AppendSummary(std::string& out, const std::vector<JointView>& joints) {
                                    : E(pipeline::JointStatusProtoName(j.joint_status())),
                             j.loop_corrected() ? " (loop)" : ""),
                true);
-    AppendCell(out, fitted ? Deg(j.residual_rms_deg()) : "-");
+    AppendCell(out, fitted && j.sigma_band_size() > 0 ? Deg(j.sigma_rms_deg()) : "-");
+    AppendCell(out, std::isfinite(v.accuracy.z_rms) ? absl::StrFormat("%.1f", v.accuracy.z_rms)
+                                                     : "-");
+    AppendCell(out, E(v.accuracy.text), true);
     AppendCell(out, absl::StrCat(j.samples()));
     AppendCell(out, j.samples() > 0 ? Percent(j.covered_range_fraction()) : "-");
     AppendCell(out, fitted ? Deg(j.max_change_vs_manual_deg()) : "-");
     AppendCell(out, tags.empty() ? "" : absl::StrJoin(tags, ", "), true);
     absl::StrAppend(&out, "</tr>");
   }
-  absl::StrAppend(&out, "</table></section>");
+  absl::StrAppend(&out, "</table>", kVerdictNote, "</section>");
 }
 
 // The raw range of a joint's curve plots: the covered range and the data
@@ -247,6 +277,33 @@ void AddNewCurve(LineChart& chart, const JointView& v, double lo, double hi, boo
   chart.series.push_back(std::move(inside));
 }
 
+// The new curve's 1-sigma band (minus the manual table for the difference
+// plot), sampled between the band's points so a curved fit stays inside it.
+void AddSigmaBand(LineChart& chart, const JointView& v, bool minus_manual) {
+  const JointResult& j = *v.result;
+  if (j.sigma_band_size() < 2 || !v.calibrations.fresh) return;
+  if (minus_manual && !v.calibrations.manual) return;
+  constexpr int kSteps = 4;  // per band interval
+  YBand band;
+  band.label = "new ± 1σ";
+  band.color = kNewColor;
+  band.opacity = 0.22;
+  auto add = [&](double raw) {
+    double y = v.calibrations.fresh->AngleDegFromRaw(raw);
+    if (minus_manual) y -= v.calibrations.manual->AngleDegFromRaw(raw);
+    const double sigma = SigmaAtRaw(j, raw);
+    band.x.push_back(raw);
+    band.y_lo.push_back(y - sigma);
+    band.y_hi.push_back(y + sigma);
+  };
+  for (int i = 0; i + 1 < j.sigma_band_size(); ++i) {
+    const double r0 = j.sigma_band(i).raw(), r1 = j.sigma_band(i + 1).raw();
+    for (int s = 0; s < kSteps; ++s) add(r0 + (r1 - r0) * s / kSteps);
+  }
+  add(j.sigma_band(j.sigma_band_size() - 1).raw());
+  chart.areas.push_back(std::move(band));
+}
+
 std::string CurveChart(const JointView& v, bool difference) {
   const JointResult& j = *v.result;
   const auto [lo, hi] = CurveRange(v);
@@ -269,6 +326,7 @@ std::string CurveChart(const JointView& v, bool difference) {
     data.y.push_back(difference ? p.angle_deg() - manual->AngleDegFromRaw(p.raw()) : p.angle_deg());
   }
   if (!data.x.empty()) chart.series.push_back(std::move(data));
+  AddSigmaBand(chart, v, difference);
   if (difference) {
     chart.y_reference = 0;
     if (manual && v.calibrations.fresh) AddNewCurve(chart, v, lo, hi, true);
@@ -345,15 +403,28 @@ void AppendJoint(std::string& out, const JointView& v, const SessionTimeSeries* 
                   fitted ? "<span class=\"ok\">calibrated</span>" : "kept manual",
                   j.loop_corrected() ? " (corrected by loop closure)" : "", "</h3>");
   if (fitted) {
+    const JointAccuracy& a = v.accuracy;
+    absl::StrAppend(
+        &out, "<p class=\"verdict\" data-verdict=\"", VerdictName(a.verdict), "\">Verdict: ",
+        E(a.text),
+        std::isfinite(a.z_rms)
+            ? absl::StrFormat(" <span class=\"note\">(|manual − new| / σ over raw %.0f..%.0f, "
+                              "%d band points)</span>",
+                              a.shared_raw_min, a.shared_raw_max, a.points)
+            : "",
+        "</p>");
     absl::StrAppend(
         &out, "<p class=\"figures\">",
-        absl::StrFormat("residual %.3f deg RMS over %d samples; covers %s of the joint range "
-                        "(raw %.0f..%.0f); largest change vs manual %.3f deg; zero 1-sigma "
-                        "%.3f deg (site priors alone %.3f); raw outside the manual table %s",
-                        j.residual_rms_deg(), j.samples(), Percent(j.covered_range_fraction()),
-                        j.raw_min(), j.raw_max(), j.max_change_vs_manual_deg(), j.zero_sigma_deg(),
-                        j.zero_gauge_sigma_deg(), Percent(j.raw_outside_table_fraction())),
+        absl::StrFormat("covers %s of the joint range (raw %.0f..%.0f) with %d samples; largest "
+                        "change vs manual %.3f deg; zero 1-sigma %.3f deg (site priors alone "
+                        "%.3f); raw outside the manual table %s",
+                        Percent(j.covered_range_fraction()), j.raw_min(), j.raw_max(), j.samples(),
+                        j.max_change_vs_manual_deg(), j.zero_sigma_deg(), j.zero_gauge_sigma_deg(),
+                        Percent(j.raw_outside_table_fraction())),
         SigmaBandSentence(j),
+        absl::StrFormat("; marker-estimate scatter about the curve %.3f deg RMS (the per-frame "
+                        "estimates' noise, <a href=\"#verdicts\">not the curve's error</a>)",
+                        j.residual_rms_deg()),
         j.correction_offset_rad() != 0 || j.correction_gain() != 1
             ? absl::StrFormat("; correction on top of the fit%s: %+.3f deg, gain %.4f",
                               j.loop_corrected() ? " (with loop closure)" : "",
@@ -375,134 +446,6 @@ void AppendJoint(std::string& out, const JointView& v, const SessionTimeSeries* 
   }
   absl::StrAppend(&out, "<div class=\"charts\">", TimeChart(v, series, session),
                   CurveChart(v, false), CurveChart(v, true), "</div></section>");
-}
-
-void AppendLoopTest(std::string& out, const CalibrationResult& r) {
-  absl::StrAppend(&out, "<section id=\"loop-test\"><h2>Fingertip loop test</h2>");
-  if (r.loop_test_size() == 0) {
-    absl::StrAppend(&out, "<p class=\"note\">No loop-closure session took part.</p></section>");
-    return;
-  }
-  BarChart chart;
-  chart.title = "fingertip contact error per finger pair";
-  chart.value_axis = Axis("contact error", "mm");
-  chart.width_px = 620;
-  chart.css_class = "loop";
-  BarGroup manual_mean{"manual mean", kManualColor, {}}, new_mean{"new mean", kNewColor, {}};
-  BarGroup manual_p95{"manual p95", "#f4c38c", {}}, new_p95{"new p95", "#93b9e6", {}};
-  std::string table =
-      "<table class=\"loop\"><tr><th class=\"l\">session</th><th class=\"l\">tips</th>"
-      "<th class=\"l\">tables</th><th>frames</th><th>mean</th><th>median</th><th>p95</th>"
-      "<th>max (mm)</th></tr>";
-  for (const calib::v1::LoopTestResult& l : r.loop_test()) {
-    const std::string pair = absl::StrCat(l.thumb(), "–", l.finger());
-    chart.categories.push_back(absl::StrCat(pair, " (", LastSegment(l.session()), ")"));
-    // A manual side without frames was not computed.
-    const bool has_manual = l.manual().frames() > 0;
-    manual_mean.values.push_back(has_manual ? l.manual().mean_m() * 1e3 : kNaN);
-    manual_p95.values.push_back(has_manual ? l.manual().p95_m() * 1e3 : kNaN);
-    new_mean.values.push_back(l.calibrated().mean_m() * 1e3);
-    new_p95.values.push_back(l.calibrated().p95_m() * 1e3);
-    for (int side = 0; side < 2; ++side) {
-      const calib::v1::LoopTestStats& s = side == 0 ? l.manual() : l.calibrated();
-      if (side == 0 && !has_manual) continue;
-      absl::StrAppend(&table, "<tr data-pair=\"", E(pair), "\">");
-      AppendCell(table, E(LastSegment(l.session())), true);
-      AppendCell(table, E(pair), true);
-      AppendCell(table, side == 0 ? "manual" : "new", true);
-      AppendCell(table, absl::StrCat(s.frames()));
-      for (double m : {s.mean_m(), s.median_m(), s.p95_m(), s.max_m()}) AppendCell(table, Mm(m));
-      absl::StrAppend(&table, "</tr>");
-    }
-  }
-  chart.groups = {manual_mean, new_mean, manual_p95, new_p95};
-  absl::StrAppend(
-      &out, "<div class=\"pair\">", RenderBarChart(chart), "<div>", table,
-      "</table></div></div><p class=\"note\">Distance between the two fingertip points held "
-      "together, replayed through the model with the manual tables and with the new "
-      "calibration (paper IV-A).</p></section>");
-}
-
-void AppendMarkers(std::string& out, const CalibrationResult& r, const calib::v1::Robot& robot) {
-  absl::StrAppend(&out, "<section id=\"markers\"><h2>Markers</h2>");
-  if (r.markers_size() == 0) {
-    absl::StrAppend(&out, "<p class=\"note\">No markers in the result.</p></section>");
-    return;
-  }
-  std::map<std::string, std::string> bodies;
-  for (const calib::v1::Marker& m : robot.config().markers()) {
-    bodies[m.id()] = m.body().empty() ? absl::StrCat(m.extension(), " (extension)") : m.body();
-  }
-  BarChart chart;
-  chart.title = "marker residual and site shift";
-  chart.value_axis = Axis("distance", "mm");
-  chart.width_px = 560;
-  chart.bar_height_px = 8;
-  chart.css_class = "markers";
-  BarGroup residual{"residual RMS", "#6a51a3", {}},
-      shift{"site shift (identified − measured)", "#41ab5d", {}};
-  std::string table =
-      "<table class=\"markers\"><tr><th class=\"l\">marker</th><th class=\"l\">body</th>"
-      "<th>visible</th><th>outliers</th><th>measured (mm)</th><th>identified (mm)</th>"
-      "<th>shift (mm)</th></tr>";
-  auto xyz = [](const google::protobuf::RepeatedField<double>& v) {
-    if (v.size() != 3) return std::string("-");
-    // Values that round to zero print unsigned (no "-0.0").
-    auto mm = [](double m) { return std::abs(m) < 5e-5 ? 0.0 : m * 1e3; };
-    return absl::StrFormat("%.1f, %.1f, %.1f", mm(v[0]), mm(v[1]), mm(v[2]));
-  };
-  for (const calib::v1::MarkerResult& m : r.markers()) {
-    chart.categories.push_back(m.id());
-    residual.values.push_back(m.visible_samples() > 0 ? m.residual_rms_m() * 1e3 : kNaN);
-    shift.values.push_back(m.shift_m() * 1e3);
-    absl::StrAppend(&table, "<tr>");
-    AppendCell(table, E(m.id()), true);
-    AppendCell(table, E(bodies.count(m.id()) ? bodies[m.id()] : "?"), true);
-    AppendCell(table, absl::StrCat(m.visible_samples()));
-    AppendCell(table, absl::StrCat(m.outlier_samples()));
-    AppendCell(table, xyz(m.measured_m()));
-    AppendCell(table, xyz(m.identified_m()));
-    AppendCell(table, Mm(m.shift_m()));
-    absl::StrAppend(&table, "</tr>");
-  }
-  chart.groups = {residual, shift};
-  absl::StrAppend(
-      &out, "<div class=\"pair\">", RenderBarChart(chart), "<div>", table,
-      "</table></div></div><p class=\"note\">Positions in each marker's body frame; the residual "
-      "is the RMS distance between the tracked marker and its identified site over "
-      "the visible frames.</p></section>");
-}
-
-void AppendDetails(std::string& out, const CalibrationResult& r) {
-  absl::StrAppend(&out, "<section id=\"warnings\"><h2>Warnings</h2>");
-  if (r.warnings_size() == 0) {
-    absl::StrAppend(&out, "<p class=\"note\">None.</p>");
-  } else {
-    absl::StrAppend(&out, "<ul class=\"warnings\">");
-    for (const std::string& w : r.warnings()) absl::StrAppend(&out, "<li>", E(w), "</li>");
-    absl::StrAppend(&out, "</ul>");
-  }
-  absl::StrAppend(&out, "</section><section id=\"details\"><h2>Details</h2>");
-  std::vector<std::string> stages;
-  for (const v1::StageTime& t : r.stage_times()) {
-    stages.push_back(
-        absl::StrFormat("%s %.1f s", pipeline::StageProtoName(t.stage()), t.seconds()));
-  }
-  absl::StrAppend(&out, "<p>Stage times: ", E(absl::StrJoin(stages, "; ")),
-                  absl::StrFormat(". Alignment iterations: %d.</p>", r.alignment_iterations()));
-  if (r.rotation_size() == 9 && r.translation_m_size() == 3) {
-    const auto& R = r.rotation();
-    const auto& t = r.translation_m();
-    const double angle =
-        std::acos(std::clamp((R[0] + R[4] + R[8] - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
-    absl::StrAppend(
-        &out, absl::StrFormat("<p>Mocap → model transform (x_model = R x_mocap + t): rotation by "
-                              "%.2f deg, R = [%.5f %.5f %.5f; %.5f %.5f %.5f; %.5f %.5f %.5f], "
-                              "t = [%.2f, %.2f, %.2f] mm.</p>",
-                              angle, R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8],
-                              t[0] * 1e3, t[1] * 1e3, t[2] * 1e3));
-  }
-  absl::StrAppend(&out, "</section>");
 }
 
 }  // namespace
@@ -573,6 +516,8 @@ absl::StatusOr<std::string> BuildReportHtml(const ReportInput& in) {
         v.problems.push_back(std::string(fresh.status().message()));
       }
     }
+    v.accuracy = AssessJoint(j, v.calibrations.manual ? &*v.calibrations.manual : nullptr,
+                             v.calibrations.fresh ? &*v.calibrations.fresh : nullptr);
     calibrations[j.joint()] = v.calibrations;
     joints.push_back(std::move(v));
   }
@@ -600,7 +545,7 @@ absl::StatusOr<std::string> BuildReportHtml(const ReportInput& in) {
                   "<title>",
                   E(absl::StrCat("Calibration report: ", c.name())), "</title><style>", kStyle,
                   "</style></head><body><main>");
-  AppendHeader(out, in, session);
+  AppendHeader(out, in, session, joints);
   AppendSummary(out, joints);
   absl::StrAppend(&out, "<section id=\"joints\"><h2>Per joint</h2><p class=\"note\">");
   if (angles == nullptr) {
@@ -619,9 +564,9 @@ absl::StatusOr<std::string> BuildReportHtml(const ReportInput& in) {
                   "relative to the manual table.</p>");
   for (const JointView& v : joints) AppendJoint(out, v, series ? &*series : nullptr, session);
   absl::StrAppend(&out, "</section>");
-  AppendLoopTest(out, r);
-  AppendMarkers(out, r, in.robot);
-  AppendDetails(out, r);
+  internal::AppendLoopTest(out, r);
+  internal::AppendMarkers(out, r, in.robot);
+  internal::AppendDetails(out, r);
   absl::StrAppend(&out, "<footer>Generated by ", E(in.generator.empty() ? "calib" : in.generator),
                   ". Self-contained: inline SVG and CSS only.</footer></main></body></html>\n");
   return out;

@@ -10,19 +10,25 @@
 //
 // Sections, in order:
 //   - header: robot, calibration, state, times, sessions, clock offset,
-//     marker residual, counts, loop-test summary;
-//   - per-joint summary table (kind, status, residual, samples, coverage,
-//     max change vs manual, warnings), each row linking to its joint;
-//   - per joint: the angle over time (marker estimate vs manual vs new, on
-//     the mocap clock), the curve raw -> angle (manual vs new, the fit's
-//     data points, the covered raw range shaded), and the difference from
-//     the manual table (new - manual, data - manual); a joint that kept its
-//     manual calibration says why;
+//     marker residual, counts, the tally of verdicts, loop-test summary;
+//   - per-joint summary table (kind, status, the new curve's 1-sigma band,
+//     the manual table's difference from it in sigma, the verdict, samples,
+//     coverage, max change vs manual, warnings), each row linking to its
+//     joint, and how to read the verdicts (joint_accuracy.h: thresholds);
+//   - per joint: the verdict; the angle over time (marker estimate vs manual
+//     vs new, on the mocap clock), the curve raw -> angle (manual vs new ±
+//     1-sigma, the fit's data points, the covered raw range shaded), and the
+//     difference from the manual table (new - manual ± 1-sigma, data -
+//     manual); the marker-estimate scatter (residual_rms_deg) explained as
+//     the per-frame estimates' noise, not the curve's error; a joint that
+//     kept its manual calibration says why;
 //   - the fingertip loop test per session and finger pair (mean and p95,
-//     manual vs new, mm);
+//     manual vs new, mm) and per pair its contact error over time, manual
+//     vs new (LoopTestResult.time_s and the two error series);
 //   - markers: residual RMS and site shift (identified - measured) per
 //     marker, mm, and the positions in their body frames;
-//   - warnings, stage times, the mocap -> model transform.
+//   - warnings (every one the header counts: the result's and each
+//     joint's), stage times, the mocap -> model transform.
 //
 // Example:
 //   ReportInput input;

@@ -67,7 +67,24 @@ calib::v1::JointResult* AddFitted(calib::v1::CalibrationResult& r, const std::st
     const double raw = 1400 + 1200.0 * i / fit_samples;
     AddPoint(j->mutable_fit_samples(), raw, (raw - 2000) * 0.0009 * 180 / M_PI + 0.3);
   }
+  // A 1-sigma band of 0.05 deg at 21 points of the range.
+  for (int i = 0; i <= 20; ++i) {
+    calib::v1::SigmaPoint* p = j->add_sigma_band();
+    p->set_raw(1400 + 60 * i);
+    p->set_sigma_deg(0.05);
+  }
+  j->set_sigma_rms_deg(0.05);
   return j;
+}
+
+// The fitted curve's angle at `raw`, deg.
+double FittedDeg(double raw) { return (raw - 2000) * 0.0009 * 180 / M_PI; }
+
+// The section of `html` with id `id`.
+std::string Section(const std::string& html, const std::string& id) {
+  const size_t at = html.find(absl::StrCat("<section id=\"", id, "\""));
+  if (at == std::string::npos) return "";
+  return html.substr(at, html.find("</section>", at) - at);
 }
 
 // A hand-built succeeded calibration of three joints (two fitted, one kept
@@ -95,7 +112,13 @@ ReportInput MakeInput(double seconds = 5, double frame_hz = 100, int extra_joint
   std::vector<std::string> joints = {"FFJ3", "MFJ3"};
   for (int k = 0; k < extra_joints; ++k) joints.push_back(absl::StrCat("XXJ", k));
   for (const std::string& joint : joints) {
-    AddSensor(in.robot, joint, calib::v1::POTENTIOMETER, {{1000, -40}, {2000, 0}, {3000, 55}});
+    // MFJ3's manual table is the new curve itself: no measurable difference;
+    // the others' are degrees off it.
+    AddSensor(in.robot, joint, calib::v1::POTENTIOMETER,
+              joint == "MFJ3"
+                  ? std::vector<std::pair<double, double>>{{1000, FittedDeg(1000)},
+                                                          {3000, FittedDeg(3000)}}
+                  : std::vector<std::pair<double, double>>{{1000, -40}, {2000, 0}, {3000, 55}});
     AddFitted(r, joint, joint == "FFJ3" ? 0 : 400)  // FFJ3: fit_samples empty
         ->add_warnings("weak_zero: the priors of <m1> & m2 fix it only to 0.30 deg");
   }
@@ -130,11 +153,18 @@ ReportInput MakeInput(double seconds = 5, double frame_hz = 100, int extra_joint
   loop->mutable_calibrated()->set_frames(4800);
   loop->mutable_calibrated()->set_mean_m(0.00004);
   loop->mutable_calibrated()->set_p95_m(0.0001);
+  // 10 s of contact error: manual 2-3 mm, new 0.04 mm.
+  for (int i = 0; i < 400; ++i) {
+    loop->add_time_s(120 + 0.025 * i);
+    loop->add_manual_error_m(static_cast<float>(0.0025 + 0.0005 * std::sin(0.05 * i)));
+    loop->add_calibrated_error_m(0.00004f);
+  }
   calib::v1::LoopTestResult* no_manual = r.add_loop_test();
   *no_manual = *loop;
   no_manual->set_finger("mf");
   no_manual->set_session("robots/hand/sessions/loop-th-mf");
   no_manual->mutable_manual()->Clear();
+  no_manual->clear_manual_error_m();
   r.add_warnings("joint THJ5 keeps its manual calibration: <script>alert(1)</script>");
   for (const auto& [stage, seconds] :
        {std::pair{calib::v1::STAGE_ALIGNMENT, 5.5}, std::pair{calib::v1::STAGE_SENSOR_FIT, 1.25}}) {
@@ -245,6 +275,109 @@ TEST(BuildReportHtmlTest, KeptJointsSayWhyAndLoopPairsAreListed) {
   EXPECT_EQ(Count(*html, "<title>data points</title>"), 1);
   EXPECT_THAT(*html, HasSubstr("ffdistal"));
   EXPECT_THAT(*html, HasSubstr("1.2, 2.1, 30.5"));  // identified site, mm
+}
+
+// The section of joint `joint`'s card.
+std::string Card(const std::string& html, const std::string& joint) {
+  const size_t at = html.find(absl::StrCat("data-joint=\"", joint, "\""));
+  if (at == std::string::npos) return "";
+  return html.substr(at, html.find("</section>", at) - at);
+}
+
+TEST(BuildReportHtmlTest, EachJointShowsItsSigmaBandAndAVerdict) {
+  absl::StatusOr<std::string> html = BuildReportHtml(MakeInput());
+  ASSERT_TRUE(html.ok()) << html.status();
+  // The band around the new curve on both curve plots of each fitted joint.
+  for (const char* joint : {"FFJ3", "MFJ3"}) {
+    const std::string card = Card(*html, joint);
+    EXPECT_EQ(Count(card, "<path class=\"area\""), 2) << joint;
+    EXPECT_EQ(Count(card, "<title>new ± 1σ</title>"), 2) << joint;
+    EXPECT_EQ(Count(card, "<p class=\"verdict\""), 1) << joint;
+  }
+  EXPECT_EQ(Count(Card(*html, "THJ5"), "class=\"area\""), 0);
+  // FFJ3's manual table is degrees off a 0.05 deg band; MFJ3's is the curve.
+  EXPECT_THAT(Card(*html, "FFJ3"),
+              HasSubstr("data-verdict=\"new_recommended\">Verdict: manual differs by"));
+  EXPECT_THAT(Card(*html, "FFJ3"), HasSubstr("σ RMS (up to "));
+  EXPECT_THAT(Card(*html, "MFJ3"),
+              HasSubstr("data-verdict=\"no_measurable_difference\">Verdict: manual within 0.0σ "
+                        "RMS (up to 0.0σ): no measurable difference"));
+  EXPECT_THAT(Card(*html, "THJ5"), Not(HasSubstr("Verdict:")));
+  // The summary says it too, with the band's RMS; the header tallies them.
+  const std::string summary = Section(*html, "summary");
+  EXPECT_THAT(summary, HasSubstr("<th>1σ band (deg RMS)</th>"));
+  EXPECT_THAT(summary, HasSubstr("new calibration recommended"));
+  EXPECT_THAT(summary, HasSubstr("<td>0.050</td>"));
+  EXPECT_THAT(summary, HasSubstr("How good each new calibration is"));
+  EXPECT_THAT(*html, HasSubstr("1 new recommended, 1 no measurable difference</a>"));
+  // The residual is no longer the table's accuracy figure, and is explained.
+  EXPECT_THAT(summary, Not(HasSubstr("residual")));
+  EXPECT_THAT(Card(*html, "FFJ3"),
+              HasSubstr("marker-estimate scatter about the curve 0.210 deg RMS (the per-frame "
+                        "estimates' noise"));
+
+  // A band wider than 1 deg: recalibrate (MFJ3's table agrees with the curve).
+  ReportInput wide = MakeInput(1);
+  for (calib::v1::SigmaPoint& p : *wide.result.mutable_joints(1)->mutable_sigma_band()) {
+    p.set_sigma_deg(1.4);
+  }
+  wide.result.mutable_joints(1)->set_sigma_rms_deg(1.4);
+  html = BuildReportHtml(wide);
+  ASSERT_TRUE(html.ok()) << html.status();
+  EXPECT_THAT(Card(*html, "MFJ3"),
+              HasSubstr("Verdict: band wider than 1.0 deg (1.40 deg RMS): recalibrate with more "
+                        "range"));
+  // No band: no verdict, and nothing drawn.
+  ReportInput bandless = MakeInput(1);
+  bandless.result.mutable_joints(0)->clear_sigma_band();
+  html = BuildReportHtml(bandless);
+  ASSERT_TRUE(html.ok()) << html.status();
+  EXPECT_THAT(Card(*html, "FFJ3"), HasSubstr("data-verdict=\"no_band\""));
+  EXPECT_EQ(Count(Card(*html, "FFJ3"), "class=\"area\""), 0);
+}
+
+TEST(BuildReportHtmlTest, WarningsSectionListsEveryWarningTheHeaderCounts) {
+  absl::StatusOr<std::string> html = BuildReportHtml(MakeInput());
+  ASSERT_TRUE(html.ok()) << html.status();
+  // 1 general, FFJ3's and MFJ3's.
+  EXPECT_THAT(*html, HasSubstr("<a href=\"#warnings\">3</a>: 1 general, 2 on joints"));
+  const std::string warnings = Section(*html, "warnings");
+  EXPECT_THAT(warnings, HasSubstr("<h2>Warnings (3)</h2>"));
+  EXPECT_EQ(Count(warnings, "<li>"), 3);
+  EXPECT_THAT(warnings, HasSubstr("<li><a href=\"#joint-MFJ3\">MFJ3</a>: weak_zero: the priors "
+                                  "of &lt;m1&gt; &amp; m2"));
+  EXPECT_THAT(warnings, Not(HasSubstr("None.")));
+  // Joint warnings alone are listed too (the section used to say "None.").
+  ReportInput in = MakeInput(1);
+  in.result.clear_warnings();
+  html = BuildReportHtml(in);
+  ASSERT_TRUE(html.ok());
+  EXPECT_EQ(Count(Section(*html, "warnings"), "<li>"), 2);
+  EXPECT_THAT(Section(*html, "warnings"), Not(HasSubstr("None.")));
+}
+
+TEST(BuildReportHtmlTest, LoopTestDrawsTheContactErrorOverTimePerPair) {
+  absl::StatusOr<std::string> html = BuildReportHtml(MakeInput());
+  ASSERT_TRUE(html.ok()) << html.status();
+  const std::string loop = Section(*html, "loop-test");
+  EXPECT_EQ(Count(loop, "class=\"chart loop-time\""), 2);
+  EXPECT_THAT(loop, HasSubstr("th–ff: contact error over time (loop-th-ff)"));
+  EXPECT_THAT(loop, HasSubstr("th–mf: contact error over time (loop-th-mf)"));
+  EXPECT_THAT(loop, HasSubstr(">time since the first frame (s)</text>"));
+  // th-ff: manual and new; th-mf has no manual side.
+  EXPECT_EQ(Count(loop, "<path class=\"series\""), 3);
+  EXPECT_EQ(Count(loop, "<title>manual</title>"), 1);
+  EXPECT_EQ(Count(loop, "<title>new</title>"), 2);
+  // A result stored before the series existed: the charts say so.
+  ReportInput old = MakeInput(1);
+  for (calib::v1::LoopTestResult& l : *old.result.mutable_loop_test()) {
+    l.clear_time_s();
+    l.clear_manual_error_m();
+    l.clear_calibrated_error_m();
+  }
+  html = BuildReportHtml(old);
+  ASSERT_TRUE(html.ok());
+  EXPECT_EQ(Count(Section(*html, "loop-test"), ">no time series in this result"), 2);
 }
 
 TEST(BuildReportHtmlTest, ProblemsOfOneJointAreShownOnItsCard) {

@@ -81,6 +81,8 @@ class PathData {
     Command('h');
     Number(0);
   }
+  // Closes the current run (a filled shape's outline).
+  void Close() { Command('z'); }
   const std::string& str() const { return d_; }
 
  private:
@@ -109,10 +111,15 @@ class PathData {
   int64_t x_ = 0, y_ = 0;
 };
 
+std::string FillOpacity(double opacity) {
+  return absl::StrFormat(" fill-opacity=\"%.2f\"", opacity);
+}
+
 struct LegendItem {
   std::string label;
   std::string color;
   enum Kind { kLine, kDashed, kDot, kBox } kind;
+  double opacity = 1;  // of a box's fill
 };
 
 double LegendItemWidth(const LegendItem& item) { return 22 + TextWidthPx(item.label) + 14; }
@@ -158,13 +165,40 @@ void AppendLegend(std::string& out, const std::vector<LegendItem>& items, double
         break;
       case LegendItem::kBox:
         absl::StrAppend(&out, "<rect x=\"", Px(sx), "\" y=\"", Px(y - 5), "\" width=\"18\"",
-                        " height=\"10\" fill=\"", item.color, "\" stroke=\"#bbb\"/>");
+                        " height=\"10\" fill=\"", item.color, "\"",
+                        item.opacity < 1 ? FillOpacity(item.opacity) : "", " stroke=\"#bbb\"/>");
         break;
     }
     AppendText(out, sx + 22, y + 4, item.label);
     x += w;
   }
   absl::StrAppend(&out, "</g>");
+}
+
+// A YBand as one path: each finite run is outlined along y_hi forwards and
+// back along y_lo, then closed.
+void AppendArea(std::string& out, const YBand& a, const Scale& sx, const Scale& sy) {
+  PathData path;
+  auto finite = [&a](size_t i) {
+    return std::isfinite(a.x[i]) && std::isfinite(a.y_lo[i]) && std::isfinite(a.y_hi[i]);
+  };
+  for (size_t i = 0; i < a.x.size();) {
+    if (!finite(i)) {
+      ++i;
+      continue;
+    }
+    size_t end = i;
+    while (end < a.x.size() && finite(end)) ++end;
+    path.MoveTo(sx(a.x[i]), sy(a.y_hi[i]));
+    for (size_t k = i + 1; k < end; ++k) path.LineTo(sx(a.x[k]), sy(a.y_hi[k]));
+    for (size_t k = end; k-- > i;) path.LineTo(sx(a.x[k]), sy(a.y_lo[k]));
+    path.Close();
+    i = end;
+  }
+  if (path.str().empty()) return;
+  absl::StrAppend(&out, "<path class=\"area\" d=\"", path.str(), "\" fill=\"", a.color, "\"",
+                  FillOpacity(a.opacity), " stroke=\"none\"><title>", EscapeXml(a.label),
+                  "</title></path>");
 }
 
 void OpenSvg(std::string& out, int width, int height, absl::string_view css_class,
@@ -400,6 +434,22 @@ std::string RenderLineChart(const LineChart& chart) {
     }
   }
   for (const XBand& b : chart.bands) Extend({b.x_from, b.x_to}, x_lo, x_hi);
+  for (const YBand& a : chart.areas) {
+    CALIB_CHECK(a.x.size() == a.y_lo.size() && a.x.size() == a.y_hi.size())
+        << "area '" << a.label << "': " << a.x.size() << " x, " << a.y_lo.size() << " y_lo, "
+        << a.y_hi.size() << " y_hi";
+    for (size_t i = 0; i < a.x.size(); ++i) {
+      if (!std::isfinite(a.x[i]) || !std::isfinite(a.y_lo[i]) || !std::isfinite(a.y_hi[i])) {
+        continue;
+      }
+      if ((chart.x.min && a.x[i] < *chart.x.min) || (chart.x.max && a.x[i] > *chart.x.max)) {
+        continue;
+      }
+      any_point = true;
+      Extend({a.x[i]}, x_lo, x_hi);
+      Extend({a.y_lo[i], a.y_hi[i]}, y_lo, y_hi);
+    }
+  }
   if (chart.y_reference) Extend({*chart.y_reference}, y_lo, y_hi);
 
   std::vector<LegendItem> legend;
@@ -412,6 +462,9 @@ std::string RenderLineChart(const LineChart& chart) {
   }
   for (const XBand& b : chart.bands) {
     if (!b.label.empty()) legend.push_back({b.label, b.color, LegendItem::kBox});
+  }
+  for (const YBand& a : chart.areas) {
+    if (!a.label.empty()) legend.push_back({a.label, a.color, LegendItem::kBox, a.opacity});
   }
 
   const double width = chart.width_px, height = chart.height_px;
@@ -471,6 +524,7 @@ std::string RenderLineChart(const LineChart& chart) {
                     Px(std::max(0.0, x1 - x0)), "\" height=\"", Px(plot_h), "\" fill=\"", b.color,
                     "\"/>");
   }
+  for (const YBand& a : chart.areas) AppendArea(out, a, sx, sy);
   if (chart.y_reference) {
     absl::StrAppend(&out, "<path d=\"M0 ", Px(sy(*chart.y_reference)), "h", Px(plot_w),
                     "\" stroke=\"#999\" stroke-width=\"1\"/>");

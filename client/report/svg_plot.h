@@ -119,12 +119,27 @@ struct XBand {
   std::string color = "#e8eef7";
 };
 
+// A shaded area between two lines over x (e.g. a curve's 1-sigma band):
+// filled between y_lo and y_hi, drawn under the series and above the
+// XBands. x, y_lo and y_hi have the same length (CALIB_CHECK); a point with
+// a non-finite value breaks the area like NaN breaks a line. Its finite
+// values count towards the y range.
+struct YBand {
+  std::string label;  // legend text; empty: none
+  std::vector<double> x;
+  std::vector<double> y_lo;
+  std::vector<double> y_hi;
+  std::string color = "#1565c0";
+  double opacity = 0.2;
+};
+
 struct LineChart {
   std::string title;
   AxisSpec x;
   AxisSpec y;
   std::vector<Series> series;
   std::vector<XBand> bands;
+  std::vector<YBand> areas;
   // Horizontal reference line (e.g. y = 0 on a difference plot).
   std::optional<double> y_reference;
   // Outer size; the SVG scales with its container (viewBox) and keeps its

@@ -285,6 +285,43 @@ TEST(RenderLineChartTest, BandsAndEmptyCharts) {
   EXPECT_THAT(svg, HasSubstr(">no angles here</text>"));
 }
 
+TEST(RenderLineChartTest, AreasAreFilledBetweenTheirLinesAndNanBreaksThem) {
+  LineChart chart = TwoPointChart();
+  chart.areas.push_back({"new ± 1σ", {1, 2, 3, 4, 5}, {1, 2, kNaN, 4, 5}, {3, 4, 5, 6, 7}});
+  const std::string svg = RenderLineChart(chart);
+  tinyxml2::XMLDocument doc;
+  ASSERT_TRUE(ParseXml(svg, doc));
+  const auto areas = FindAll(doc.RootElement(), HasClass("area"));
+  ASSERT_EQ(areas.size(), 1u);
+  const std::string d = areas[0]->Attribute("d");
+  EXPECT_EQ(std::count(d.begin(), d.end(), 'z'), 2) << d;
+  const auto runs = SubPaths(d);
+  ASSERT_EQ(runs.size(), 2u);
+  // Out along y_hi, back along y_lo: (1, 3), (2, 4), (2, 2), (1, 1).
+  ASSERT_EQ(runs[0].size(), 4u);
+  const auto plot = FindAll(doc.RootElement(), HasClass("plot"))[0];
+  const double w = plot->DoubleAttribute("width"), h = plot->DoubleAttribute("height");
+  EXPECT_NEAR(runs[0][0].first, 0.1 * w, 0.1);
+  EXPECT_NEAR(runs[0][0].second, 0.7 * h, 0.1);
+  EXPECT_NEAR(runs[0][2].first, 0.2 * w, 0.1);
+  EXPECT_NEAR(runs[0][2].second, 0.8 * h, 0.1);
+  EXPECT_NEAR(runs[0][3].second, 0.9 * h, 0.1);
+  EXPECT_EQ(runs[1].size(), 4u);
+  EXPECT_THAT(svg, HasSubstr(">new ± 1σ</text>"));  // the legend
+  EXPECT_THAT(svg, HasSubstr("fill-opacity=\"0.20\""));
+
+  // Without a given y range the area widens it: y_hi = 20 reaches the top.
+  LineChart open = chart;
+  open.y = Axis("angle", "deg");
+  open.areas[0].y_hi = {3, 4, 5, 6, 20};
+  tinyxml2::XMLDocument open_doc;
+  ASSERT_TRUE(ParseXml(RenderLineChart(open), open_doc));
+  const auto open_runs =
+      SubPaths(FindAll(open_doc.RootElement(), HasClass("area"))[0]->Attribute("d"));
+  ASSERT_EQ(open_runs.size(), 2u);
+  EXPECT_NEAR(open_runs[1][1].second, 0, 0.1);  // (5, 20)
+}
+
 TEST(RenderBarChartTest, BarsAreProportionalAndNanIsMarked) {
   BarChart chart;
   chart.title = "loop test";

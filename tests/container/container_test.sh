@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Container test: builds the calib image (docker/Dockerfile), runs it as users would
 # (--cpus 2, a named volume, a published loopback port) and drives it from the host:
-#   health -> admin token from the volume -> robot + session + upload through the
-#   published port -> podman restart -> health -> the session reads back unchanged,
+#   health (the container's own HEALTHCHECK status) -> admin token via `calibd token print`
+#   -> robot + session + upload through the published port -> podman restart -> health ->
+#   the session reads back unchanged,
 # and checks the image metadata and calibd's cgroup-capped core budget.
 #
 #   tests/container/container_test.sh             # from anywhere; run by scripts/test.sh
@@ -34,6 +35,7 @@ passed=0
 failed=0
 container_started=0
 volume_created=0
+health_loop_pid=
 declare -a timings=()
 
 log() { echo "container_test: $*"; }
@@ -59,6 +61,7 @@ fatal() {
 cleanup() {
   local rc=$?
   set +e
+  if [[ -n "$health_loop_pid" ]]; then kill "$health_loop_pid" 2>/dev/null; fi
   if ((container_started)); then podman rm -f -t 0 "$NAME" >/dev/null 2>&1; fi
   if ((volume_created)); then podman volume rm -f "$VOLUME" >/dev/null 2>&1; fi
   rm -rf "$WORK"
@@ -135,20 +138,26 @@ podman volume create "$VOLUME" >/dev/null
 volume_created=1
 # 127.0.0.1::50051: podman picks a free loopback port (no race with other tests).
 # (stderr to a file: without systemd podman complains that it cannot add a healthcheck
-# timer; the health is polled with `podman healthcheck run` below instead.)
+# timer, and the check never runs; docker/podman-healthcheck.sh then runs it, as users do.)
 if ! podman run -d --name "$NAME" --cpus "$CPUS" -p 127.0.0.1::50051 \
     -v "$VOLUME:/var/lib/calib" "$IMAGE" >/dev/null 2>"$WORK/podman.err"; then
   sed 's/^/  | /' "$WORK/podman.err"
   fatal "podman run failed"
 fi
 container_started=1
+if grep -q 'systemd connection' "$WORK/podman.err"; then
+  log "no systemd: the HEALTHCHECK runs from docker/podman-healthcheck.sh"
+  "$ROOT/docker/podman-healthcheck.sh" "$NAME" 1 &
+  health_loop_pid=$!
+fi
 
 published_port() {
   podman port "$NAME" 50051/tcp | head -1 | sed 's/.*://'
 }
 
-# Waits until the container's own HEALTHCHECK and calibctl health from the host both
-# report SERVING, bounded by HEALTH_TIMEOUT_S; fails fast when the container exits.
+# Waits until the container's own HEALTHCHECK status is healthy (podman's systemd timer or
+# docker/podman-healthcheck.sh ran it) and calibctl health from the host reports SERVING,
+# bounded by HEALTH_TIMEOUT_S; fails fast when the container exits.
 wait_healthy() {
   local deadline=$((SECONDS + HEALTH_TIMEOUT_S)) state
   while ((SECONDS < deadline)); do
@@ -158,7 +167,7 @@ wait_healthy() {
       return 1
     fi
     PORT=$(published_port)
-    if podman healthcheck run "$NAME" >/dev/null 2>&1 &&
+    if [[ $(podman inspect --format '{{.State.Health.Status}}' "$NAME") == healthy ]] &&
         timeout 10 "$CALIBCTL" --server "127.0.0.1:$PORT" --timeout 3 health >/dev/null 2>&1; then
       return 0
     fi
@@ -170,17 +179,18 @@ wait_healthy() {
 
 t0=$SECONDS
 if wait_healthy; then
-  pass "healthy after start ($((SECONDS - t0))s; podman healthcheck run and host calibctl health on 127.0.0.1:$PORT)"
+  pass "healthy after start ($((SECONDS - t0))s; the container's health status and host calibctl health on 127.0.0.1:$PORT)"
 else
   fatal "calibd did not become healthy after start"
 fi
 phase_end
 
 # ---------------------------------------------------------------- admin token, core budget
-# The admin token calibd wrote on first start, read from the volume; it must be 0600 and
-# owned by calib.
-if TOKEN=$(podman exec "$NAME" cat /var/lib/calib/calib.db.admin-token) && [[ -n "$TOKEN" ]]; then
-  TOKEN=$(echo "$TOKEN" | tr -d '[:space:]')
+# The admin token calibd wrote on first start, as the README reads it: `calibd token print`,
+# nothing but the token on stdout (no CR, no tool output). The file must be 0600, owned by calib.
+if TOKEN=$(podman exec "$NAME" calibd token print --db /var/lib/calib/calib.db) &&
+    [[ "$TOKEN" =~ ^calib_[0-9a-f]{40}$ ]]; then
+  pass "calibd token print gives exactly the admin token"
   mode=$(podman exec "$NAME" stat -c '%a %U' /var/lib/calib/calib.db.admin-token)
   if [[ "$mode" == "600 calib" ]]; then
     pass "admin token read from the volume (mode $mode)"
@@ -188,7 +198,7 @@ if TOKEN=$(podman exec "$NAME" cat /var/lib/calib/calib.db.admin-token) && [[ -n
     fail "admin token file is '$mode', expected '600 calib'"
   fi
 else
-  fatal "no admin token at /var/lib/calib/calib.db.admin-token"
+  fatal "calibd token print did not print the admin token alone: '$(printf %q "${TOKEN:-}")'"
 fi
 
 # calibd caps its core budget by the container's CPU quota (--cpus 2 -> cgroup quota 2).
@@ -286,7 +296,7 @@ else
   fail "session show after restart: got '${counts:-error}', expected '$expected'"
 fi
 # The same admin token still works and no new one was written.
-token_after=$(podman exec "$NAME" cat /var/lib/calib/calib.db.admin-token | tr -d '[:space:]')
+token_after=$(podman exec "$NAME" calibd token print --db /var/lib/calib/calib.db)
 if [[ "$token_after" == "$TOKEN" ]]; then
   pass "admin token unchanged across restart"
 else

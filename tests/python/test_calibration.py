@@ -18,9 +18,9 @@ import unittest
 sys.path.insert(0, os.environ.get("CALIB_PYTHON_STUBS", "build/python"))
 sys.path.insert(0, os.path.dirname(__file__))
 
-from calib.v1 import calib_service_pb2 as api  # noqa: E402
-from calib.v1 import calib_service_pb2_grpc as api_grpc  # noqa: E402
-from calib.v1 import calibration_pb2  # noqa: E402
+from calib_client.calib.v1 import calib_service_pb2 as api  # noqa: E402
+from calib_client.calib.v1 import calib_service_pb2_grpc as api_grpc  # noqa: E402
+from calib_client.calib.v1 import calibration_pb2  # noqa: E402
 from test_data_plane import Calibd  # noqa: E402
 
 
@@ -101,6 +101,15 @@ class CalibrationFlowTest(unittest.TestCase):
             calibration="robots/py-hand/calibrations/manual",
             session="robots/py-hand/sessions/loop-th-ff"), metadata=md)
         self.assertLess(new.calibrated.mean_m, manual.calibrated.mean_m)
+        # The contact error over time, manual vs new on one time axis, and
+        # the same figures as the series summarises.
+        self.assertGreater(len(new.time_s), 10)
+        self.assertLessEqual(len(new.time_s), 400)
+        self.assertEqual(len(new.calibrated_error_m), len(new.time_s))
+        self.assertEqual(len(new.manual_error_m), len(new.time_s))
+        self.assertEqual(list(new.time_s), sorted(new.time_s))
+        self.assertLessEqual(max(new.calibrated_error_m), new.calibrated.max_m + 1e-9)
+        self.assertLess(sum(new.calibrated_error_m), sum(new.manual_error_m))
 
         exported = self.stub.ExportCalibration(api.ExportCalibrationRequest(
             name=created.name, format=api.ExportCalibrationRequest.JSON), metadata=md)

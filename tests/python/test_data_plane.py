@@ -1,7 +1,7 @@
 """The data plane from Python, through the generated stubs, against a real calibd.
 
 Run by ctest (python_data_plane_test), which sets CALIBD, CALIB_MODELS_DIR and
-CALIB_PYTHON_STUBS (the build's generated stubs, build/python).
+CALIB_PYTHON_STUBS (build/python, where the build assembles calib_client).
 """
 import json
 import math
@@ -15,10 +15,10 @@ import unittest
 sys.path.insert(0, os.environ.get("CALIB_PYTHON_STUBS", "build/python"))
 
 import grpc  # noqa: E402
-from calib.v1 import calib_service_pb2 as api  # noqa: E402
-from calib.v1 import calib_service_pb2_grpc as api_grpc  # noqa: E402
-from calib.v1 import robot_pb2, session_pb2  # noqa: E402
-from grpc_health.v1 import health_pb2, health_pb2_grpc  # noqa: E402
+from calib_client.calib.v1 import calib_service_pb2 as api  # noqa: E402
+from calib_client.calib.v1 import calib_service_pb2_grpc as api_grpc  # noqa: E402
+from calib_client.calib.v1 import robot_pb2, session_pb2  # noqa: E402
+from calib_client.grpc_health.v1 import health_pb2, health_pb2_grpc  # noqa: E402
 
 
 class Calibd:

@@ -23,6 +23,11 @@ absl::Status LoopTestOptions::Validate() const {
     return absl::InvalidArgumentError(absl::StrFormat(
         "LoopTestOptions.max_frames = %d: must be >= 0 (0 = every frame)", max_frames));
   }
+  if (series_max_points < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("LoopTestOptions.series_max_points = %d: must be >= 0 (0 = no series)",
+                        series_max_points));
+  }
   return absl::OkStatus();
 }
 
@@ -117,6 +122,43 @@ absl::StatusOr<LoopFrames> ResampleLoopFrames(const HandKinematics& kin, const S
   return out;
 }
 
+absl::StatusOr<LoopTipPoser> LoopTipPoser::Create(const HandKinematics& kin,
+                                                   const LoopFrames& frames) {
+  absl::StatusOr<MjDataPtr> data = kin.composed().model.MakeData();
+  if (!data.ok()) return data.status();
+  return LoopTipPoser(kin, frames, *std::move(data));
+}
+
+LoopTipPoser::LoopTipPoser(const HandKinematics& kin, const LoopFrames& frames, MjDataPtr data)
+    : kin_(&kin), frames_(&frames), data_(std::move(data)) {
+  const ComposedModel& composed = kin.composed();
+  const mjModel& m = composed.model.mj();
+  q_.resize(composed.num_sensors());
+  for (int k = 0; k < composed.num_sensors(); ++k) {
+    q_[k] = m.qpos0[composed.sensor_qpos_addresses[k]];
+  }
+  contact_m_ = composed.spec.fingertips[frames.thumb].radius_m +
+               composed.spec.fingertips[frames.finger].radius_m;
+  thumb_site_ = composed.fingertip_site_ids[frames.thumb];
+  finger_site_ = composed.fingertip_site_ids[frames.finger];
+}
+
+void LoopTipPoser::Pose(size_t f, const std::vector<JointCalibration>& calibration) {
+  for (size_t c = 0; c < frames_->joints.size(); ++c) {
+    const int k = frames_->joints[c];
+    q_[k] = calibration[k].AngleRadFromRaw(frames_->Raw(f, c));
+  }
+  kin_->composed().SetPose(q_, data_.get());
+}
+
+Eigen::Map<const Eigen::Vector3d> LoopTipPoser::thumb() const {
+  return Eigen::Map<const Eigen::Vector3d>(data_->site_xpos + 3 * thumb_site_);
+}
+
+Eigen::Map<const Eigen::Vector3d> LoopTipPoser::finger() const {
+  return Eigen::Map<const Eigen::Vector3d>(data_->site_xpos + 3 * finger_site_);
+}
+
 absl::StatusOr<LoopTestStats> RunLoopTest(const HandKinematics& kin, const SessionData& loop,
                                           const std::vector<JointCalibration>& calibration,
                                           const LoopTestOptions& options) {
@@ -131,28 +173,12 @@ absl::StatusOr<LoopTestStats> RunLoopTest(const HandKinematics& kin, const Sessi
       ResampleLoopFrames(kin, loop, options.clock_offset_s, options.max_frames);
   if (!frames.ok()) return frames.status();
 
-  absl::StatusOr<MjDataPtr> data = composed.model.MakeData();
-  if (!data.ok()) return data.status();
-  const mjModel& m = composed.model.mj();
-  // Joints that move neither tip keep qpos0: they cannot change the distance.
-  Eigen::VectorXd q(composed.num_sensors());
-  for (int k = 0; k < composed.num_sensors(); ++k) {
-    q[k] = m.qpos0[composed.sensor_qpos_addresses[k]];
-  }
-  const double contact_m = composed.spec.fingertips[frames->thumb].radius_m +
-                           composed.spec.fingertips[frames->finger].radius_m;
-  const int th_site = composed.fingertip_site_ids[frames->thumb];
-  const int fi_site = composed.fingertip_site_ids[frames->finger];
+  absl::StatusOr<LoopTipPoser> tips = LoopTipPoser::Create(kin, *frames);
+  if (!tips.ok()) return tips.status();
   std::vector<double> errors(frames->frames.size());
   for (size_t f = 0; f < frames->frames.size(); ++f) {
-    for (size_t c = 0; c < frames->joints.size(); ++c) {
-      const int k = frames->joints[c];
-      q[k] = calibration[k].AngleRadFromRaw(frames->Raw(f, c));
-    }
-    composed.SetPose(q, data->get());
-    const Eigen::Map<const Eigen::Vector3d> th((*data)->site_xpos + 3 * th_site);
-    const Eigen::Map<const Eigen::Vector3d> fi((*data)->site_xpos + 3 * fi_site);
-    errors[f] = std::abs((th - fi).norm() - contact_m);
+    tips->Pose(f, calibration);
+    errors[f] = std::abs((tips->thumb() - tips->finger()).norm() - tips->contact_m());
   }
   CALIB_CHECK(!errors.empty()) << "ResampleLoopFrames returned no frames";
 
@@ -160,6 +186,16 @@ absl::StatusOr<LoopTestStats> RunLoopTest(const HandKinematics& kin, const Sessi
   stats.thumb = loop.loop_fingertips[0];
   stats.finger = loop.loop_fingertips[1];
   stats.frames = static_cast<int64_t>(errors.size());
+  const size_t total = errors.size();
+  const size_t points = std::min(total, static_cast<size_t>(options.series_max_points));
+  stats.series_time_s.reserve(points);
+  stats.series_error_m.reserve(points);
+  for (size_t i = 0; i < points; ++i) {
+    // Evenly strided as in ResampleLoopFrames: increasing for points <= total.
+    const size_t f = i * total / points;
+    stats.series_time_s.push_back(loop.mocap_timestamps_s[static_cast<size_t>(frames->frames[f])]);
+    stats.series_error_m.push_back(errors[f]);
+  }
   double sum = 0;
   for (double e : errors) sum += e;
   stats.mean_m = sum / static_cast<double>(errors.size());

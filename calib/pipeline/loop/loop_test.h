@@ -25,6 +25,7 @@
 #ifndef CALIB_CALIB_PIPELINE_LOOP_LOOP_TEST_H_
 #define CALIB_CALIB_PIPELINE_LOOP_LOOP_TEST_H_
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -46,6 +47,10 @@ struct LoopTestOptions {
   // evenly strided over them (>= 0). A 480 Hz session is heavily
   // oversampled for this test, so a few thousand frames give the same figures.
   int max_frames = 0;
+  // 0 = no time series; else LoopTestStats carries at most this many
+  // (time, error) points of the frames evaluated, an even subset in time
+  // order, for the paper's contact error over time figure (>= 0).
+  int series_max_points = 0;
 
   // OK, or INVALID_ARGUMENT naming the field, its value and the rule.
   absl::Status Validate() const;
@@ -57,6 +62,11 @@ struct LoopTestStats {
   // Contact error |distance between tip centres - (r_thumb + r_finger)|,
   // metres, over the frames evaluated (p95: nearest rank).
   double mean_m = 0, median_m = 0, p95_m = 0, max_m = 0;
+  // The error over time (LoopTestOptions::series_max_points of the frames,
+  // mocap clock, metres); the same frames for any calibration of the same
+  // session and options.
+  std::vector<double> series_time_s;
+  std::vector<double> series_error_m;
 };
 
 // Runs the loop test of `loop` with `calibration` (one per sensor, spec.sensors
@@ -93,6 +103,35 @@ struct LoopFrames {
 // except for the calibration's.
 absl::StatusOr<LoopFrames> ResampleLoopFrames(const HandKinematics& kin, const SessionData& loop,
                                               double clock_offset_s, int max_frames);
+
+// The two fingertips of a loop session posed frame by frame under a
+// calibration (FK on the composed model): the joints `frames` reads come
+// from their raw values, every other joint stays at qpos0, which cannot
+// change the tips' distance. Both the loop test and loop_consistency.h pose
+// the tips this way.
+class LoopTipPoser {
+ public:
+  // `kin` and `frames` must outlive the poser.
+  static absl::StatusOr<LoopTipPoser> Create(const HandKinematics& kin, const LoopFrames& frames);
+
+  // Poses frame f (index into frames.frames) with `calibration` (spec.sensors order).
+  void Pose(size_t f, const std::vector<JointCalibration>& calibration);
+  // After Pose: the tip centres (model frame, metres) and the FK data.
+  Eigen::Map<const Eigen::Vector3d> thumb() const;
+  Eigen::Map<const Eigen::Vector3d> finger() const;
+  const mjData& data() const { return *data_; }
+  // r_thumb + r_finger, metres: the centres' distance at contact.
+  double contact_m() const { return contact_m_; }
+
+ private:
+  LoopTipPoser(const HandKinematics& kin, const LoopFrames& frames, MjDataPtr data);
+  const HandKinematics* kin_;
+  const LoopFrames* frames_;
+  MjDataPtr data_;
+  Eigen::VectorXd q_;
+  double contact_m_ = 0;
+  int thumb_site_ = -1, finger_site_ = -1;
+};
 
 }  // namespace calib::pipeline
 

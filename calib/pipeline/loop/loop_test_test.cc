@@ -147,6 +147,43 @@ TEST(RunLoopTest, MaxFramesTakesAnEvenSubsetWithTheSameFigures) {
   EXPECT_LE(some->max_m, all->max_m);
 }
 
+TEST(RunLoopTest, SeriesIsAnEvenSubsetOfTheFramesErrors) {
+  const Fixture& h = Hand();
+  LoopTestOptions options = Aligned();
+  options.max_frames = 2000;
+  absl::StatusOr<LoopTestStats> none = RunLoopTest(h.kin, h.sessions[1], h.manual, options);
+  options.series_max_points = 400;
+  absl::StatusOr<LoopTestStats> manual = RunLoopTest(h.kin, h.sessions[1], h.manual, options);
+  absl::StatusOr<LoopTestStats> truth = RunLoopTest(h.kin, h.sessions[1], h.truth, options);
+  ASSERT_TRUE(none.ok() && manual.ok() && truth.ok());
+  EXPECT_TRUE(none->series_time_s.empty());
+  EXPECT_TRUE(none->series_error_m.empty());
+  ASSERT_EQ(manual->series_time_s.size(), 400u);
+  ASSERT_EQ(manual->series_error_m.size(), 400u);
+  // Any calibration of the same session and options: the same frames.
+  EXPECT_EQ(truth->series_time_s, manual->series_time_s);
+  // In time order over the session, on its mocap clock; each point is one
+  // of the frames' errors, so none exceeds the maximum.
+  const std::vector<double>& t = manual->series_time_s;
+  EXPECT_TRUE(std::is_sorted(t.begin(), t.end()));
+  EXPECT_LT(t.front() - h.sessions[1].mocap_timestamps_s.front(), 0.05);
+  EXPECT_LT(h.sessions[1].mocap_timestamps_s.back() - t.back(), 0.1);
+  double sum = 0;
+  for (double e : manual->series_error_m) {
+    EXPECT_LE(e, manual->max_m);
+    sum += e;
+  }
+  // The manual error varies smoothly with the pose: 400 points see it all.
+  EXPECT_NEAR(sum / 400, manual->mean_m, 0.05 * manual->mean_m);
+  EXPECT_LT(*std::max_element(truth->series_error_m.begin(), truth->series_error_m.end()),
+            kTrueMaxBoundM);
+  // Fewer frames than points: every frame, once.
+  options.max_frames = 50;
+  absl::StatusOr<LoopTestStats> few = RunLoopTest(h.kin, h.sessions[1], h.manual, options);
+  ASSERT_TRUE(few.ok());
+  EXPECT_EQ(few->series_time_s.size(), 50u);
+}
+
 TEST(RunLoopTest, IsBlindToTheClockOffset) {
   // Every pose of a loop session is a contact pose, so with the true curves
   // reading the sensors 50 ms late gives other contact poses, not a larger
@@ -175,6 +212,10 @@ TEST(RunLoopTest, RejectsBadOptions) {
   s = RunLoopTest(h.kin, h.sessions[1], h.truth, options);
   EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(s.status().message(), HasSubstr("clock_offset_s"));
+  options = {.series_max_points = -3};
+  s = RunLoopTest(h.kin, h.sessions[1], h.truth, options);
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.status().message(), HasSubstr("series_max_points = -3"));
 }
 
 TEST(RunLoopTest, RejectsATrackingSession) {

@@ -1,0 +1,5 @@
+#md" file="mg"/>
+    <robot nmea="j2 0 0"/>
+ÿÿÿÿÿÿÿÿÿÿÿÿ >
+  </worldbody>
+</mujoco>
