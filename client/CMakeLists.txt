@@ -1,17 +1,13 @@
 # calibctl, the command-line client, and calib_client, the library under it
-# (connection settings, token-carrying channel, uploader, CSV and config
-# file formats).
+# (connection settings, token-carrying channel, uploader, config file; the
+# sample and calibration file formats are formats/).
 
 add_library(calib_client STATIC
-  batching.cc
-  c3d_mocap.cc
   client.cc
   config_file.cc
-  csv.cc
-  shadow_calibration.cc
-  shadow_table_defects.cc
   uploader.cc)
 target_link_libraries(calib_client PUBLIC
+  calib_formats
   calib_compose
   calib_io
   calib_proto
@@ -50,14 +46,9 @@ if(TARGET CLI11::CLI11)
   target_link_libraries(calibctl PRIVATE CLI11::CLI11)
 endif()
 
-calib_test(csv_test DEPS calib_client)
-calib_test(batching_test DEPS calib_client)
 calib_test(config_file_test DEPS calib_client)
 calib_test(client_test DEPS calib_client)
 calib_test(uploader_test DEPS calib_client)
-calib_test(c3d_mocap_test DEPS calib_client)
-# The round trip imports ExportShadowYaml output (server/calibration_export.h).
-calib_test(shadow_calibration_test DEPS calib_client calib_export)
 
 # calibctl end to end: the binary against a real calibd ($CALIBCTL, $CALIBD).
 calib_test(calibctl_e2e_test DEPS calib_client calib_test_support LABELS integration)

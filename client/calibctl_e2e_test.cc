@@ -12,8 +12,8 @@
 #include <vector>
 
 #include "absl/status/status.h"
-#include "client/batching.h"
-#include "client/csv.h"
+#include "formats/batching.h"
+#include "formats/csv.h"
 #include "tests/calibctl_fixture.h"
 #include "tests/test_data.h"
 
@@ -32,7 +32,7 @@ class CalibctlTest : public calib::testing::CalibctlFixture {
   // for the built-in robot; returns the tables as written.
   void WriteSessionFiles(int batches) {
     const calib::v1::RobotConfig config = calib::testing::BuiltinConfig();
-    SampleCollector collector;
+    formats::SampleCollector collector;
     for (int seq = 0; seq < batches; ++seq) {
       calib::testing::BatchSpec spec;
       spec.seq = seq;
@@ -42,12 +42,12 @@ class CalibctlTest : public calib::testing::CalibctlFixture {
     sensors_ = collector.TakeSensors();
     mocap_path_ = dir_ + "/mocap.csv";
     sensors_path_ = dir_ + "/sensors.csv";
-    ASSERT_TRUE(WriteMocapCsv(mocap_, LengthUnit::kMillimetre, mocap_path_).ok());
-    ASSERT_TRUE(WriteSensorCsv(sensors_, sensors_path_).ok());
+    ASSERT_TRUE(formats::WriteMocapCsv(mocap_, formats::LengthUnit::kMillimetre, mocap_path_).ok());
+    ASSERT_TRUE(formats::WriteSensorCsv(sensors_, sensors_path_).ok());
   }
 
-  MocapTable mocap_;
-  SensorTable sensors_;
+  formats::MocapTable mocap_;
+  formats::SensorTable sensors_;
   std::string mocap_path_, sensors_path_;
 };
 

@@ -22,7 +22,7 @@ using ::testing::SizeIs;
 using ::testing::StartsWith;
 
 // Test files, relative to the repository root (the tests' working dir).
-constexpr char kData[] = "client/testdata/shadow/";
+constexpr char kData[] = "formats/testdata/shadow/";
 
 using calib::testing::CommandRun;
 
@@ -64,7 +64,7 @@ TEST_F(RobotImportTest, BuiltinRobotGetsTheFilesTablesAndKeepsTheRest) {
   CommandRun run = Admin({"robot", "create", "hand-1", "--builtin", "shadow_hand",
                           "--manual-calibration", std::string(kData) + "list_form.yaml"});
   ASSERT_EQ(run.exit_code, 0) << run.err;
-  EXPECT_THAT(run.out, StartsWith("manual calibration from client/testdata/shadow/list_form.yaml:\n"
+  EXPECT_THAT(run.out, StartsWith("manual calibration from formats/testdata/shadow/list_form.yaml:\n"
                                   "  imported (3): WRJ2 FFJ4 FFJ3\n"
                                   "  kept the config's table (21): WRJ1 FFJ2 FFJ1 "));
   EXPECT_THAT(run.out, HasSubstr("\ncreated robots/hand-1 (24 joints, 24 sensors, "));
@@ -88,9 +88,9 @@ TEST_F(RobotImportTest, DefectiveFileCreatesNothingUntilRepaired) {
       {"robot", "create", "hand-2", "--builtin", "shadow_hand", "--manual-calibration", file});
   EXPECT_EQ(run.exit_code, 13);
   EXPECT_EQ(run.out, "");
-  EXPECT_THAT(run.err, StartsWith("calibctl: INVALID_ARGUMENT: client/testdata/shadow/"
+  EXPECT_THAT(run.err, StartsWith("calibctl: INVALID_ARGUMENT: formats/testdata/shadow/"
                                   "repairable.yaml: 3 problems; nothing imported:\n"));
-  EXPECT_THAT(run.err, HasSubstr("\n  client/testdata/shadow/repairable.yaml:5: FFJ2: not "
+  EXPECT_THAT(run.err, HasSubstr("\n  formats/testdata/shadow/repairable.yaml:5: FFJ2: not "
                                  "monotonic: raw 1162 -> 0 deg, 1316.06 -> 90 deg, 1737.96 -> "
                                  "67.5 deg, 2163.96 -> 45 deg, 2612.7 -> 22.5 deg (in raw order; "
                                  "the angle rises then falls)\n"));
@@ -109,7 +109,7 @@ TEST_F(RobotImportTest, DefectiveFileCreatesNothingUntilRepaired) {
   run = Admin({"robot", "create", "hand-2", "--builtin", "shadow_hand", "--manual-calibration",
                file, "--repair-tables"});
   EXPECT_EQ(run.exit_code, 13);
-  EXPECT_THAT(run.err, HasSubstr("1 problem; nothing imported:\n  client/testdata/shadow/"
+  EXPECT_THAT(run.err, HasSubstr("1 problem; nothing imported:\n  formats/testdata/shadow/"
                                  "repairable.yaml: the robot has no sensor for XXJ9 (line 9)"));
   EXPECT_THAT(run.err, Not(HasSubstr("--repair-tables")));
   EXPECT_THAT(run.err, HasSubstr("\n  --skip-joints XXJ9 leaves that joint out"));
@@ -143,7 +143,7 @@ TEST_F(RobotImportTest, JsonSummaryOfARealWorldFile) {
   ASSERT_TRUE(out.is_object()) << run.out;
   EXPECT_EQ(out["robot"]["name"], "robots/hand-3");
   const nlohmann::json& summary = out["manual_calibration_import"];
-  EXPECT_EQ(summary["file"], "client/testdata/shadow/sr_config_rh.yaml");
+  EXPECT_EQ(summary["file"], "formats/testdata/shadow/sr_config_rh.yaml");
   EXPECT_THAT(summary["imported"], SizeIs(24));
   EXPECT_THAT(summary["kept_existing"], SizeIs(0));
   EXPECT_THAT(summary["warnings"], SizeIs(0));
@@ -173,7 +173,7 @@ TEST_F(RobotImportTest, MjcfWithConfigAndCoupledEntries) {
   run = Admin({"robot", "create", "hand-4", "--mjcf", "models/shadow_hand/hand.xml", "--config",
                "models/shadow_hand/robot.json", "--manual-calibration", file});
   ASSERT_EQ(run.exit_code, 0) << run.err;
-  EXPECT_THAT(run.err, HasSubstr("calibctl: warning: client/testdata/shadow/coupled.yaml:10: "
+  EXPECT_THAT(run.err, HasSubstr("calibctl: warning: formats/testdata/shadow/coupled.yaml:10: "
                                  "THJ5: split from the coupled entry [THJ4, THJ5]"));
   EXPECT_THAT(run.out, HasSubstr("  imported (3): FFJ3 THJ5 THJ4\n"));
   const nlohmann::json robot = ShowJson("hand-4");

@@ -28,7 +28,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
-#include "client/batching.h"
+#include "formats/batching.h"
 #include "client/client.h"
 
 namespace CLI {
@@ -89,7 +89,7 @@ struct UploadFlags {
   std::string mocap_path;
   std::string sensors_path;
   std::string mocap_units = "mm";
-  int64_t batch_frames = client::kDefaultMocapFramesPerBatch;
+  int64_t batch_frames = formats::kDefaultMocapFramesPerBatch;
   bool resume = false;
   bool seal = false;
 };

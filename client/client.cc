@@ -14,7 +14,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
-#include "client/csv.h"
+#include "formats/csv.h"
 
 namespace calib::client {
 namespace {
@@ -66,7 +66,7 @@ std::string ResolvePath(const std::string& path, const std::string& base_dir,
 }
 
 absl::StatusOr<std::string> ReadTokenFile(const std::string& path) {
-  absl::StatusOr<std::string> contents = ReadFileToString(path);
+  absl::StatusOr<std::string> contents = formats::ReadFileToString(path);
   if (!contents.ok()) return contents.status();
   return std::string(absl::StripAsciiWhitespace(*contents));
 }
@@ -81,7 +81,7 @@ absl::StatusOr<ConfigFileSettings> LoadConfigFile(const std::string& path, bool 
   ConfigFileSettings settings;
   std::error_code error;
   if (!must_exist && !std::filesystem::exists(path, error)) return settings;
-  absl::StatusOr<std::string> text = ReadFileToString(path);
+  absl::StatusOr<std::string> text = formats::ReadFileToString(path);
   if (!text.ok()) return text.status();
   YAML::Node root;
   try {
@@ -288,7 +288,7 @@ absl::StatusOr<ConnectionOptions> ResolveConnectionOptions(const ConnectionFlags
     ca_cert = config->ca_cert;
   }
   if (ca_cert) {
-    absl::StatusOr<std::string> pem = ReadFileToString(*ca_cert);
+    absl::StatusOr<std::string> pem = formats::ReadFileToString(*ca_cert);
     if (!pem.ok()) return pem.status();
     if (pem->empty())
       return absl::InvalidArgumentError(absl::StrCat("CA file ", *ca_cert, " is empty"));

@@ -15,7 +15,7 @@
 #include "absl/strings/str_join.h"
 #include "calib/compose.h"
 #include "calib/model_bundle.h"
-#include "client/csv.h"
+#include "formats/csv.h"
 
 namespace calib::client {
 namespace {

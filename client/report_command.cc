@@ -9,9 +9,9 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/clock.h"
-#include "client/batching.h"
+#include "formats/batching.h"
 #include "client/calibration_commands.h"
-#include "client/csv.h"
+#include "formats/csv.h"
 #include "client/report/report_html.h"
 
 namespace calib::calibctl {
@@ -26,7 +26,7 @@ struct ReportFlags {
 
 // The sensor samples of `session` (ReadSamples; the mocap blocks are dropped
 // as they arrive: the report needs only the raw values).
-absl::StatusOr<client::SensorTable> ReadSensorSamples(client::Connection& connection,
+absl::StatusOr<formats::SensorTable> ReadSensorSamples(client::Connection& connection,
                                                       const std::string& session) {
   // No deadline: a long session takes a while; the stream ends on its own.
   grpc::ClientContext context;
@@ -34,7 +34,7 @@ absl::StatusOr<client::SensorTable> ReadSensorSamples(client::Connection& connec
   request.set_session(session);
   std::unique_ptr<grpc::ClientReader<calib::v1::SampleBatch>> reader =
       connection.calib().ReadSamples(&context, request);
-  client::SampleCollector collector;
+  formats::SampleCollector collector;
   calib::v1::SampleBatch batch;
   int64_t batches = 0;
   absl::Status collected;
@@ -117,7 +117,7 @@ absl::Status RunReport(CommandContext& ctx, const ReportFlags& flags) {
   if (flags.no_samples) {
     input.sensors_note = "--no-samples: the sensor samples were not read.";
   } else if (!plotted.empty()) {
-    absl::StatusOr<client::SensorTable> sensors = ReadSensorSamples(**connection, plotted);
+    absl::StatusOr<formats::SensorTable> sensors = ReadSensorSamples(**connection, plotted);
     if (!sensors.ok()) return sensors.status();
     input.sensors = *std::move(sensors);
   }
@@ -134,7 +134,7 @@ absl::Status RunReport(CommandContext& ctx, const ReportFlags& flags) {
   const std::string path = flags.out.empty()
                                ? absl::StrCat(name->substr(name->rfind('/') + 1), "-report.html")
                                : flags.out;
-  if (absl::Status status = client::WriteFileAtomically(path, *html); !status.ok()) return status;
+  if (absl::Status status = formats::WriteFileAtomically(path, *html); !status.ok()) return status;
   if (ctx.flags.json) {
     nlohmann::json json = {{"calibration", *name},
                            {"file", path},

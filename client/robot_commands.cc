@@ -16,8 +16,8 @@
 #include "calib/model.h"
 #include "client/cli_common.h"
 #include "client/config_file.h"
-#include "client/csv.h"
-#include "client/shadow_calibration.h"
+#include "formats/csv.h"
+#include "formats/shadow_calibration.h"
 
 #ifndef CALIB_DEFAULT_MODELS_DIR
 #define CALIB_DEFAULT_MODELS_DIR "models"
@@ -35,7 +35,7 @@ struct CreateFlags {
   std::string request_id;
   // --manual-calibration: Shadow's calibration.yaml, merged into the config.
   std::string manual_calibration_path;
-  client::ShadowImportOptions import;
+  formats::ShadowImportOptions import;
   std::string models_dir;
 };
 
@@ -133,17 +133,17 @@ absl::StatusOr<calib::v1::RobotConfig> ConfigToMergeInto(const CreateFlags& flag
 
 // Reads the calibration file and merges it into `config`. A refusal lists
 // every problem and says which flags would get past each kind.
-absl::StatusOr<client::ShadowImportSummary> ImportManualCalibration(
+absl::StatusOr<formats::ShadowImportSummary> ImportManualCalibration(
     const CreateFlags& flags, calib::v1::RobotConfig& config) {
-  absl::StatusOr<client::ShadowCalibrationFile> file =
-      client::LoadShadowCalibration(flags.manual_calibration_path);
+  absl::StatusOr<formats::ShadowCalibrationFile> file =
+      formats::LoadShadowCalibration(flags.manual_calibration_path);
   if (!file.ok()) return file.status();
   // Warnings first, on stderr, so that they also reach a user of --json.
-  for (const client::ShadowWarning& warning : file->warnings) {
+  for (const formats::ShadowWarning& warning : file->warnings) {
     std::cerr << "calibctl: warning: " << warning.message << "\n";
   }
-  absl::StatusOr<client::ShadowImportSummary> summary =
-      client::ImportShadowCalibration(*file, flags.import, config);
+  absl::StatusOr<formats::ShadowImportSummary> summary =
+      formats::ImportShadowCalibration(*file, flags.import, config);
   if (summary.ok() || summary.status().code() != absl::StatusCode::kInvalidArgument) {
     return summary;
   }
@@ -158,14 +158,14 @@ absl::StatusOr<client::ShadowImportSummary> ImportManualCalibration(
     }
   };
   bool repairable = false;
-  for (const client::ShadowTableDefect& d : file->defects) {
-    repairable = repairable || client::IsRepairable(d.kind);
-    if (!client::IsRepairable(d.kind) || !flags.import.repair_tables) block(d.joint);
+  for (const formats::ShadowTableDefect& d : file->defects) {
+    repairable = repairable || formats::IsRepairable(d.kind);
+    if (!formats::IsRepairable(d.kind) || !flags.import.repair_tables) block(d.joint);
   }
-  for (const client::ShadowJointTable& t : file->tables) {
+  for (const formats::ShadowJointTable& t : file->tables) {
     if (sensors.count(flags.import.joint_prefix + t.joint) == 0) {
       block(t.joint);
-    } else if (flags.import.repair_tables && client::RepairShadowTable(t).kept.size() < 2) {
+    } else if (flags.import.repair_tables && formats::RepairShadowTable(t).kept.size() < 2) {
       block(t.joint);
     }
   }
@@ -184,7 +184,7 @@ absl::StatusOr<client::ShadowImportSummary> ImportManualCalibration(
   return absl::InvalidArgumentError(absl::StrCat(summary.status().message(), hint));
 }
 
-void PrintImportSummary(const std::string& file, const client::ShadowImportSummary& summary) {
+void PrintImportSummary(const std::string& file, const formats::ShadowImportSummary& summary) {
   std::cout << "manual calibration from " << file << ":\n";
   auto line = [](const char* what, const std::vector<std::string>& joints) {
     if (joints.empty()) return;
@@ -194,14 +194,14 @@ void PrintImportSummary(const std::string& file, const client::ShadowImportSumma
   line("imported", summary.imported);
   line("kept the config's table", summary.kept_existing);
   line("skipped as asked", summary.skipped);
-  for (const client::ShadowRepair& repair : summary.repairs) {
-    std::cout << "  repaired " << client::FormatRepair(repair) << "\n";
+  for (const formats::ShadowRepair& repair : summary.repairs) {
+    std::cout << "  repaired " << formats::FormatRepair(repair) << "\n";
   }
 }
 
-nlohmann::json PointsJson(const std::vector<client::ShadowPoint>& points) {
+nlohmann::json PointsJson(const std::vector<formats::ShadowPoint>& points) {
   nlohmann::json rows = nlohmann::json::array();
-  for (const client::ShadowPoint& p : points) {
+  for (const formats::ShadowPoint& p : points) {
     rows.push_back({{"raw", p.raw}, {"angle_deg", p.angle_deg}, {"line", p.line}});
   }
   return rows;
@@ -210,14 +210,14 @@ nlohmann::json PointsJson(const std::vector<client::ShadowPoint>& points) {
 // {"robot": <the Robot as `robot show --json`>, "manual_calibration_import":
 // {file, imported, kept_existing, skipped, repairs, warnings}}.
 void PrintCreateJson(const calib::v1::Robot& robot, const std::string& file,
-                     const client::ShadowImportSummary& summary) {
+                     const formats::ShadowImportSummary& summary) {
   google::protobuf::util::JsonPrintOptions options;
   options.preserve_proto_field_names = true;
   options.always_print_primitive_fields = true;
   std::string robot_json;
   (void)google::protobuf::util::MessageToJsonString(robot, &robot_json, options);
   nlohmann::json repairs = nlohmann::json::array();
-  for (const client::ShadowRepair& r : summary.repairs) {
+  for (const formats::ShadowRepair& r : summary.repairs) {
     repairs.push_back({{"joint", r.joint},
                        {"line", r.line},
                        {"dropped", PointsJson(r.dropped)},
@@ -251,12 +251,12 @@ absl::Status RunCreate(CommandContext& ctx, const CreateFlags& flags) {
   } else {
     if (absl::Status s = client::SetMjcfModel(flags.mjcf_path, robot); !s.ok()) return s;
   }
-  std::optional<client::ShadowImportSummary> imported;
+  std::optional<formats::ShadowImportSummary> imported;
   if (!flags.manual_calibration_path.empty()) {
     // Everything is checked before the server is contacted.
     absl::StatusOr<calib::v1::RobotConfig> config = ConfigToMergeInto(flags);
     if (!config.ok()) return config.status();
-    absl::StatusOr<client::ShadowImportSummary> summary = ImportManualCalibration(flags, *config);
+    absl::StatusOr<formats::ShadowImportSummary> summary = ImportManualCalibration(flags, *config);
     if (!summary.ok()) return summary.status();
     imported = *std::move(summary);
     *robot->mutable_config() = *std::move(config);

@@ -20,7 +20,7 @@
 #include "calib/sim/simulator.h"
 #include "client/cli_common.h"
 #include "client/config_file.h"
-#include "client/csv.h"
+#include "formats/csv.h"
 
 #ifndef CALIB_DEFAULT_MODELS_DIR
 #define CALIB_DEFAULT_MODELS_DIR "models"
@@ -55,7 +55,7 @@ std::string Stem(const SimulateFlags& flags, const sim::SimulatedSession& sessio
 }
 
 absl::Status WriteSession(const SimulateFlags& flags, const sim::SimulatedSession& session) {
-  client::MocapTable mocap;
+  formats::MocapTable mocap;
   mocap.marker_ids = session.marker_ids;
   mocap.timestamps_s = session.mocap_timestamps_s;
   mocap.visible = session.visible;
@@ -63,20 +63,20 @@ absl::Status WriteSession(const SimulateFlags& flags, const sim::SimulatedSessio
   for (size_t i = 0; i < session.positions_mm.size(); ++i) {
     mocap.positions_m[i] = session.visible[i / 3] ? session.positions_mm[i] / 1000.0f : 0.0f;
   }
-  if (absl::Status s = client::WriteMocapCsv(mocap, client::LengthUnit::kMillimetre,
+  if (absl::Status s = formats::WriteMocapCsv(mocap, formats::LengthUnit::kMillimetre,
                                              Stem(flags, session) + ".mocap.csv");
       !s.ok()) {
     return s;
   }
-  client::SensorTable sensors;
+  formats::SensorTable sensors;
   sensors.joints = session.joints;
   sensors.timestamps_s = session.sensor_timestamps_s;
   sensors.raw.assign(session.raw.begin(), session.raw.end());
-  if (absl::Status s = client::WriteSensorCsv(sensors, Stem(flags, session) + ".sensors.csv");
+  if (absl::Status s = formats::WriteSensorCsv(sensors, Stem(flags, session) + ".sensors.csv");
       !s.ok()) {
     return s;
   }
-  return client::WriteFileAtomically(Stem(flags, session) + ".true_angles.csv",
+  return formats::WriteFileAtomically(Stem(flags, session) + ".true_angles.csv",
                                      sim::TrueAnglesCsv(session));
 }
 
@@ -219,12 +219,12 @@ absl::Status RunSimulate(CommandContext& ctx, SimulateFlags flags) {
   (void)google::protobuf::util::MessageToJsonString(RobotSpecToProto(simulation->robot),
                                                     &robot_json, print);
   const std::filesystem::path out(flags.out_dir);
-  if (absl::Status s = client::WriteFileAtomically((out / "robot.json").string(), robot_json);
+  if (absl::Status s = formats::WriteFileAtomically((out / "robot.json").string(), robot_json);
       !s.ok()) {
     return s;
   }
   if (absl::Status s =
-          client::WriteFileAtomically((out / "truth.json").string(), sim::TruthToJson(*simulation));
+          formats::WriteFileAtomically((out / "truth.json").string(), sim::TruthToJson(*simulation));
       !s.ok()) {
     return s;
   }

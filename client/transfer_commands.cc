@@ -1,5 +1,5 @@
 // calibctl upload and download: CSV files in and out of a session; C3D mocap
-// files in (mapped to the robot's markers, client/c3d_mocap.h).
+// files in (mapped to the robot's markers, formats/c3d_mocap.h).
 
 #include <unistd.h>
 
@@ -16,10 +16,10 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "calib/io/c3d.h"
-#include "client/batching.h"
-#include "client/c3d_mocap.h"
+#include "formats/batching.h"
+#include "formats/c3d_mocap.h"
 #include "client/cli_common.h"
-#include "client/csv.h"
+#include "formats/csv.h"
 #include "client/progress.h"
 #include "client/uploader.h"
 
@@ -91,7 +91,7 @@ class SessionRobot {
 // checks again; this is only for a clearer message. Skipped when the robot
 // cannot be read (e.g. a token without read access) or lists no ids.
 absl::Status CheckColumns(SessionRobot& session_robot, const UploadFlags& flags,
-                          const client::MocapTable* mocap, const client::SensorTable* sensors) {
+                          const formats::MocapTable* mocap, const formats::SensorTable* sensors) {
   const absl::StatusOr<calib::v1::Robot>& got = session_robot.Get();
   if (got.status().code() == absl::StatusCode::kPermissionDenied) return absl::OkStatus();
   if (!got.ok()) return got.status();
@@ -139,7 +139,7 @@ std::string DescribeC3d(const io::C3dFile& c3d) {
 }
 
 // Fetches the robot (for its marker map) and maps the C3D points to it.
-absl::StatusOr<client::C3dMocap> MapC3d(SessionRobot& session_robot, const std::string& session,
+absl::StatusOr<formats::C3dMocap> MapC3d(SessionRobot& session_robot, const std::string& session,
                                         const std::string& path, const io::C3dFile& c3d,
                                         const MocapSourceFlags& source) {
   const absl::StatusOr<calib::v1::Robot>& got = session_robot.Get();
@@ -149,15 +149,15 @@ absl::StatusOr<client::C3dMocap> MapC3d(SessionRobot& session_robot, const std::
                                      " for ", path, ": ", got.status().message()));
   }
   const calib::v1::Robot& robot = *got;
-  const std::vector<client::C3dMarkerSource> markers = client::MarkerSources(robot.config());
-  client::C3dMappingOptions options;
+  const std::vector<formats::C3dMarkerSource> markers = formats::MarkerSources(robot.config());
+  formats::C3dMappingOptions options;
   options.allow_missing_markers = source.allow_missing_markers;
-  absl::StatusOr<client::C3dMocap> mocap = client::MapC3dToMarkers(c3d, markers, path, options);
+  absl::StatusOr<formats::C3dMocap> mocap = formats::MapC3dToMarkers(c3d, markers, path, options);
   if (!mocap.ok() && !source.allow_missing_markers) {
     // Only missing markers? Then say how to upload without them.
     options.allow_missing_markers = true;
-    if (absl::StatusOr<client::C3dMocap> partial =
-            client::MapC3dToMarkers(c3d, markers, path, options);
+    if (absl::StatusOr<formats::C3dMocap> partial =
+            formats::MapC3dToMarkers(c3d, markers, path, options);
         partial.ok()) {
       return absl::InvalidArgumentError(
           absl::StrCat(mocap.status().message(),
@@ -168,15 +168,15 @@ absl::StatusOr<client::C3dMocap> MapC3d(SessionRobot& session_robot, const std::
   return mocap;
 }
 
-void PrintMapping(const client::C3dMocap& mocap, const io::C3dFile& c3d) {
+void PrintMapping(const formats::C3dMocap& mocap, const io::C3dFile& c3d) {
   std::cout << absl::StrFormat(
       "mapped %d markers to C3D points (%d of the file's %d points not used)\n",
       mocap.matches.size(), mocap.unmapped_points, c3d.points());
   Table table({"  MARKER", "POINT", "LABEL", "BY"});
-  for (const client::C3dMarkerMatch& match : mocap.matches) {
+  for (const formats::C3dMarkerMatch& match : mocap.matches) {
     table.AddRow({"  " + match.marker_id, absl::StrCat(match.point + 1),
                   match.label.empty() ? "-" : match.label,
-                  absl::StrCat(client::C3dMatchByName(match.by),
+                  absl::StrCat(formats::C3dMatchByName(match.by),
                                match.ignoring_case ? " (ignoring case)" : "")});
   }
   table.Print(std::cout);
@@ -186,13 +186,13 @@ void PrintMapping(const client::C3dMocap& mocap, const io::C3dFile& c3d) {
   }
 }
 
-nlohmann::json C3dJson(const client::C3dMocap& mocap, const io::C3dFile& c3d) {
+nlohmann::json C3dJson(const formats::C3dMocap& mocap, const io::C3dFile& c3d) {
   nlohmann::json matches = nlohmann::json::array();
-  for (const client::C3dMarkerMatch& match : mocap.matches) {
+  for (const formats::C3dMarkerMatch& match : mocap.matches) {
     matches.push_back({{"marker", match.marker_id},
                        {"point", match.point + 1},
                        {"label", match.label},
-                       {"by", std::string(client::C3dMatchByName(match.by))},
+                       {"by", std::string(formats::C3dMatchByName(match.by))},
                        {"ignoring_case", match.ignoring_case}});
   }
   return {{"format", "c3d"},
@@ -219,14 +219,14 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags,
   if (flags.mocap_path.empty() && flags.sensors_path.empty()) {
     return absl::InvalidArgumentError("nothing to upload: give --mocap FILE and/or --sensors FILE");
   }
-  absl::StatusOr<client::LengthUnit> unit = client::ParseLengthUnit(flags.mocap_units);
+  absl::StatusOr<formats::LengthUnit> unit = formats::ParseLengthUnit(flags.mocap_units);
   if (!unit.ok()) return unit.status();
   const bool human = !ctx.flags.json && json_out == nullptr;
 
   // Read and check both files before connecting: errors name file and line
   // (or byte, for C3D).
-  std::optional<client::MocapTable> mocap;
-  std::optional<client::SensorTable> sensors;
+  std::optional<formats::MocapTable> mocap;
+  std::optional<formats::SensorTable> sensors;
   std::optional<io::C3dFile> c3d;
   const bool is_c3d = !flags.mocap_path.empty() && IsC3d(flags.mocap_path, source);
   if (is_c3d) {
@@ -248,7 +248,7 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags,
     }
   } else if (!flags.mocap_path.empty()) {
     const absl::Time start = absl::Now();
-    absl::StatusOr<client::MocapTable> table = client::ReadMocapCsv(flags.mocap_path, *unit);
+    absl::StatusOr<formats::MocapTable> table = formats::ReadMocapCsv(flags.mocap_path, *unit);
     if (!table.ok()) return table.status();
     mocap = *std::move(table);
     if (human) {
@@ -259,7 +259,7 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags,
   }
   if (!flags.sensors_path.empty()) {
     const absl::Time start = absl::Now();
-    absl::StatusOr<client::SensorTable> table = client::ReadSensorCsv(flags.sensors_path);
+    absl::StatusOr<formats::SensorTable> table = formats::ReadSensorCsv(flags.sensors_path);
     if (!table.ok()) return table.status();
     sensors = *std::move(table);
     if (human) {
@@ -277,18 +277,18 @@ absl::Status RunUpload(CommandContext& ctx, const UploadFlags& flags,
   if (!connection.ok()) return connection.status();
   SessionRobot session_robot(ctx, **connection, *session);
   // C3D points become markers through the robot's marker map.
-  std::optional<client::C3dMocap> mapped;
+  std::optional<formats::C3dMocap> mapped;
   if (c3d) {
-    absl::StatusOr<client::C3dMocap> result =
+    absl::StatusOr<formats::C3dMocap> result =
         MapC3d(session_robot, *session, flags.mocap_path, *c3d, source);
     if (!result.ok()) return result.status();
     mapped = *std::move(result);
     mocap = std::move(mapped->table);
     if (human) PrintMapping(*mapped, *c3d);
   }
-  const client::MocapTable* mocap_table = mocap ? &*mocap : nullptr;
-  const client::SensorTable* sensor_table = sensors ? &*sensors : nullptr;
-  client::SampleBatcher batcher(mocap_table, sensor_table, flags.batch_frames);
+  const formats::MocapTable* mocap_table = mocap ? &*mocap : nullptr;
+  const formats::SensorTable* sensor_table = sensors ? &*sensors : nullptr;
+  formats::SampleBatcher batcher(mocap_table, sensor_table, flags.batch_frames);
   if (batcher.num_batches() == 0) {
     return absl::InvalidArgumentError("nothing to upload: the files have no data rows");
   }
@@ -383,7 +383,7 @@ absl::Status RunDownload(CommandContext& ctx, const DownloadFlags& flags) {
   if (flags.mocap_path.empty() && flags.sensors_path.empty()) {
     return absl::InvalidArgumentError("nothing to write: give --mocap FILE and/or --sensors FILE");
   }
-  absl::StatusOr<client::LengthUnit> unit = client::ParseLengthUnit(flags.mocap_units);
+  absl::StatusOr<formats::LengthUnit> unit = formats::ParseLengthUnit(flags.mocap_units);
   if (!unit.ok()) return unit.status();
   absl::StatusOr<client::Connection*> connection = ctx.Connect();
   if (!connection.ok()) return connection.status();
@@ -394,7 +394,7 @@ absl::Status RunDownload(CommandContext& ctx, const DownloadFlags& flags) {
   request.set_session(*session);
   std::unique_ptr<grpc::ClientReader<calib::v1::SampleBatch>> reader =
       (*connection)->calib().ReadSamples(&context, request);
-  client::SampleCollector collector;
+  formats::SampleCollector collector;
   calib::v1::SampleBatch batch;
   int64_t batches = 0;
   absl::Status collected;
@@ -415,13 +415,13 @@ absl::Status RunDownload(CommandContext& ctx, const DownloadFlags& flags) {
   if (absl::Status status = client::ToAbslStatus(reader->Finish()); !status.ok()) return status;
 
   if (!flags.mocap_path.empty()) {
-    if (absl::Status status = client::WriteMocapCsv(collector.mocap(), *unit, flags.mocap_path);
+    if (absl::Status status = formats::WriteMocapCsv(collector.mocap(), *unit, flags.mocap_path);
         !status.ok()) {
       return status;
     }
   }
   if (!flags.sensors_path.empty()) {
-    if (absl::Status status = client::WriteSensorCsv(collector.sensors(), flags.sensors_path);
+    if (absl::Status status = formats::WriteSensorCsv(collector.sensors(), flags.sensors_path);
         !status.ok()) {
       return status;
     }

@@ -9,7 +9,7 @@
 #include <atomic>
 #include <mutex>
 
-#include "client/batching.h"
+#include "formats/batching.h"
 #include "client/client.h"
 
 namespace calib::client {
@@ -166,7 +166,7 @@ class UploaderTest : public ::testing::Test {
     return std::make_unique<Connection>(CreateChannel(options));
   }
 
-  absl::StatusOr<UploadResult> Upload(const SampleBatcher& batcher, UploadOptions options,
+  absl::StatusOr<UploadResult> Upload(const formats::SampleBatcher& batcher, UploadOptions options,
                                       Connection* connection = nullptr) {
     options.retry_backoff = absl::ZeroDuration();
     Uploader uploader(&(connection ? connection : connection_.get())->calib(), std::move(options));
@@ -176,7 +176,7 @@ class UploaderTest : public ::testing::Test {
 
   // An upload whose stream drops once `stored` batches are stored (the last
   // one's ack is lost), without a retry.
-  absl::StatusOr<UploadResult> UploadInterruptedAfter(const SampleBatcher& batcher,
+  absl::StatusOr<UploadResult> UploadInterruptedAfter(const formats::SampleBatcher& batcher,
                                                       int64_t stored) {
     service_.DropAfter(stored);
     UploadOptions no_retry;
@@ -193,12 +193,12 @@ class UploaderTest : public ::testing::Test {
   int port_ = 0;
   std::unique_ptr<grpc::Server> server_;
   std::unique_ptr<Connection> connection_;
-  MocapTable mocap_;
-  SensorTable sensors_;
+  formats::MocapTable mocap_;
+  formats::SensorTable sensors_;
 };
 
 TEST_F(UploaderTest, UploadsEveryBatchWithinTheWindow) {
-  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  formats::SampleBatcher batcher(&mocap_, &sensors_, 100);
   ASSERT_EQ(batcher.num_batches(), 10);
   std::vector<int64_t> seen;
   UploadOptions options;
@@ -226,7 +226,7 @@ TEST_F(UploaderTest, UploadsEveryBatchWithinTheWindow) {
 }
 
 TEST_F(UploaderTest, UploadingAgainOnlyMakesDuplicates) {
-  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  formats::SampleBatcher batcher(&mocap_, &sensors_, 100);
   ASSERT_TRUE(Upload(batcher, {}).ok());
   absl::StatusOr<UploadResult> again = Upload(batcher, {});
   ASSERT_TRUE(again.ok()) << again.status();
@@ -237,7 +237,7 @@ TEST_F(UploaderTest, UploadingAgainOnlyMakesDuplicates) {
 }
 
 TEST_F(UploaderTest, ResumeStartsOneBatchBeforeNextSeq) {
-  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  formats::SampleBatcher batcher(&mocap_, &sensors_, 100);
   absl::StatusOr<UploadResult> interrupted = UploadInterruptedAfter(batcher, 4);
   ASSERT_EQ(interrupted.status().code(), absl::StatusCode::kUnavailable);
   EXPECT_THAT(std::string(interrupted.status().message()),
@@ -254,7 +254,7 @@ TEST_F(UploaderTest, ResumeStartsOneBatchBeforeNextSeq) {
 }
 
 TEST_F(UploaderTest, ResumeOfCompleteUploadSendsOnlyTheCheck) {
-  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  formats::SampleBatcher batcher(&mocap_, &sensors_, 100);
   ASSERT_TRUE(Upload(batcher, {}).ok());
   const int64_t requests = service_.requests();
   absl::StatusOr<UploadResult> result = Upload(batcher, Resume());
@@ -265,11 +265,11 @@ TEST_F(UploaderTest, ResumeOfCompleteUploadSendsOnlyTheCheck) {
 }
 
 TEST_F(UploaderTest, ResumeWithDifferentBatchingFails) {
-  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  formats::SampleBatcher batcher(&mocap_, &sensors_, 100);
   ASSERT_FALSE(UploadInterruptedAfter(batcher, 4).ok());
 
   // Other batch size: batch 3 differs, and the server says so.
-  SampleBatcher other(&mocap_, &sensors_, 50);
+  formats::SampleBatcher other(&mocap_, &sensors_, 50);
   absl::StatusOr<UploadResult> result = Upload(other, Resume());
   EXPECT_EQ(result.status().code(), absl::StatusCode::kAlreadyExists);
   EXPECT_THAT(std::string(result.status().message()), HasSubstr("batch 3 differs"));
@@ -277,16 +277,16 @@ TEST_F(UploaderTest, ResumeWithDifferentBatchingFails) {
 }
 
 TEST_F(UploaderTest, ResumeWithFewerBatchesThanStoredFails) {
-  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  formats::SampleBatcher batcher(&mocap_, &sensors_, 100);
   ASSERT_TRUE(Upload(batcher, {}).ok());
-  SampleBatcher bigger(&mocap_, &sensors_, 500);
+  formats::SampleBatcher bigger(&mocap_, &sensors_, 500);
   absl::StatusOr<UploadResult> result = Upload(bigger, Resume());
   EXPECT_EQ(result.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_THAT(std::string(result.status().message()), HasSubstr("already holds 10 batches"));
 }
 
 TEST_F(UploaderTest, RetriesWhenTheConnectionDrops) {
-  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  formats::SampleBatcher batcher(&mocap_, &sensors_, 100);
   service_.DropAfter(6);
   absl::StatusOr<UploadResult> result = Upload(batcher, {});
   ASSERT_TRUE(result.ok()) << result.status();
@@ -298,7 +298,7 @@ TEST_F(UploaderTest, RetriesWhenTheConnectionDrops) {
 TEST_F(UploaderTest, ServerRejectionEndsTheUpload) {
   // The fake refuses a negative first timestamp: batch 5 starts at frame 500.
   for (int f = 500; f < 1000; ++f) mocap_.timestamps_s[f] = -1;
-  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  formats::SampleBatcher batcher(&mocap_, &sensors_, 100);
   absl::StatusOr<UploadResult> result = Upload(batcher, {});
   EXPECT_EQ(result.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(result.status().message(),
@@ -309,12 +309,12 @@ TEST_F(UploaderTest, ServerRejectionEndsTheUpload) {
 // A refused upload counts only its own commits, not the batches the session
 // held before it (which once read "1 of these 1 batches committed").
 TEST_F(UploaderTest, RefusedUploadCountsOnlyItsOwnCommits) {
-  SampleBatcher batcher(&mocap_, &sensors_, 1000);
+  formats::SampleBatcher batcher(&mocap_, &sensors_, 1000);
   ASSERT_EQ(batcher.num_batches(), 1);
   ASSERT_TRUE(Upload(batcher, {}).ok());
   // Other data under the same seq: refused, nothing stored.
   mocap_.timestamps_s[0] += 1e-3;
-  SampleBatcher other(&mocap_, &sensors_, 1000);
+  formats::SampleBatcher other(&mocap_, &sensors_, 1000);
   absl::StatusOr<UploadResult> result = Upload(other, {});
   EXPECT_EQ(result.status().code(), absl::StatusCode::kAlreadyExists);
   EXPECT_EQ(result.status().message(),
@@ -324,7 +324,7 @@ TEST_F(UploaderTest, RefusedUploadCountsOnlyItsOwnCommits) {
 }
 
 TEST_F(UploaderTest, RefusedResumeCountsOnlyItsOwnCommits) {
-  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  formats::SampleBatcher batcher(&mocap_, &sensors_, 100);
   ASSERT_FALSE(UploadInterruptedAfter(batcher, 4).ok());
   ASSERT_EQ(service_.stored().size(), 4u);
   // Resumed from batch 3 (the overlap check, a duplicate): 4 and 5 are
@@ -340,7 +340,7 @@ TEST_F(UploaderTest, RefusedResumeCountsOnlyItsOwnCommits) {
 
 TEST_F(UploaderTest, StalledServerTimesOut) {
   service_.Stall();
-  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  formats::SampleBatcher batcher(&mocap_, &sensors_, 100);
   UploadOptions options;
   options.ack_timeout = absl::Milliseconds(200);
   absl::StatusOr<UploadResult> result = Upload(batcher, options);
@@ -351,13 +351,13 @@ TEST_F(UploaderTest, StalledServerTimesOut) {
 
 TEST_F(UploaderTest, NoTokenIsUnauthenticated) {
   std::unique_ptr<Connection> anonymous = NewConnection("");
-  SampleBatcher batcher(&mocap_, &sensors_, 100);
+  formats::SampleBatcher batcher(&mocap_, &sensors_, 100);
   absl::StatusOr<UploadResult> result = Upload(batcher, {}, anonymous.get());
   EXPECT_EQ(result.status().code(), absl::StatusCode::kUnauthenticated);
 }
 
 TEST_F(UploaderTest, NothingToUpload) {
-  SampleBatcher batcher(nullptr, nullptr);
+  formats::SampleBatcher batcher(nullptr, nullptr);
   absl::StatusOr<UploadResult> result = Upload(batcher, {});
   ASSERT_TRUE(result.ok()) << result.status();
   EXPECT_EQ(result->acked_batches, 0);

@@ -25,8 +25,8 @@
 #include <thread>
 #include <vector>
 
-#include "client/batching.h"
-#include "client/csv.h"
+#include "formats/batching.h"
+#include "formats/csv.h"
 #include "tests/calibctl_fixture.h"
 #include "tests/calibd_process.h"
 
@@ -62,18 +62,18 @@ void Simulate(const std::string& out, int seed, double duration_s, const std::st
 // ---------------------------------------------------------------- upload
 
 // The simulated tracking session as the batches calibctl would send
-// (client/batching.h), `frames_per_batch` mocap frames each.
+// (formats/batching.h), `frames_per_batch` mocap frames each.
 std::vector<v1::SampleBatch> SimulatedBatches(const std::string& sim_dir,
                                               int64_t frames_per_batch) {
-  absl::StatusOr<client::MocapTable> mocap =
-      client::ReadMocapCsv(sim_dir + "/tracking.mocap.csv", client::LengthUnit::kMillimetre);
-  absl::StatusOr<client::SensorTable> sensors =
-      client::ReadSensorCsv(sim_dir + "/tracking.sensors.csv");
+  absl::StatusOr<formats::MocapTable> mocap =
+      formats::ReadMocapCsv(sim_dir + "/tracking.mocap.csv", formats::LengthUnit::kMillimetre);
+  absl::StatusOr<formats::SensorTable> sensors =
+      formats::ReadSensorCsv(sim_dir + "/tracking.sensors.csv");
   EXPECT_TRUE(mocap.ok()) << mocap.status();
   EXPECT_TRUE(sensors.ok()) << sensors.status();
   std::vector<v1::SampleBatch> batches;
   if (!mocap.ok() || !sensors.ok()) return batches;
-  client::SampleBatcher batcher(&*mocap, &*sensors, frames_per_batch);
+  formats::SampleBatcher batcher(&*mocap, &*sensors, frames_per_batch);
   for (int64_t seq = 0; seq < batcher.num_batches(); ++seq) batches.push_back(batcher.Batch(seq));
   return batches;
 }

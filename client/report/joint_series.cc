@@ -69,7 +69,7 @@ absl::StatusOr<fit::PiecewiseLinearCalibration> ManualTable(const calib::v1::Joi
 }
 
 absl::StatusOr<SessionTimeSeries> JointTimeSeriesFor(
-    const calib::v1::SessionAngles& angles, const client::SensorTable& sensors,
+    const calib::v1::SessionAngles& angles, const formats::SensorTable& sensors,
     const std::map<std::string, JointCalibrations>& calibrations,
     const TimeSeriesOptions& options) {
   const size_t frames = static_cast<size_t>(angles.timestamps_s_size());

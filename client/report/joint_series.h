@@ -28,7 +28,7 @@
 #include "calib/fit/manual_calibration.h"
 #include "calib/v1/calibration.pb.h"
 #include "calib/v1/robot.pb.h"
-#include "client/csv.h"
+#include "formats/csv.h"
 #include "client/report/svg_plot.h"
 
 namespace calib::report {
@@ -78,7 +78,7 @@ struct SessionTimeSeries {
 // `angles` or `sensors` get empty series. INVALID_ARGUMENT when the sizes
 // disagree (angles_deg must be frames x joints, raw samples x joints).
 absl::StatusOr<SessionTimeSeries> JointTimeSeriesFor(
-    const calib::v1::SessionAngles& angles, const client::SensorTable& sensors,
+    const calib::v1::SessionAngles& angles, const formats::SensorTable& sensors,
     const std::map<std::string, JointCalibrations>& calibrations, const TimeSeriesOptions& options);
 
 }  // namespace calib::report

@@ -43,7 +43,7 @@ TEST(ManualTableTest, EvaluatesByShadowsRuleAndNamesTheJointOfABadTable) {
 // manual table is the exact inverse of its raw mapping.
 struct Synthetic {
   calib::v1::SessionAngles angles;
-  client::SensorTable sensors;
+  formats::SensorTable sensors;
   std::map<std::string, JointCalibrations> calibrations;
   static constexpr double kOffsetS = 0.05;
   static constexpr double kT0 = 100;  // mocap clock at the first frame

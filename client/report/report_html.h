@@ -46,7 +46,7 @@
 #include "absl/status/statusor.h"
 #include "calib/v1/calibration.pb.h"
 #include "calib/v1/robot.pb.h"
-#include "client/csv.h"
+#include "formats/csv.h"
 
 namespace calib::report {
 
@@ -62,7 +62,7 @@ struct ReportInput {
   std::string plotted_session;
   // That session's raw sensor samples (sensor clock). Empty: the manual and
   // new lines over time are left out, and `sensors_note` says why.
-  client::SensorTable sensors;
+  formats::SensorTable sensors;
   std::string sensors_note;
   // Footer text, e.g. "calibctl 0.1.0, 2024-05-01T12:00:00Z".
   std::string generator;

@@ -1,7 +1,7 @@
 """Session samples in column layout, read from calibctl's CSV files or built
 from NumPy arrays, and split into SampleBatch messages for upload.
 
-The batching is calibctl's (client/batching.h) to the byte: the same tables
+The batching is calibctl's (formats/batching.h) to the byte: the same tables
 and batch size give the same batches, so an upload started by calibctl can be
 resumed from Python and the other way round (the server recognises re-sent
 batches as duplicates only when they are identical).
@@ -22,7 +22,7 @@ from typing import Any, List, Optional, Sequence
 
 from .calib.v1 import session_pb2
 
-# calibctl's defaults and limits (client/batching.{h,cc}).
+# calibctl's defaults and limits (formats/batching.{h,cc}).
 DEFAULT_MOCAP_FRAMES_PER_BATCH = 1024
 _SENSOR_SAMPLES_PER_MOCAP_FRAME = 4
 _TARGET_BATCH_BYTES = 4 << 20

@@ -1,4 +1,4 @@
-#include "client/batching.h"
+#include "formats/batching.h"
 
 #include <gmock/gmock.h>
 #include <google/protobuf/util/message_differencer.h>
@@ -6,7 +6,7 @@
 
 #include <cmath>
 
-namespace calib::client {
+namespace calib::formats {
 namespace {
 
 using ::google::protobuf::util::MessageDifferencer;
@@ -198,4 +198,4 @@ TEST(SampleCollectorTest, RejectsInconsistentBlocks) {
 }
 
 }  // namespace
-}  // namespace calib::client
+}  // namespace calib::formats

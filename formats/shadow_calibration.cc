@@ -1,4 +1,4 @@
-#include "client/shadow_calibration.h"
+#include "formats/shadow_calibration.h"
 
 #include <yaml-cpp/yaml.h>
 
@@ -13,10 +13,10 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "calib/check.h"
-#include "client/csv.h"
-#include "client/shadow_calibration_internal.h"
+#include "formats/csv.h"
+#include "formats/shadow_calibration_internal.h"
 
-namespace calib::client::internal {
+namespace calib::formats::internal {
 
 // The shortest decimal that reads back as `v` ("2400.82", "1162", "0.5").
 std::string Num(double v) {
@@ -51,9 +51,9 @@ std::string DefectPrefix(absl::string_view file, int line, const std::string& jo
   return absl::StrCat(file, ":", line, ": ", joint, ": ");
 }
 
-}  // namespace calib::client::internal
+}  // namespace calib::formats::internal
 
-namespace calib::client {
+namespace calib::formats {
 namespace {
 
 using internal::DefectPrefix;
@@ -467,4 +467,4 @@ absl::StatusOr<ShadowCalibrationFile> LoadShadowCalibration(const std::string& p
   return ParseShadowCalibration(*text, path);
 }
 
-}  // namespace calib::client
+}  // namespace calib::formats

@@ -1,4 +1,4 @@
-#include "client/c3d_mocap.h"
+#include "formats/c3d_mocap.h"
 
 #include <optional>
 #include <utility>
@@ -12,7 +12,7 @@
 #include "absl/strings/str_join.h"
 #include "calib/check.h"
 
-namespace calib::client {
+namespace calib::formats {
 namespace {
 
 // At most this many of the file's points are listed in an error.
@@ -199,4 +199,4 @@ absl::StatusOr<C3dMocap> MapC3dToMarkers(const io::C3dFile& file,
   return mocap;
 }
 
-}  // namespace calib::client
+}  // namespace calib::formats

@@ -19,8 +19,8 @@
 //     calib::v1::SampleBatch batch = batcher.Batch(seq);
 //     ...
 //   }
-#ifndef CALIB_CLIENT_BATCHING_H_
-#define CALIB_CLIENT_BATCHING_H_
+#ifndef CALIB_FORMATS_BATCHING_H_
+#define CALIB_FORMATS_BATCHING_H_
 
 #include <cstdint>
 #include <map>
@@ -28,9 +28,9 @@
 
 #include "absl/status/status.h"
 #include "calib/v1/session.pb.h"
-#include "client/csv.h"
+#include "formats/csv.h"
 
-namespace calib::client {
+namespace calib::formats {
 
 // Default mocap frames per batch (about 1 s at 1 kHz; ~330 KB for 25 markers).
 inline constexpr int64_t kDefaultMocapFramesPerBatch = 1024;
@@ -92,6 +92,6 @@ class SampleCollector {
   std::map<std::string, int64_t> joint_columns_;
 };
 
-}  // namespace calib::client
+}  // namespace calib::formats
 
-#endif  // CALIB_CLIENT_BATCHING_H_
+#endif  // CALIB_FORMATS_BATCHING_H_

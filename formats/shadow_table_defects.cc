@@ -10,10 +10,10 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "calib/check.h"
-#include "client/shadow_calibration.h"
-#include "client/shadow_calibration_internal.h"
+#include "formats/shadow_calibration.h"
+#include "formats/shadow_calibration_internal.h"
 
-namespace calib::client {
+namespace calib::formats {
 namespace {
 
 using internal::DefectPrefix;
@@ -356,4 +356,4 @@ absl::StatusOr<ShadowImportSummary> ImportShadowCalibration(const ShadowCalibrat
   return summary;
 }
 
-}  // namespace calib::client
+}  // namespace calib::formats

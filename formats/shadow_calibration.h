@@ -68,8 +68,8 @@
 //   absl::StatusOr<ShadowImportSummary> summary = ImportShadowCalibration(*file, options, config);
 //   if (!summary.ok()) return summary.status();  // lists every problem
 //   for (const ShadowRepair& r : summary->repairs) std::cout << FormatRepair(r) << "\n";
-#ifndef CALIB_CLIENT_SHADOW_CALIBRATION_H_
-#define CALIB_CLIENT_SHADOW_CALIBRATION_H_
+#ifndef CALIB_FORMATS_SHADOW_CALIBRATION_H_
+#define CALIB_FORMATS_SHADOW_CALIBRATION_H_
 
 #include <array>
 #include <string>
@@ -79,7 +79,7 @@
 #include "absl/strings/string_view.h"
 #include "calib/v1/robot.pb.h"
 
-namespace calib::client {
+namespace calib::formats {
 
 // A coupled entry splits into 1-D tables only when using one mean raw per jig
 // angle moves no row by more than this (degrees, at the table's local slope).
@@ -212,6 +212,6 @@ absl::StatusOr<ShadowImportSummary> ImportShadowCalibration(const ShadowCalibrat
                                                             const ShadowImportOptions& options,
                                                             calib::v1::RobotConfig& config);
 
-}  // namespace calib::client
+}  // namespace calib::formats
 
-#endif  // CALIB_CLIENT_SHADOW_CALIBRATION_H_
+#endif  // CALIB_FORMATS_SHADOW_CALIBRATION_H_

@@ -1,11 +1,11 @@
-#include "client/batching.h"
+#include "formats/batching.h"
 
 #include <algorithm>
 #include <limits>
 
 #include "absl/strings/str_cat.h"
 
-namespace calib::client {
+namespace calib::formats {
 namespace {
 
 // Limits per batch besides the mocap frame count (see the header contract).
@@ -170,4 +170,4 @@ absl::Status SampleCollector::Add(const calib::v1::SampleBatch& batch) {
   return absl::OkStatus();
 }
 
-}  // namespace calib::client
+}  // namespace calib::formats

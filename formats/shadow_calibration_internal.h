@@ -1,15 +1,15 @@
 // Helpers shared by shadow_calibration.cc (parsing) and
 // shadow_table_defects.cc (defects, repair, import). Not a public API.
-#ifndef CALIB_CLIENT_SHADOW_CALIBRATION_INTERNAL_H_
-#define CALIB_CLIENT_SHADOW_CALIBRATION_INTERNAL_H_
+#ifndef CALIB_FORMATS_SHADOW_CALIBRATION_INTERNAL_H_
+#define CALIB_FORMATS_SHADOW_CALIBRATION_INTERNAL_H_
 
 #include <string>
 #include <vector>
 
 #include "absl/strings/string_view.h"
-#include "client/shadow_calibration.h"
+#include "formats/shadow_calibration.h"
 
-namespace calib::client::internal {
+namespace calib::formats::internal {
 
 // Fewest rows a usable table has.
 inline constexpr int kMinPoints = 2;
@@ -24,6 +24,6 @@ std::string Rows(const std::vector<ShadowPoint>& points, const std::vector<bool>
 // "file:line: JOINT: ", the start of every defect message.
 std::string DefectPrefix(absl::string_view file, int line, const std::string& joint);
 
-}  // namespace calib::client::internal
+}  // namespace calib::formats::internal
 
-#endif  // CALIB_CLIENT_SHADOW_CALIBRATION_INTERNAL_H_
+#endif  // CALIB_FORMATS_SHADOW_CALIBRATION_INTERNAL_H_

@@ -1,4 +1,4 @@
-#include "client/shadow_calibration.h"
+#include "formats/shadow_calibration.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -12,7 +12,7 @@
 #include "client/config_file.h"
 #include "server/calibration_export.h"
 
-namespace calib::client {
+namespace calib::formats {
 namespace {
 
 using ::testing::ElementsAre;
@@ -20,7 +20,7 @@ using ::testing::HasSubstr;
 using ::testing::SizeIs;
 using ::testing::StartsWith;
 
-constexpr char kData[] = "client/testdata/shadow/";
+constexpr char kData[] = "formats/testdata/shadow/";
 
 std::string Msg(const absl::Status& status) { return std::string(status.message()); }
 
@@ -74,7 +74,7 @@ const ShadowJointTable* Find(const std::vector<ShadowJointTable>& tables,
 }
 
 calib::v1::RobotConfig BuiltinConfig() {
-  absl::StatusOr<calib::v1::RobotConfig> config = LoadRobotConfig("models/shadow_hand/robot.json");
+  absl::StatusOr<calib::v1::RobotConfig> config = client::LoadRobotConfig("models/shadow_hand/robot.json");
   EXPECT_TRUE(config.ok()) << config.status();
   return config.ok() ? *config : calib::v1::RobotConfig{};
 }
@@ -99,7 +99,7 @@ std::vector<std::pair<double, double>> Pairs(const calib::v1::JointSensor& senso
 TEST(ShadowCalibrationTest, ReadsTheListFormWithLinesInFileOrder) {
   ShadowCalibrationFile file = LoadOrDie("list_form.yaml");
   ASSERT_THAT(file.joints, SizeIs(3));
-  EXPECT_EQ(file.file_name, "client/testdata/shadow/list_form.yaml");
+  EXPECT_EQ(file.file_name, "formats/testdata/shadow/list_form.yaml");
   EXPECT_EQ(file.joints[0].joint, "FFJ3");
   EXPECT_EQ(file.joints[0].line, 4);
   EXPECT_THAT(Pairs(file.joints[0].points),
@@ -208,13 +208,13 @@ TEST(ShadowCalibrationTest, MalformedFilesAreErrorsNamingLineAndColumn) {
     EXPECT_EQ(file.status().code(), absl::StatusCode::kInvalidArgument) << c.text;
     EXPECT_EQ(Msg(file.status()), c.message) << c.text;
   }
-  EXPECT_EQ(LoadShadowCalibration("client/testdata/shadow/missing.yaml").status().code(),
+  EXPECT_EQ(LoadShadowCalibration("formats/testdata/shadow/missing.yaml").status().code(),
             absl::StatusCode::kNotFound);
 }
 
 TEST(ShadowCalibrationTest, NamesEveryDefectWithLineJointAndRows) {
   ShadowCalibrationFile file = LoadOrDie("defective.yaml");
-  const std::string f = "client/testdata/shadow/defective.yaml:";
+  const std::string f = "formats/testdata/shadow/defective.yaml:";
   EXPECT_THAT(
       Messages(file.defects),
       ElementsAre(
@@ -368,7 +368,7 @@ TEST(ShadowCalibrationTest, CoupledEntryWithLittleCrossTalkSplitsIntoTwoTables) 
   EXPECT_THAT(
       Pairs(file.tables[2].points),
       ElementsAre(std::pair(3022.0, -60.0), std::pair(2001.0, 0.0), std::pair(980.0, 60.0)));
-  const std::string f = "client/testdata/shadow/coupled.yaml:";
+  const std::string f = "formats/testdata/shadow/coupled.yaml:";
   std::vector<std::string> warnings;
   for (const ShadowWarning& w : file.warnings) warnings.push_back(w.message);
   EXPECT_THAT(
@@ -389,7 +389,7 @@ TEST(ShadowCalibrationTest, TrulyTwoDimensionalCoupledEntriesAreDefects) {
   ShadowCalibrationFile file = LoadOrDie("coupled_2d.yaml");
   EXPECT_THAT(
       Messages(file.defects),
-      ElementsAre("client/testdata/shadow/coupled_2d.yaml:8: THJ1: in the coupled entry [THJ1, "
+      ElementsAre("formats/testdata/shadow/coupled_2d.yaml:8: THJ1: in the coupled entry [THJ1, "
                   "THJ2], at 0 deg its raw spans 1000..1160 as THJ2 moves: up to 3.6 deg of "
                   "cross-talk (tolerance 0.5 deg): the calibration is truly 2-D (Shadow's driver "
                   "reads both angles from both raws) and calib's one table per joint cannot "
@@ -445,16 +445,16 @@ TEST(ShadowCalibrationTest, ImportListsEveryProblemAndChangesNothing) {
       ImportShadowCalibration(LoadOrDie("defective.yaml"), {}, config);
   ASSERT_EQ(summary.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(Msg(summary.status()),
-              StartsWith("client/testdata/shadow/defective.yaml: 7 problems; nothing imported:\n"
-                         "  client/testdata/shadow/defective.yaml:3: FFJ2: not monotonic"));
-  EXPECT_THAT(Msg(summary.status()), HasSubstr("\n  client/testdata/shadow/defective.yaml:10: "
+              StartsWith("formats/testdata/shadow/defective.yaml: 7 problems; nothing imported:\n"
+                         "  formats/testdata/shadow/defective.yaml:3: FFJ2: not monotonic"));
+  EXPECT_THAT(Msg(summary.status()), HasSubstr("\n  formats/testdata/shadow/defective.yaml:10: "
                                                "WRJ1: has 1 row"));
   EXPECT_EQ(config.SerializeAsString(), builtin.SerializeAsString());
 
   // Repairing: only the unrepairable remain (flat FFJ1, one-row WRJ1).
   summary = ImportShadowCalibration(LoadOrDie("defective.yaml"), Options(true), config);
   ASSERT_EQ(summary.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(Msg(summary.status()), StartsWith("client/testdata/shadow/defective.yaml: 2 "
+  EXPECT_THAT(Msg(summary.status()), StartsWith("formats/testdata/shadow/defective.yaml: 2 "
                                                 "problems; nothing imported:\n"));
   EXPECT_THAT(Msg(summary.status()), HasSubstr("FFJ1: flat table"));
   EXPECT_EQ(config.SerializeAsString(), builtin.SerializeAsString());
@@ -614,4 +614,4 @@ TEST(ShadowCalibrationTest, OurOwnExportImportsCleanly) {
 }
 
 }  // namespace
-}  // namespace calib::client
+}  // namespace calib::formats

@@ -28,8 +28,8 @@
 //       MapC3dToMarkers(*c3d, MarkerSources(robot.config()), "walk.c3d");
 //   if (!mocap.ok()) return mocap.status();
 //   SampleBatcher batcher(&mocap->table, nullptr);
-#ifndef CALIB_CLIENT_C3D_MOCAP_H_
-#define CALIB_CLIENT_C3D_MOCAP_H_
+#ifndef CALIB_FORMATS_C3D_MOCAP_H_
+#define CALIB_FORMATS_C3D_MOCAP_H_
 
 #include <cstdint>
 #include <string>
@@ -39,9 +39,9 @@
 #include "absl/strings/string_view.h"
 #include "calib/io/c3d.h"
 #include "calib/v1/robot.pb.h"
-#include "client/csv.h"
+#include "formats/csv.h"
 
-namespace calib::client {
+namespace calib::formats {
 
 // What the mapping needs of a calib.v1.Marker.
 struct C3dMarkerSource {
@@ -87,6 +87,6 @@ absl::StatusOr<C3dMocap> MapC3dToMarkers(const io::C3dFile& file,
                                          absl::string_view file_name,
                                          const C3dMappingOptions& options = {});
 
-}  // namespace calib::client
+}  // namespace calib::formats
 
-#endif  // CALIB_CLIENT_C3D_MOCAP_H_
+#endif  // CALIB_FORMATS_C3D_MOCAP_H_

@@ -1,4 +1,4 @@
-#include "client/c3d_mocap.h"
+#include "formats/c3d_mocap.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -8,7 +8,7 @@
 
 #include "absl/strings/str_cat.h"
 
-namespace calib::client {
+namespace calib::formats {
 namespace {
 
 using ::testing::ElementsAre;
@@ -171,4 +171,4 @@ TEST(C3dMocapTest, SampleFile) {
 }
 
 }  // namespace
-}  // namespace calib::client
+}  // namespace calib::formats

@@ -42,8 +42,8 @@
 //       ReadMocapCsv("session1/mocap.csv", LengthUnit::kMillimetre);
 //   if (!mocap.ok()) return mocap.status();
 //   std::cout << mocap->frames() << " frames\n";
-#ifndef CALIB_CLIENT_CSV_H_
-#define CALIB_CLIENT_CSV_H_
+#ifndef CALIB_FORMATS_CSV_H_
+#define CALIB_FORMATS_CSV_H_
 
 #include <cstdint>
 #include <string>
@@ -53,7 +53,7 @@
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 
-namespace calib::client {
+namespace calib::formats {
 
 // Length unit of mocap coordinates in a CSV file.
 enum class LengthUnit { kMillimetre, kMetre };
@@ -111,6 +111,6 @@ absl::StatusOr<std::string> ReadFileToString(const std::string& path);
 // Writes `contents` to `path` via a temporary file in the same directory.
 absl::Status WriteFileAtomically(const std::string& path, absl::string_view contents);
 
-}  // namespace calib::client
+}  // namespace calib::formats
 
-#endif  // CALIB_CLIENT_CSV_H_
+#endif  // CALIB_FORMATS_CSV_H_

@@ -1,4 +1,4 @@
-#include "client/csv.h"
+#include "formats/csv.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -7,7 +7,7 @@
 #include <cstdio>
 #include <string>
 
-namespace calib::client {
+namespace calib::formats {
 namespace {
 
 using ::testing::ElementsAre;
@@ -306,4 +306,4 @@ TEST(CsvFileTest, MissingFileIsNotFound) {
 }
 
 }  // namespace
-}  // namespace calib::client
+}  // namespace calib::formats

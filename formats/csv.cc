@@ -1,4 +1,4 @@
-#include "client/csv.h"
+#include "formats/csv.h"
 
 #include <sys/stat.h>
 
@@ -13,7 +13,7 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 
-namespace calib::client {
+namespace calib::formats {
 namespace {
 
 // Longest cell text quoted in an error message.
@@ -502,4 +502,4 @@ absl::Status WriteFileAtomically(const std::string& path, absl::string_view cont
   return absl::OkStatus();
 }
 
-}  // namespace calib::client
+}  // namespace calib::formats
