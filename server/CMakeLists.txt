@@ -7,6 +7,8 @@ add_library(calib_server STATIC
   calibration_result_proto.cc
   calibration_runner.cc
   core_budget.cc
+  import_handlers.cc
+  import_mocap_reactor.cc
   model_snapshot.cc
   resource_names.cc
   robot_validation.cc
@@ -20,7 +22,7 @@ add_library(calib_server STATIC
   upload_workers.cc)
 target_link_libraries(calib_server PUBLIC
   calib_proto calib_engine calib_storage calib_calibrate calib_spec_proto calib_export
-  calib_stage_proto
+  calib_stage_proto calib_formats
   gRPC::grpc++ gRPC::grpc++_reflection protobuf::libprotobuf
   absl::status absl::statusor absl::strings absl::str_format absl::time absl::flat_hash_map
   absl::flat_hash_set absl::synchronization OpenSSL::Crypto Threads::Threads)

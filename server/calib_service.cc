@@ -55,6 +55,10 @@ absl::Status ServiceOptions::Validate() const {
         absl::StrFormat("max_inflight_bytes is %d; must be >= max_batch_bytes (%d)",
                         max_inflight_bytes, limits.max_batch_bytes));
   }
+  if (max_import_bytes < 1024) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("max_import_bytes is %d; must be >= 1024", max_import_bytes));
+  }
   if (absl::Status s = streams.Validate(); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("streams.", s.message()));
   }
@@ -105,25 +109,31 @@ absl::StatusOr<SessionName> CalibServiceImpl::AuthorizeSession(const grpc::Serve
 
 // --- Robots -----------------------------------------------------------------
 
+absl::StatusOr<v1::RobotConfig> CalibServiceImpl::BuiltinConfig(
+    const std::string& model_name) const {
+  absl::StatusOr<BuiltinModelPaths> paths = FindBuiltinModel(options_.models_dir, model_name);
+  if (!paths.ok()) return paths.status();
+  absl::StatusOr<std::string> json = ReadFileToString(paths->config_path);
+  if (!json.ok()) return absl::InternalError(json.status().message());
+  v1::RobotConfig config;
+  auto parsed = google::protobuf::util::JsonStringToMessage(*json, &config);
+  if (!parsed.ok()) {
+    return absl::InternalError(
+        absl::StrFormat("%s: %s", paths->config_path, std::string(parsed.message())));
+  }
+  return config;
+}
+
 absl::StatusOr<ModelBundle> CalibServiceImpl::ResolveAndValidateModel(v1::Robot& robot) const {
   absl::StatusOr<ModelBundle> bundle =
       RobotModelBundle(robot, options_.models_dir, options_.bundle_limits);
   if (!bundle.ok()) return bundle.status();
   if (robot.model_case() == v1::Robot::kBuiltinModel) {
-    absl::StatusOr<BuiltinModelPaths> paths =
-        FindBuiltinModel(options_.models_dir, robot.builtin_model());
-    if (!paths.ok()) return paths.status();
-    {
-      // An empty config means "the built-in robot as shipped".
-      if (robot.config().ByteSizeLong() == 0) {
-        absl::StatusOr<std::string> json = ReadFileToString(paths->config_path);
-        if (!json.ok()) return absl::InternalError(json.status().message());
-        auto parsed = google::protobuf::util::JsonStringToMessage(*json, robot.mutable_config());
-        if (!parsed.ok()) {
-          return absl::InternalError(
-              absl::StrFormat("%s: %s", paths->config_path, std::string(parsed.message())));
-        }
-      }
+    // An empty config means "the built-in robot as shipped".
+    if (robot.config().ByteSizeLong() == 0) {
+      absl::StatusOr<v1::RobotConfig> config = BuiltinConfig(robot.builtin_model());
+      if (!config.ok()) return config.status();
+      *robot.mutable_config() = *std::move(config);
     }
   }
   // The model alone (an empty spec adds nothing), compiled from the bundle

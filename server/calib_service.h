@@ -65,6 +65,11 @@ struct ServiceOptions {
   std::function<void()> worker_thread_start = nullptr;
   // Per-token and total stream limits, idle timeout.
   StreamLimits streams;
+  // Bytes of files ImportMocap streams hold while they arrive and are
+  // converted, over all imports at once (--max-import-mb); one file larger
+  // than this is refused as it arrives. A 10-minute 480 Hz recording of 25
+  // markers is ~115 MB of C3D; converting it takes about 3x that in memory.
+  int64_t max_import_bytes = int64_t{256} << 20;
 
   absl::Status Validate() const;
 };
@@ -79,7 +84,8 @@ class SupervisedWriter;
 // ReadSamples sends the stored bytes, read off gRPC's threads.
 using CalibServiceBase = v1::CalibService::WithRawCallbackMethod_UploadSamples<
     v1::CalibService::WithRawCallbackMethod_ReadSamples<
-        v1::CalibService::WithCallbackMethod_WatchCalibration<v1::CalibService::Service>>>;
+        v1::CalibService::WithCallbackMethod_WatchCalibration<
+            v1::CalibService::WithCallbackMethod_ImportMocap<v1::CalibService::Service>>>>;
 
 class CalibServiceImpl final : public CalibServiceBase {
  public:
@@ -152,7 +158,18 @@ class CalibServiceImpl final : public CalibServiceBase {
                                  const v1::ExportCalibrationRequest* request,
                                  v1::ExportCalibrationResponse* response) override;
 
+  // The lab's files (import_mocap_reactor.cc, import_handlers.cc).
+  grpc::ServerReadReactor<v1::ImportMocapRequest>* ImportMocap(
+      grpc::CallbackServerContext* context, v1::ImportMocapResponse* response) override;
+  grpc::Status ImportManualCalibration(grpc::ServerContext* context,
+                                       const v1::ImportManualCalibrationRequest* request,
+                                       v1::ImportManualCalibrationResponse* response) override;
+
  private:
+  absl::StatusOr<v1::ImportManualCalibrationResponse> DoImportManualCalibration(
+      const grpc::ServerContext* context, const v1::ImportManualCalibrationRequest& r) const;
+  // The config a built-in model ships with (models/<name>/robot.json).
+  absl::StatusOr<v1::RobotConfig> BuiltinConfig(const std::string& model_name) const;
   // The absl-status bodies of the calibration handlers.
   absl::StatusOr<v1::Calibration> DoCreateCalibration(const grpc::ServerContext* context,
                                                       const v1::CreateCalibrationRequest& r);
@@ -201,6 +218,7 @@ class CalibServiceImpl final : public CalibServiceBase {
   CalibrationJobs* jobs_ = nullptr;
   std::function<void(bool)> capacity_listener_;
   std::atomic<int64_t> inflight_bytes_{0};  // see ServiceOptions::max_inflight_bytes
+  std::atomic<int64_t> import_bytes_{0};    // see ServiceOptions::max_import_bytes
   // Idle once gRPC is shut down: no reactor outlives its task.
   UploadWorkers upload_workers_;
   UploadWorkers read_workers_;  // ReadSamples' storage reads and checks
@@ -208,6 +226,7 @@ class CalibServiceImpl final : public CalibServiceBase {
 
   // The streaming calls (stream_reactors.cc).
   friend class UploadReactor;
+  friend class ImportMocapReactor;
   template <typename Message>
   friend class SupervisedWriter;
   friend class ReadSamplesReactor;

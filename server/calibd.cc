@@ -170,6 +170,11 @@ int main(int argc, char** argv) {
   app.add_option("--max-inflight-mb", max_inflight_mb,
                  "uploaded MB awaiting their commit over all streams; past it uploads wait")
       ->capture_default_str();
+  int64_t max_import_mb = options.service.max_import_bytes >> 20;
+  app.add_option("--max-import-mb", max_import_mb,
+                 "MB of files ImportMocap calls may hold at once, over all imports")
+      ->check(CLI::Range(int64_t{1}, int64_t{65536}))
+      ->capture_default_str();
   StreamLimits& streams = options.service.streams;
   double idle_timeout_s = absl::ToDoubleSeconds(streams.idle_timeout);
   app.add_option("--max-streams-per-token", streams.max_streams_per_principal,
@@ -225,5 +230,6 @@ int main(int argc, char** argv) {
   options.service.limits.max_batch_bytes = max_batch_bytes;
   streams.idle_timeout = absl::Seconds(idle_timeout_s);
   options.service.max_inflight_bytes = max_inflight_mb << 20;
+  options.service.max_import_bytes = max_import_mb << 20;
   return Serve(options);
 }

@@ -384,4 +384,27 @@ calib::v1::SessionStats AggregateStats(const calib::v1::RobotConfig& config,
   return stats;
 }
 
+storage::BatchRow ToBatchRow(const std::string& robot_id, const std::string& session_id,
+                             const calib::v1::SampleBatch& batch, std::string payload,
+                             const BatchChecker& checker) {
+  storage::BatchRow row;
+  row.robot_id = robot_id;
+  row.session_id = session_id;
+  row.seq = batch.seq();
+  row.payload = std::move(payload);
+  row.content_hash = ContentHash(row.payload);
+  row.summary = checker.Summarize(batch).SerializeAsString();
+  row.mocap_frames = batch.mocap().timestamps_s_size();
+  row.sensor_samples = batch.sensors().timestamps_s_size();
+  if (row.mocap_frames > 0) {
+    row.mocap_first_s = batch.mocap().timestamps_s(0);
+    row.mocap_last_s = batch.mocap().timestamps_s(row.mocap_frames - 1);
+  }
+  if (row.sensor_samples > 0) {
+    row.sensor_first_s = batch.sensors().timestamps_s(0);
+    row.sensor_last_s = batch.sensors().timestamps_s(row.sensor_samples - 1);
+  }
+  return row;
+}
+
 }  // namespace calib::server

@@ -28,6 +28,7 @@
 #include "calib/internal/batch_summary.pb.h"
 #include "calib/v1/calib_service.pb.h"
 #include "calib/v1/robot.pb.h"
+#include "storage/database.h"
 #include "calib/v1/session.pb.h"
 
 namespace calib::server {
@@ -82,6 +83,13 @@ class BatchChecker {
   InputBounds bounds_;
   BatchLimits limits_;
 };
+
+// The row that stores `batch` of a session: `payload` is its serialized
+// bytes (as the client sent them, DecodeUploadRequest), hashed here, and
+// `checker` (the session robot's) summarises it.
+storage::BatchRow ToBatchRow(const std::string& robot_id, const std::string& session_id,
+                             const calib::v1::SampleBatch& batch, std::string payload,
+                             const BatchChecker& checker);
 
 // Decodes one UploadSamplesRequest from its wire bytes `wire` into
 // `request`, and sets `batch_bytes` to the batch's serialized form: the very

@@ -26,29 +26,6 @@ std::string FullName(const SessionName& name) {
   return SessionResourceName(name.robot_id, name.session_id);
 }
 
-// `payload` is the batch's serialized bytes (DecodeUploadRequest).
-storage::BatchRow ToBatchRow(const SessionName& name, const v1::SampleBatch& batch,
-                             std::string payload, const BatchChecker& checker) {
-  storage::BatchRow row;
-  row.robot_id = name.robot_id;
-  row.session_id = name.session_id;
-  row.seq = batch.seq();
-  row.payload = std::move(payload);
-  row.content_hash = ContentHash(row.payload);
-  row.summary = checker.Summarize(batch).SerializeAsString();
-  row.mocap_frames = batch.mocap().timestamps_s_size();
-  row.sensor_samples = batch.sensors().timestamps_s_size();
-  if (row.mocap_frames > 0) {
-    row.mocap_first_s = batch.mocap().timestamps_s(0);
-    row.mocap_last_s = batch.mocap().timestamps_s(row.mocap_frames - 1);
-  }
-  if (row.sensor_samples > 0) {
-    row.sensor_first_s = batch.sensors().timestamps_s(0);
-    row.sensor_last_s = batch.sensors().timestamps_s(row.sensor_samples - 1);
-  }
-  return row;
-}
-
 std::string IdleMessage(const StreamLimits& limits) {
   return absl::StrFormat("stream idle for %s, the limit (--stream-idle-timeout-s)",
                          absl::FormatDuration(limits.idle_timeout));
@@ -210,7 +187,8 @@ class UploadReactor final
     received_.Clear();
     if (!decoded.ok()) return decoded;
     if (absl::Status s = Accept(); !s.ok()) return s;
-    return ToBatchRow(*name_, request_.batch(), std::move(payload), *checker_);
+    return ToBatchRow(name_->robot_id, name_->session_id, request_.batch(), std::move(payload),
+                      *checker_);
   }
 
   // Checks the message just decoded; on the first one, sets up the stream.
