@@ -23,3 +23,4 @@ calib_test(c3d_mocap_test DEPS calib_formats)
 # The round trip imports ExportShadowYaml output (server/calibration_export.h);
 # the built-in robot config is read with the client's config loader.
 calib_test(shadow_calibration_test DEPS calib_formats calib_export calib_client)
+add_subdirectory(fuzz)

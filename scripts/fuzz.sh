@@ -16,6 +16,8 @@
 #   mjcf          calib/fuzz/mjcf_fuzzer.cc: MJCF -> Model::FromXmlString, ComposeModel
 #   mjcf_text     calib/fuzz/mjcf_text_fuzzer.cc: MJCF -> CheckMjcfDocument,
 #                 ComposeMjcfText (no MuJoCo; ~100x the inputs per second)
+#   shadow_calibration  formats/fuzz/shadow_calibration_fuzzer.cc: calibration.yaml ->
+#                 ParseShadowCalibration, ImportShadowCalibration
 # New inputs go to $FUZZ_DIR/TARGET/corpus, crashes to $FUZZ_DIR/TARGET/artifacts;
 # the checked-in corpus is only read. To keep a crash as a regression,
 # minimize it and copy it into the target's corpus folder:
@@ -23,7 +25,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-usage() { sed -n '7,18p' "$0" >&2; exit 2; }
+usage() { sed -n '7,20p' "$0" >&2; exit 2; }
 target=${1:-}
 # -max_len: each corpus's largest seed fits; longer inputs only cost time
 # (and for MJCF, giant models dominate a run).
@@ -37,6 +39,8 @@ case "$target" in
   # Above the harness's tight 16 KiB max_bytes, so that branch is reachable.
   mjcf_text)
     dir=calib/fuzz corpus=calib/fuzz/mjcf_corpus max_len=17000 dict=calib/fuzz/mjcf.dict ;;
+  shadow_calibration)
+    dir=formats/fuzz corpus=formats/fuzz/shadow_calibration_corpus max_len=8192 dict= ;;
   *) usage ;;
 esac
 budget=${2:-60}

@@ -1,6 +1,6 @@
 """A connection to calibd whose every call carries the bearer token, with the
-two helpers that save real work: uploading a session with resume, and waiting
-for a calibration job.
+helpers that save real work: uploading a session with resume, importing a C3D
+file (streamed in chunks), and waiting for a calibration job.
 
 Example:
     import calib_client as cc
@@ -122,6 +122,38 @@ class Client(calib_service_pb2_grpc.CalibServiceStub):
         mocap = read_mocap_csv(mocap_csv, unit) if mocap_csv else None
         sensors = read_sensors_csv(sensors_csv) if sensors_csv else None
         return self.upload(session, mocap, sensors, **kwargs)
+
+    def import_c3d(self, session: str, c3d: Union[str, bytes, os.PathLike], *,
+                   start_seq: Optional[int] = None, allow_missing_markers: bool = False,
+                   mocap_frames_per_batch: int = DEFAULT_MOCAP_FRAMES_PER_BATCH,
+                   chunk_bytes: int = 1 << 20,
+                   timeout_s: Optional[float] = None) -> calib_service_pb2.ImportMocapResponse:
+        """Imports a C3D recording (a path, or the file's bytes) into an open
+        session with ImportMocap: the server maps its points to the robot's
+        markers and stores exactly the batches `calibctl upload --mocap`
+        would. Nothing is stored if the file does not read, map or check. If
+        it is interrupted, the same call with the `start_seq` of the first
+        try (ImportMocapResponse.first_seq, or as the error says) completes it."""
+        if isinstance(c3d, (bytes, bytearray)):
+            data, name = bytes(c3d), "mocap.c3d"
+        else:
+            with open(c3d, "rb") as f:
+                data = f.read()
+            name = os.path.basename(os.fspath(c3d))
+
+        def requests():
+            header = calib_service_pb2.ImportMocapRequest(
+                session=session, format=calib_service_pb2.ImportMocapRequest.C3D,
+                file_name=name, allow_missing_markers=allow_missing_markers,
+                mocap_frames_per_batch=mocap_frames_per_batch)
+            if start_seq is not None:
+                header.start_seq = start_seq
+            header.chunk = data[:chunk_bytes]
+            yield header
+            for offset in range(chunk_bytes, len(data), chunk_bytes):
+                yield calib_service_pb2.ImportMocapRequest(chunk=data[offset:offset + chunk_bytes])
+
+        return self.ImportMocap(requests(), timeout=timeout_s)
 
     def wait_for_calibration(
             self, calibration: Union[str, calibration_pb2.Calibration], *,

@@ -121,6 +121,51 @@ class DataPlaneTest(unittest.TestCase):
         self.assertEqual(stats.joints[0].min_raw, min(raw0))
         self.assertEqual(stats.joints[0].max_raw, max(raw0))
 
+    def test_imports_the_lab_files_on_the_server(self):
+        """A C3D recording and a calibration.yaml, read by calibd itself."""
+        import calib_client as cc
+        from google.protobuf import json_format
+        with open("models/shadow_hand/robot.json") as f:
+            config = json.load(f)
+        # The sample's points: markers 0 and 1 by label, the rest by index.
+        for k, marker in enumerate(config["markers"]):
+            if k < 2:
+                marker["mocapLabel"] = "RFT1" if k == 0 else "rft2"
+            else:
+                marker["mocapIndex"] = k + 2
+        client = cc.connect("127.0.0.1:" + self.calibd.port, token=self.calibd.token)
+        with client:
+            with open("formats/testdata/shadow/list_form.yaml", "rb") as f:
+                yaml = f.read()
+            tables = client.ImportManualCalibration(cc.ImportManualCalibrationRequest(
+                config=json_format.ParseDict(config, cc.RobotConfig()), content=yaml,
+                file_name="list_form.yaml"))
+            self.assertGreater(len(tables.imported), 0)
+            robot = client.CreateRobot(cc.CreateRobotRequest(
+                robot_id="c3d-hand",
+                robot=cc.Robot(builtin_model="shadow_hand", config=tables.config)))
+            session = client.CreateSession(cc.CreateSessionRequest(
+                parent=robot.name, session_id="s1",
+                session=cc.Session(kind=cc.Session.TRACKING)))
+            result = client.import_c3d(session.name, "tests/data/c3d/Eb015pr.c3d",
+                                       chunk_bytes=50000)
+            self.assertEqual(result.mocap_frames, 450)
+            self.assertEqual(result.rate_hz, 50.0)
+            self.assertEqual(len(result.matches), 25)
+            self.assertEqual(result.next_seq, result.batches)
+            # Repeating it from the same start stores nothing new.
+            again = client.import_c3d(session.name, "tests/data/c3d/Eb015pr.c3d",
+                                      start_seq=result.first_seq)
+            self.assertEqual(again.duplicate_batches, result.batches)
+            # A file that is not C3D: a clear error, nothing stored.
+            with self.assertRaises(grpc.RpcError) as bad:
+                client.import_c3d(session.name, b"not a c3d file" * 100)
+            self.assertEqual(bad.exception.code(), grpc.StatusCode.INVALID_ARGUMENT)
+            self.assertIn("mocap.c3d", bad.exception.details())
+            status = client.GetUploadStatus(cc.GetUploadStatusRequest(session=session.name))
+            self.assertEqual(status.next_seq, result.batches)
+            self.assertEqual(status.mocap_frames, 450)
+
     def test_errors_carry_codes_and_field_names(self):
         with self.assertRaises(grpc.RpcError) as missing_token:
             self.stub.ListRobots(api.ListRobotsRequest())
