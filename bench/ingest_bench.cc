@@ -8,6 +8,15 @@
 //   build/bench/ingest_bench --robots 4 --minutes 10     # long sessions
 //   build/bench/ingest_bench --probe-port PORT --seconds 10  # health only, own process
 //   build/bench/ingest_bench --calibd-flag --max-inflight-mb=64  # calibd flags
+//   build/bench/ingest_bench --fleet-nice 10   # the simulated robots' threads niced
+//
+// The simulated robots run on calibd's own machine (2 cores here), where
+// their client threads (building, serializing and sending batches) take CPU
+// that real robots, on their own computers, never take from the server.
+// --fleet-nice N runs those threads N nice levels lower, so that calibd's
+// threads (and the probers, which stay at the bench's priority) win the
+// cores when they compete: closer to a real lab's deployment. The default 0
+// is the harsher setting, clients and server at one priority.
 //
 // Workload (defaults): 100 robots, each with its own robot token, its own
 // channel (TCP connection) and its own session of 20 s: 480 Hz mocap with the
@@ -25,6 +34,8 @@
 // asserted: a failure is reported, never fatal.
 #include <spawn.h>
 #include <sqlite3.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -61,6 +72,7 @@ struct Args {
   int batch_frames = 1024;
   int probe_port = 0;  // set: only probe that calibd's health (ProbeOnly)
   std::vector<std::string> calibd_flags;  // --calibd-flag F: passed to both calibds
+  int fleet_nice = 0;  // --fleet-nice N: the uploader threads' nice increment (0..19)
 };
 
 double Seconds(Clock::time_point since) {
@@ -175,12 +187,18 @@ void SetUpRobot(const testing::CalibdProcess& calibd, Robot& robot) {
 }
 
 // Uploads `session` for every robot at once, each on its own channel.
+// Each uploader thread first lowers its own priority by `nice` (Linux
+// setpriority on a thread id; threads it starts inherit it).
 void UploadAll(const testing::CalibdProcess& calibd, const std::vector<v1::SampleBatch>& session,
-               std::vector<Robot>& robots) {
+               std::vector<Robot>& robots, int nice = 0) {
   std::vector<std::thread> uploaders;
   for (size_t r = 0; r < robots.size(); ++r) {
     if (!robots[r].setup_error.empty()) continue;
     uploaders.emplace_back([&, r] {
+      if (nice > 0) {
+        setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)),
+                    getpriority(PRIO_PROCESS, 0) + nice);
+      }
       Robot& robot = robots[r];
       auto stub = v1::CalibService::NewStub(OwnChannel(calibd, static_cast<int>(r)));
       const auto start = Clock::now();
@@ -416,6 +434,8 @@ int Main(const Args& args) {
               args.robots, args.session_s, static_cast<long long>(frames), config.markers_size(),
               static_cast<long long>(samples), config.sensors_size(), session.size(),
               args.batch_frames, bytes / 1e6, args.robots * bytes / 1e6);
+  std::printf("robots' client threads: nice +%d against calibd's and the probers' (--fleet-nice)\n",
+              args.fleet_nice);
 
   const std::string dir = std::filesystem::temp_directory_path() / "calib_ingest_bench";
   std::filesystem::remove_all(dir);
@@ -473,7 +493,7 @@ int Main(const Args& args) {
   const double server_cpu0 = ProcessCpuSeconds(calibd.pid());
   const double self_cpu0 = ProcessCpuSeconds(getpid());
   const MachineCpu machine0 = ReadMachineCpu();
-  UploadAll(calibd, session, robots);
+  UploadAll(calibd, session, robots, args.fleet_nice);
   const double fleet_s = Seconds(start);
   const double server_cpu_s = ProcessCpuSeconds(calibd.pid()) - server_cpu0;
   const double clients_cpu_s = ProcessCpuSeconds(getpid()) - self_cpu0;
@@ -533,11 +553,13 @@ int main(int argc, char** argv) {
     if (!std::strcmp(argv[i], "--batch-frames")) args.batch_frames = std::atoi(argv[i + 1]);
     if (!std::strcmp(argv[i], "--probe-port")) args.probe_port = std::atoi(argv[i + 1]);
     if (!std::strcmp(argv[i], "--calibd-flag")) args.calibd_flags.push_back(argv[i + 1]);
+    if (!std::strcmp(argv[i], "--fleet-nice")) args.fleet_nice = std::atoi(argv[i + 1]);
   }
   if (args.probe_port > 0) return calib::bench::ProbeOnly(args.probe_port, args.session_s);
-  if (args.robots < 1 || args.session_s <= 0 || args.batch_frames < 1) {
+  if (args.robots < 1 || args.session_s <= 0 || args.batch_frames < 1 || args.fleet_nice < 0 ||
+      args.fleet_nice > 19) {
     std::fprintf(stderr, "usage: %s [--robots N >= 1] [--seconds S > 0 | --minutes M] "
-                 "[--batch-frames F >= 1]\n", argv[0]);
+                 "[--batch-frames F >= 1] [--fleet-nice 0..19]\n", argv[0]);
     return 2;
   }
   return calib::bench::Main(args);

@@ -50,7 +50,7 @@ namespace calib {
 struct ComposeOptions {
   // Labels errors and the compiled Model (default: "mjcf"; the FromFile
   // variant uses the path when this is empty).
-  std::string source_name;
+  std::string source_name = "";
   // Radius of the capsule geom that stands for an extension rod. Kinematics
   // never depend on it; it only has to compile and look right in a viewer.
   double extension_radius_m = 0.002;
@@ -62,7 +62,7 @@ struct ComposeOptions {
   bool drop_missing_assets = true;
   // Size caps on the composed document (includes inlined), checked before
   // MuJoCo compiles it; for ComposeModel and ComposeModelBundle.
-  MjcfLimits mjcf_limits;
+  MjcfLimits mjcf_limits = {};
 };
 
 // A bundle file's content by its normalised name (calib/model_bundle.h), or

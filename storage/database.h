@@ -63,16 +63,16 @@ struct Options {
 
 struct RobotRow {
   std::string id;              // "hand-1" (the {robot} of robots/{robot})
-  std::string request_id;      // idempotency key of the create, may be empty
+  std::string request_id = "";      // idempotency key of the create, may be empty
   std::string body;            // serialized calib.v1.Robot, opaque here
   int64_t create_time_us = 0;  // set by CreateRobot
   // The robot's model snapshot: its content hash (64 hex digits), or empty
   // for a robot created before snapshots (schema version 4).
-  std::string model_sha256;
+  std::string model_sha256 = "";
   // CreateRobot only (empty when read): the snapshot's body, stored under
   // model_sha256 unless a snapshot with that hash is stored already (the
   // hash is of the content, so it is the same snapshot).
-  std::string model_snapshot;
+  std::string model_snapshot = "";
 };
 
 enum class SessionState : int { kOpen = 1, kSealed = 2 };
@@ -80,7 +80,7 @@ enum class SessionState : int { kOpen = 1, kSealed = 2 };
 struct SessionRow {
   std::string robot_id;
   std::string id;
-  std::string request_id;
+  std::string request_id = "";
   std::string body;  // serialized calib.v1.Session (kind, fingertips, ...)
   SessionState state = SessionState::kOpen;
   int64_t create_time_us = 0;  // set by CreateSession
