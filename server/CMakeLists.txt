@@ -1,5 +1,6 @@
 # calibd: gRPC services, auth, validation at the edge.
 add_library(calib_server STATIC
+  active_calibration_handlers.cc
   auth.cc
   calib_service.cc
   calibration_handlers.cc

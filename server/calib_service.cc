@@ -194,6 +194,13 @@ absl::StatusOr<v1::Robot> CalibServiceImpl::LoadRobot(const std::string& robot_i
   }
   robot.set_name(RobotName(row->id));
   *robot.mutable_create_time() = FromMicros(row->create_time_us);
+  absl::StatusOr<std::optional<storage::ActiveCalibrationChangeRow>> active =
+      db_->GetActiveCalibration(robot_id);
+  if (!active.ok()) return active.status();
+  if (active->has_value() && !(*active)->to_id.empty()) {
+    robot.set_active_calibration(CalibrationResourceName(robot_id, (*active)->to_id));
+    *robot.mutable_active_since() = FromMicros((*active)->time_us);
+  }
   return robot;
 }
 

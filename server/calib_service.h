@@ -158,6 +158,14 @@ class CalibServiceImpl final : public CalibServiceBase {
                                  const v1::ExportCalibrationRequest* request,
                                  v1::ExportCalibrationResponse* response) override;
 
+  // The active calibration (active_calibration_handlers.cc).
+  grpc::Status SetActiveCalibration(grpc::ServerContext* context,
+                                    const v1::SetActiveCalibrationRequest* request,
+                                    v1::ActiveCalibrationChange* response) override;
+  grpc::Status ListActiveCalibrationChanges(
+      grpc::ServerContext* context, const v1::ListActiveCalibrationChangesRequest* request,
+      v1::ListActiveCalibrationChangesResponse* response) override;
+
   // The lab's files (import_mocap_reactor.cc, import_handlers.cc).
   grpc::ServerReadReactor<v1::ImportMocapRequest>* ImportMocap(
       grpc::CallbackServerContext* context, v1::ImportMocapResponse* response) override;
@@ -168,6 +176,11 @@ class CalibServiceImpl final : public CalibServiceBase {
  private:
   absl::StatusOr<v1::ImportManualCalibrationResponse> DoImportManualCalibration(
       const grpc::ServerContext* context, const v1::ImportManualCalibrationRequest& r) const;
+  // Replaces the id "active" in `name` by the robot's active calibration;
+  // FAILED_PRECONDITION when it has none. Other ids are left alone.
+  absl::Status ResolveActive(CalibrationName& name) const;
+  absl::StatusOr<v1::ActiveCalibrationChange> DoSetActiveCalibration(
+      const grpc::ServerContext* context, const v1::SetActiveCalibrationRequest& r);
   // The config a built-in model ships with (models/<name>/robot.json).
   absl::StatusOr<v1::RobotConfig> BuiltinConfig(const std::string& model_name) const;
   // The absl-status bodies of the calibration handlers.

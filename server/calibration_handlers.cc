@@ -198,6 +198,11 @@ absl::StatusOr<v1::Calibration> CalibServiceImpl::DoCreateCalibration(
     id = GenerateId("cal");
   } else if (absl::Status s = ValidateId(id, "calibration_id"); !s.ok()) {
     return s;
+  } else if (id == kManualCalibrationId || id == kActiveCalibrationId) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "calibration_id: \"%s\" is reserved (robots/{robot}/calibrations/%s names the robot's "
+        "%s)",
+        id, id, id == kManualCalibrationId ? "manual tables" : "active calibration"));
   }
   absl::StatusOr<v1::Robot> robot = LoadRobot(*robot_id);
   if (!robot.ok()) return robot.status();
@@ -235,6 +240,7 @@ grpc::Status CalibServiceImpl::GetCalibration(grpc::ServerContext* context,
   absl::StatusOr<CalibrationName> name =
       AuthorizeCalibration(context, request->name(), "name", Action::kReadRobot);
   if (!name.ok()) return ToGrpcStatus(name.status());
+  if (absl::Status s = ResolveActive(*name); !s.ok()) return ToGrpcStatus(s);
   absl::StatusOr<storage::CalibrationRow> row =
       db_->GetCalibration(name->robot_id, name->calibration_id);
   if (!row.ok()) return ToGrpcStatus(row.status());
@@ -297,6 +303,7 @@ grpc::Status CalibServiceImpl::GetCalibrationResult(grpc::ServerContext* context
   absl::StatusOr<CalibrationName> name =
       AuthorizeCalibration(context, request->name(), "name", Action::kReadRobot);
   if (!name.ok()) return ToGrpcStatus(name.status());
+  if (absl::Status s = ResolveActive(*name); !s.ok()) return ToGrpcStatus(s);
   absl::StatusOr<v1::CalibrationResult> result = LoadResult(name->robot_id, name->calibration_id);
   if (!result.ok()) return ToGrpcStatus(result.status());
   if (!request->include_angles()) result->clear_angles();
@@ -306,10 +313,20 @@ grpc::Status CalibServiceImpl::GetCalibrationResult(grpc::ServerContext* context
 
 absl::StatusOr<v1::LoopTestResult> CalibServiceImpl::DoValidate(
     const grpc::ServerContext* context, const v1::ValidateCalibrationRequest& request) const {
-  // "robots/{robot}/calibrations/manual" names the robot's manual tables.
+  // "robots/{robot}/calibrations/manual" names the robot's manual tables;
+  // ".../active" the active calibration, or the manual tables when there is
+  // none (what the robot's driver is using either way).
   absl::StatusOr<CalibrationName> cal =
       AuthorizeCalibration(context, request.calibration(), "calibration", Action::kReadRobot);
   if (!cal.ok()) return cal.status();
+  if (cal->calibration_id == kActiveCalibrationId) {
+    absl::StatusOr<std::optional<storage::ActiveCalibrationChangeRow>> active =
+        db_->GetActiveCalibration(cal->robot_id);
+    if (!active.ok()) return active.status();
+    cal->calibration_id = active->has_value() && !(*active)->to_id.empty()
+                              ? (*active)->to_id
+                              : std::string(kManualCalibrationId);
+  }
   absl::StatusOr<SessionName> session = ParseSessionName(request.session(), "session");
   if (!session.ok()) return session.status();
   if (session->robot_id != cal->robot_id) {
@@ -387,6 +404,7 @@ absl::StatusOr<v1::ExportCalibrationResponse> CalibServiceImpl::DoExport(
   absl::StatusOr<CalibrationName> name =
       AuthorizeCalibration(context, request.name(), "name", Action::kReadRobot);
   if (!name.ok()) return name.status();
+  if (absl::Status s = ResolveActive(*name); !s.ok()) return s;
   absl::StatusOr<v1::CalibrationResult> result = LoadResult(name->robot_id, name->calibration_id);
   if (!result.ok()) return result.status();
   result->clear_angles();

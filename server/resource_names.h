@@ -40,6 +40,11 @@ absl::Status ValidateId(absl::string_view id, absl::string_view field);
 absl::StatusOr<std::string> ParseRobotName(absl::string_view name, absl::string_view field);
 absl::StatusOr<SessionName> ParseSessionName(absl::string_view name, absl::string_view field);
 
+// Calibration ids no job may take: robots/{robot}/calibrations/manual names
+// the robot's manual tables, .../active its active calibration.
+inline constexpr absl::string_view kManualCalibrationId = "manual";
+inline constexpr absl::string_view kActiveCalibrationId = "active";
+
 // "robots/{robot}/calibrations/{calibration}".
 struct CalibrationName {
   std::string robot_id;

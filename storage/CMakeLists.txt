@@ -2,6 +2,7 @@
 # calibration jobs and results).
 # Public interface: storage/database.h. The other headers are internal.
 add_library(calib_storage STATIC
+  active_calibration_ops.cc
   batch_ops.cc
   calibration_ops.cc
   database.cc
@@ -30,3 +31,4 @@ calib_test(migrations_test DEPS calib_storage)
 calib_test(writer_test DEPS calib_storage)
 calib_test(batch_ops_test DEPS calib_storage)
 calib_test(calibration_ops_test DEPS calib_storage)
+calib_test(active_calibration_ops_test DEPS calib_storage)

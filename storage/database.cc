@@ -449,6 +449,26 @@ std::future<absl::Status> Database::FinishCalibration(const std::string& robot_i
                                 });
 }
 
+std::future<absl::StatusOr<ActiveCalibrationChangeRow>> Database::SetActiveCalibration(
+    const std::string& robot_id, const std::string& calibration_id, const std::string& principal,
+    const std::string& reason) {
+  return impl_->writer().Submit(0, [=](Connection& conn) {
+    return internal::SetActiveCalibration(conn, robot_id, calibration_id, principal, reason);
+  });
+}
+
+absl::StatusOr<std::optional<ActiveCalibrationChangeRow>> Database::GetActiveCalibration(
+    const std::string& robot_id) {
+  return impl_->Read(
+      [&](Connection& conn) { return internal::GetActiveCalibration(conn, robot_id); });
+}
+
+absl::StatusOr<std::vector<ActiveCalibrationChangeRow>> Database::ListActiveCalibrationChanges(
+    const std::string& robot_id) {
+  return impl_->Read(
+      [&](Connection& conn) { return internal::ListActiveCalibrationChanges(conn, robot_id); });
+}
+
 std::future<absl::StatusOr<CalibrationRow>> Database::CancelCalibration(const std::string& robot_id,
                                                                         const std::string& id) {
   return impl_->writer().Submit(0, [robot_id, id](Connection& conn) {

@@ -202,6 +202,18 @@ struct CalibrationRow {
   std::string summary;
 };
 
+// One change of a robot's active calibration (SetActiveCalibration). Ids are
+// calibration ids of the robot; "" means none (the manual tables).
+struct ActiveCalibrationChangeRow {
+  std::string robot_id;
+  int64_t change_id = 0;  // 1, 2, ... per robot; set by the database
+  int64_t time_us = 0;    // set by the database
+  std::string principal = "";
+  std::string from_id = "";
+  std::string to_id = "";
+  std::string reason = "";
+};
+
 // What RequeueInterruptedCalibrations did with the RUNNING rows it found.
 struct RecoveredCalibrations {
   int requeued = 0;
@@ -305,6 +317,25 @@ class Database {
   absl::StatusOr<std::vector<TokenRow>> ListTokens();
   // NOT_FOUND when absent.
   std::future<absl::Status> RevokeToken(const std::string& id);
+
+  // --- Active calibration -------------------------------------------------------
+  // Makes `calibration_id` (a SUCCEEDED calibration of the robot; "" for
+  // none) the robot's active calibration and records the change with
+  // `principal` and `reason`. NOT_FOUND for an unknown robot or calibration;
+  // FAILED_PRECONDITION naming the state for a calibration that is not
+  // SUCCEEDED. When it is already the active one nothing is recorded and the
+  // change that made it active is returned (change_id 0 when it never was:
+  // "" on a robot without changes).
+  std::future<absl::StatusOr<ActiveCalibrationChangeRow>> SetActiveCalibration(
+      const std::string& robot_id, const std::string& calibration_id,
+      const std::string& principal, const std::string& reason);
+  // The robot's latest change (nullopt: none ever, the manual tables are in
+  // use); NOT_FOUND for an unknown robot.
+  absl::StatusOr<std::optional<ActiveCalibrationChangeRow>> GetActiveCalibration(
+      const std::string& robot_id);
+  // Every change, oldest first; NOT_FOUND for an unknown robot.
+  absl::StatusOr<std::vector<ActiveCalibrationChangeRow>> ListActiveCalibrationChanges(
+      const std::string& robot_id);
 
   // --- Calibrations ---------------------------------------------------------
   // Calibration ids are scoped to their robot. Unless stated otherwise, the

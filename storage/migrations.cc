@@ -140,11 +140,30 @@ CREATE TABLE model_snapshots(
 ALTER TABLE robots ADD COLUMN model_sha256 TEXT REFERENCES model_snapshots(sha256);
 )sql";
 
+// Version 5: the active calibration of each robot, as its history. Each
+// change is a row (who, when, from which calibration to which, why); the
+// active one is the `to_id` of the robot's highest change_id ('' = none: the
+// manual tables). Append-only, so the record of what a robot's driver was
+// given survives; it goes with the robot.
+constexpr absl::string_view kV5ActiveCalibrations = R"sql(
+CREATE TABLE active_calibration_changes(
+  robot_id TEXT NOT NULL REFERENCES robots(id) ON DELETE CASCADE,
+  change_id INTEGER NOT NULL CHECK (change_id >= 1),
+  time_us INTEGER NOT NULL,
+  principal TEXT NOT NULL,
+  from_id TEXT NOT NULL,
+  to_id TEXT NOT NULL,
+  reason TEXT NOT NULL,
+  PRIMARY KEY (robot_id, change_id)
+);
+)sql";
+
 constexpr Migration kMigrations[] = {
     {1, "create robots, sessions, batches and tokens", kV1Schema},
     {2, "create calibrations and calibration_results", kV2Calibrations},
     {3, "add batches.content_sha256", kV3ContentSha256},
     {4, "create model_snapshots, add robots.model_sha256", kV4ModelSnapshots},
+    {5, "create active_calibration_changes", kV5ActiveCalibrations},
 };
 
 // Runs one migration and bumps user_version, all in one transaction.

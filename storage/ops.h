@@ -69,6 +69,17 @@ absl::Status DeleteToken(Connection& conn, const std::string& id);
 absl::StatusOr<std::optional<TokenRow>> FindTokenByHash(Connection& conn, const std::string& hash);
 absl::StatusOr<std::vector<TokenRow>> ListTokens(Connection& conn);
 
+// --- Active calibration (active_calibration_ops.cc) -------------------------------
+absl::StatusOr<ActiveCalibrationChangeRow> SetActiveCalibration(Connection& conn,
+                                                                const std::string& robot_id,
+                                                                const std::string& calibration_id,
+                                                                const std::string& principal,
+                                                                const std::string& reason);
+absl::StatusOr<std::optional<ActiveCalibrationChangeRow>> GetActiveCalibration(
+    Connection& conn, const std::string& robot_id);
+absl::StatusOr<std::vector<ActiveCalibrationChangeRow>> ListActiveCalibrationChanges(
+    Connection& conn, const std::string& robot_id);
+
 // --- Calibrations (calibration_ops.cc) -------------------------------------------
 // INVALID_ARGUMENT naming `field` when `state` is not a CalibrationState.
 absl::Status ValidateCalibrationState(absl::string_view field, CalibrationState state);

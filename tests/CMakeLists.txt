@@ -19,6 +19,8 @@ set_tests_properties(job_cores_test PROPERTIES
   LABELS integration RUN_SERIAL TRUE TIMEOUT 600)
 # Multi-file robot models: create, calibrate, hostile bundles, built-in snapshots.
 calib_test(model_bundle_e2e_test DEPS calib_test_support calib_test_hand LABELS integration)
+# The active calibration: set, exported as .../active, its history across a restart.
+calib_test(active_calibration_e2e_test DEPS calib_test_support LABELS integration)
 # C3D and calibration.yaml imported through the server (ImportMocap,
 # ImportManualCalibration), checked against the client-side readers.
 calib_test(import_e2e_test DEPS calib_test_support calib_formats LABELS integration)
