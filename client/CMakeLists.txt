@@ -26,6 +26,7 @@ add_subdirectory(report)
 # CLI11 is header-only (Debian's libcli11-dev, <CLI/CLI.hpp>); its CMake
 # package may be missing, so the target is used only when it exists.
 add_executable(calibctl
+  active_calibration_commands.cc
   calibctl.cc
   calibrate_command.cc
   calibration_commands.cc

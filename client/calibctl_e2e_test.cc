@@ -215,6 +215,28 @@ TEST_F(CalibctlTest, CalibrateShowExportValidate) {
   run = Admin({"calibration", "export", "hand-1/cal-1", "--format", "json", "--out", "-"});
   ASSERT_EQ(run.exit_code, 0) << run.err;
   EXPECT_EQ(nlohmann::json::parse(run.out)["schema"], "calib.calibration/1");
+
+  // The robot alone names its active calibration: none until one is set.
+  run = Admin({"calibration", "export", "hand-1", "--format", "shadow-yaml", "--out", "-"});
+  EXPECT_EQ(run.exit_code, 19) << run.err;  // 10 + FAILED_PRECONDITION
+  EXPECT_THAT(run.err, HasSubstr("robots/hand-1 has no active calibration"));
+  run = Admin({"calibration", "activate", "hand-1/cal-1", "--reason", "first"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_THAT(run.out, StartsWith("robots/hand-1: active calibration cal-1 (was none (manual "
+                                  "tables); change 1 at "));
+  run = Admin({"calibration", "activate", "hand-1/cal-1"});
+  EXPECT_THAT(run.out, HasSubstr("cal-1 is already active (since change 1 at "));
+  run = Admin({"robot", "show", "hand-1"});
+  EXPECT_THAT(run.out, HasSubstr("  active:     robots/hand-1/calibrations/cal-1 since "));
+  const std::string active_yaml = dir_ + "/active.yaml";
+  run = Admin({"calibration", "export", "hand-1", "--format", "shadow-yaml", "--out", active_yaml,
+               "--max-error-deg", "0.02"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_EQ(ReadAll(active_yaml), ReadAll(yaml));
+  run = Admin({"calibration", "history", "hand-1"});
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_THAT(run.out, HasSubstr("none (manual tables)  cal-1"));
+  EXPECT_THAT(run.out, HasSubstr("(admin)  first\n"));
   const std::string mjcf = dir_ + "/corrected.xml";
   run = Admin({"calibration", "export", "hand-1/cal-1", "--format", "mjcf", "--out", mjcf});
   ASSERT_EQ(run.exit_code, 0) << run.err;

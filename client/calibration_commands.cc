@@ -1,5 +1,6 @@
 // calibctl calibration list|show|cancel|export and calibctl validate (the
-// report they print is in calibration_report.cc).
+// report they print is in calibration_report.cc; activate and history are in
+// active_calibration_commands.cc).
 
 #include "client/calibration_commands.h"
 
@@ -225,7 +226,8 @@ absl::Status RunValidate(CommandContext& ctx, const ValidateFlags& flags) {
   return absl::OkStatus();
 }
 
-const char kCalibrationHelp[] = "hand-1/cal-1 or robots/hand-1/calibrations/cal-1";
+const char kCalibrationHelp[] =
+    "hand-1/cal-1, robots/hand-1/calibrations/cal-1, or hand-1 (its active calibration)";
 
 }  // namespace
 
@@ -257,6 +259,10 @@ absl::StatusOr<std::string> CalibrationName(absl::string_view text) {
   if (parts.size() == 2 && valid(parts[0]) && valid(parts[1])) {
     return absl::StrCat("robots/", parts[0], "/calibrations/", parts[1]);
   }
+  // A robot alone: its active calibration.
+  if (parts.size() == 1 && valid(parts[0])) {
+    return absl::StrCat("robots/", parts[0], "/calibrations/active");
+  }
   return absl::InvalidArgumentError(
       absl::StrCat("calibration '", text,
                    "': expected ROBOT/CALIBRATION or robots/ROBOT/calibrations/CALIBRATION, e.g. "
@@ -272,7 +278,9 @@ absl::StatusOr<std::string> SessionOfRobot(const std::string& robot_name, absl::
 
 void AddCalibrationCommands(CLI::App& app, CommandContext& ctx) {
   CLI::App* group = app.add_subcommand(
-      "calibration", "List, show, cancel and export calibrations (see also calibrate, validate).");
+      "calibration",
+      "List, show, cancel, export and activate calibrations, and the robot's history of active "
+      "ones (see also calibrate, validate).");
   group->require_subcommand(1);
   SetExample(group, "  calibctl calibration list hand-1\n  calibctl calibration show hand-1/cal-1");
 
@@ -362,6 +370,8 @@ void AddCalibrationCommands(CLI::App& app, CommandContext& ctx) {
              "  calibctl validate hand-1/cal-1 --session lc1\n"
              "  calibctl validate hand-1/manual --session lc1   # the manual tables, to compare");
   validate->callback([&ctx, va] { ctx.action = [&ctx, va] { return RunValidate(ctx, *va); }; });
+
+  AddActiveCalibrationCommands(group, ctx);
 }
 
 }  // namespace calib::calibctl

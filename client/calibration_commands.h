@@ -25,6 +25,9 @@ namespace calib::calibctl {
 
 void AddCalibrationCommands(CLI::App& app, CommandContext& ctx);
 void AddCalibrateCommand(CLI::App& app, CommandContext& ctx);
+// calibration activate, calibration history (active_calibration_commands.cc),
+// under the `calibration` group.
+void AddActiveCalibrationCommands(CLI::App* group, CommandContext& ctx);
 
 // --clock-offset-ms (calibrate, validate): stores the value in
 // `*clock_offset_ms`; NaN or beyond the server's +-10 s is a usage error.
@@ -32,8 +35,9 @@ void AddClockOffsetOption(CLI::App* command, std::optional<double>* clock_offset
                           const std::string& help);
 
 // "hand-1/cal-1" or "robots/hand-1/calibrations/cal-1" ->
-// "robots/hand-1/calibrations/cal-1"; INVALID_ARGUMENT otherwise.
-// "hand-1/manual" names the robot's manual tables (validate only).
+// "robots/hand-1/calibrations/cal-1"; "hand-1" -> ".../active" (the robot's
+// active calibration); INVALID_ARGUMENT otherwise. "hand-1/manual" names the
+// robot's manual tables (validate, activate).
 absl::StatusOr<std::string> CalibrationName(absl::string_view text);
 
 // A session of `robot_name` ("robots/hand-1"): "s1", "hand-1/s1" or

@@ -67,6 +67,12 @@ void PrintRobot(const calib::v1::Robot& robot) {
               << ")\n";
   }
   std::cout << "  created:    " << FormatTime(robot.create_time()) << "\n";
+  std::cout << "  active:     "
+            << (robot.active_calibration().empty()
+                    ? std::string("none (the manual tables; calibctl calibration activate)")
+                    : absl::StrCat(robot.active_calibration(), " since ",
+                                   FormatTime(robot.active_since())))
+            << "\n";
   const calib::v1::ModelSummary& summary = robot.model_summary();
   std::cout << "  compiled:   " << summary.joints() << " joints, " << summary.bodies()
             << " bodies, " << summary.sites() << " sites\n";

@@ -30,6 +30,7 @@ v1::ActiveCalibrationChange ToProto(const storage::ActiveCalibrationChangeRow& r
   }
   if (!row.to_id.empty()) change.set_to_calibration(CalibrationResourceName(row.robot_id, row.to_id));
   change.set_reason(row.reason);
+  change.set_recorded(row.recorded);
   return change;
 }
 

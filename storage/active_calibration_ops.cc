@@ -72,7 +72,8 @@ absl::StatusOr<ActiveCalibrationChangeRow> SetActiveCalibration(Connection& conn
                                     .principal = principal,
                                     .from_id = current,
                                     .to_id = calibration_id,
-                                    .reason = reason};
+                                    .reason = reason,
+                                    .recorded = true};
   static const std::string sql = absl::StrCat("INSERT INTO active_calibration_changes(",
                                               kChangeColumns, ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)");
   CALIB_STORAGE_ASSIGN_OR_RETURN(Statement insert, conn.Prepare(sql));

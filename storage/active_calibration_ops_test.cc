@@ -50,12 +50,14 @@ TEST_F(ActiveCalibrationTest, NoneUntilSetThenEveryChangeIsRecorded) {
   EXPECT_EQ(first->from_id, "");
   EXPECT_EQ(first->to_id, "c1");
   EXPECT_GT(first->time_us, 0);
+  EXPECT_TRUE(first->recorded);
 
   // Setting it again records nothing and returns the change that made it.
   absl::StatusOr<ActiveCalibrationChangeRow> again = Set("c1", "ignored");
   ASSERT_TRUE(again.ok());
   EXPECT_EQ(again->change_id, 1);
   EXPECT_EQ(again->reason, "first calibration");
+  EXPECT_FALSE(again->recorded);
 
   ASSERT_TRUE(Set("c2", "FFJ3 repaired").ok());
   ASSERT_TRUE(Set("", "back to the jig tables").ok());

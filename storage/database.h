@@ -212,6 +212,9 @@ struct ActiveCalibrationChangeRow {
   std::string from_id = "";
   std::string to_id = "";
   std::string reason = "";
+  // Not stored: true when SetActiveCalibration recorded this change, false
+  // when it returned the existing one (the calibration was already active).
+  bool recorded = false;
 };
 
 // What RequeueInterruptedCalibrations did with the RUNNING rows it found.

@@ -131,6 +131,12 @@ TEST_F(ActiveCalibrationE2eTest, MovesOnlyWhenAskedAndKeepsItsHistory) {
   EXPECT_EQ(change.to_calibration(), "robots/hand/calibrations/c1");
   EXPECT_THAT(change.principal(), HasSubstr("(robot)"));
   EXPECT_GT(change.time().seconds(), 0);
+  EXPECT_TRUE(change.recorded());
+  v1::ActiveCalibrationChange again;
+  ASSERT_TRUE(SetActive("robots/hand/calibrations/c1", "twice", &again).ok());
+  EXPECT_FALSE(again.recorded());
+  EXPECT_EQ(again.change_id(), 1);
+  EXPECT_EQ(again.reason(), "first calibration");
   v1::Robot robot = Robot();
   EXPECT_EQ(robot.active_calibration(), "robots/hand/calibrations/c1");
   EXPECT_EQ(robot.active_since().seconds(), change.time().seconds());
