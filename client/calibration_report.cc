@@ -88,6 +88,15 @@ void PrintCalibration(const Calibration& c) {
   }
   std::cout << "\n";
   std::cout << "  attempts:   " << c.attempts() << "\n";
+  if (c.has_provenance()) {
+    const calib::v1::CalibrationProvenance& p = c.provenance();
+    std::cout << "  from:       "
+              << (p.started_from().empty() ? std::string("no active calibration (manual tables)")
+                                           : p.started_from())
+              << "; model snapshot "
+              << (p.model_sha256().empty() ? std::string("none") : p.model_sha256().substr(0, 12))
+              << "; " << p.software_version() << "; created by " << p.created_by() << "\n";
+  }
   if (c.state() == Calibration::FAILED) std::cout << "  error:      " << ErrorLine(c) << "\n";
   if (c.state() == Calibration::SUCCEEDED) {
     std::cout << "  summary:    " << SummaryLine(c.summary()) << "\n";

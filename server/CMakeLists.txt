@@ -27,6 +27,7 @@ target_link_libraries(calib_server PUBLIC
   gRPC::grpc++ gRPC::grpc++_reflection protobuf::libprotobuf
   absl::status absl::statusor absl::strings absl::str_format absl::time absl::flat_hash_map
   absl::flat_hash_set absl::synchronization OpenSSL::Crypto Threads::Threads)
+target_compile_definitions(calib_server PUBLIC CALIB_VERSION="${PROJECT_VERSION}")
 
 add_executable(calibd calibd.cc)
 target_compile_definitions(calibd PRIVATE CALIB_DEFAULT_MODELS_DIR="${CALIB_MODELS_DIR}")

@@ -34,6 +34,10 @@
 
 namespace calib::server {
 
+// "calib <version>" (CMake's project version): calibd --version, and each
+// calibration's provenance.
+inline constexpr char kSoftwareVersion[] = "calib " CALIB_VERSION;
+
 struct ServiceOptions {
   // Directory holding the built-in models: <models_dir>/<name>/hand.xml and
   // robot.json.

@@ -142,6 +142,7 @@ int main(int argc, char** argv) {
   app.footer(
       "Example:\n  calibd --db /var/lib/calib/calib.db --listen 127.0.0.1:50051 --cores 2\n"
       "On first start an admin token is written to <db>.admin-token (mode 0600).");
+  app.set_version_flag("--version", std::string(calib::server::kSoftwareVersion));
   ServerOptions options;
   options.service.models_dir = CALIB_DEFAULT_MODELS_DIR;
   if (const char* env = std::getenv("CALIB_MODELS_DIR")) options.service.models_dir = env;

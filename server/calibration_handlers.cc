@@ -214,6 +214,13 @@ absl::StatusOr<v1::Calibration> CalibServiceImpl::DoCreateCalibration(
   v1::Calibration body;
   *body.mutable_sessions() = request.calibration().sessions();
   *body.mutable_options() = request.calibration().options();
+  v1::CalibrationProvenance& provenance = *body.mutable_provenance();
+  provenance.set_model_sha256(robot->model_snapshot().sha256());
+  provenance.set_software_version(kSoftwareVersion);
+  provenance.set_started_from(robot->active_calibration());
+  if (absl::StatusOr<Principal> who = Authenticate(context); who.ok()) {
+    provenance.set_created_by(absl::StrCat(who->token_id, " (", RoleName(who->role), ")"));
+  }
   storage::CalibrationRow row;
   row.robot_id = *robot_id;
   row.id = id;

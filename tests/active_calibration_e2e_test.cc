@@ -151,6 +151,20 @@ TEST_F(ActiveCalibrationE2eTest, MovesOnlyWhenAskedAndKeepsItsHistory) {
 
   ASSERT_EQ(Calibrate("c2"), v1::Calibration::SUCCEEDED);
   EXPECT_EQ(Robot().active_calibration(), "robots/hand/calibrations/c1");
+  // c2's provenance: it started from c1, on the robot's model snapshot.
+  {
+    grpc::ClientContext context;
+    calibd_->Authorize(context);
+    v1::GetCalibrationRequest request;
+    request.set_name("robots/hand/calibrations/c2");
+    v1::Calibration c2;
+    ASSERT_TRUE(stub_->GetCalibration(&context, request, &c2).ok());
+    EXPECT_EQ(c2.provenance().started_from(), "robots/hand/calibrations/c1");
+    EXPECT_EQ(c2.provenance().model_sha256(), Robot().model_snapshot().sha256());
+    EXPECT_FALSE(c2.provenance().model_sha256().empty());
+    EXPECT_THAT(c2.provenance().software_version(), ::testing::StartsWith("calib "));
+    EXPECT_THAT(c2.provenance().created_by(), HasSubstr("(admin)"));
+  }
 
   // Refusals name the problem and record nothing.
   const std::string reader = calibd_->CreateToken("reader");
