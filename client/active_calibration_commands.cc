@@ -1,10 +1,12 @@
-// calibctl calibration activate|history: which calibration a robot's driver
-// should load (SetActiveCalibration), and the record of every change.
+// calibctl calibration activate|history|diff: which calibration a robot's
+// driver should load (SetActiveCalibration), the record of every change, and
+// how two calibrations differ joint by joint (CompareCalibrations).
 #include <CLI/CLI.hpp>
 #include <iostream>
 #include <memory>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "client/calibration_commands.h"
 
 namespace calib::calibctl {
@@ -92,6 +94,67 @@ absl::Status RunHistory(CommandContext& ctx, const std::string& robot_arg) {
   return absl::OkStatus();
 }
 
+struct DiffFlags {
+  std::string a, b;
+  double threshold_sigma = 3;
+};
+
+std::string VerdictName(calib::v1::JointComparison::Verdict verdict) {
+  switch (verdict) {
+    case calib::v1::JointComparison::UNCHANGED:
+      return "unchanged";
+    case calib::v1::JointComparison::CHANGED:
+      return "CHANGED";
+    case calib::v1::JointComparison::NOT_COMPARABLE:
+      return "not comparable";
+    default:
+      return "?";
+  }
+}
+
+absl::Status RunDiff(CommandContext& ctx, const DiffFlags& flags) {
+  absl::StatusOr<std::string> a = CalibrationName(flags.a);
+  if (!a.ok()) return a.status();
+  absl::StatusOr<std::string> b = CalibrationName(flags.b);
+  if (!b.ok()) return b.status();
+  calib::v1::CompareCalibrationsRequest request;
+  request.set_a(*a);
+  request.set_b(*b);
+  request.set_threshold_sigma(flags.threshold_sigma);
+  absl::StatusOr<client::Connection*> connection = ctx.Connect();
+  if (!connection.ok()) return connection.status();
+  grpc::ClientContext context;
+  ctx.Prepare(&context);
+  calib::v1::CompareCalibrationsResponse response;
+  absl::Status status = client::ToAbslStatus(
+      (*connection)->calib().CompareCalibrations(&context, request, &response));
+  if (!status.ok()) return status;
+  if (ctx.flags.json) {
+    PrintJson(response);
+    return absl::OkStatus();
+  }
+  std::cout << "a: " << response.a() << "\nb: " << response.b() << "\n"
+            << absl::StrFormat("%d changed, %d unchanged, %d not comparable (changed: |b - a| "
+                               "above %g combined sigma somewhere in the shared raw range)\n",
+                               response.changed(), response.unchanged(), response.not_comparable(),
+                               response.threshold_sigma());
+  Table table({"JOINT", "VERDICT", "MAX |b-a| (deg)", "AT RAW", "SIGMA (deg)", "MAX Z",
+               "SHARED RAW", "WHY"});
+  for (const calib::v1::JointComparison& j : response.joints()) {
+    const bool compared = j.verdict() != calib::v1::JointComparison::NOT_COMPARABLE;
+    table.AddRow({j.joint(), VerdictName(j.verdict()),
+                  compared ? absl::StrFormat("%.3f", j.max_difference_deg()) : "-",
+                  compared ? absl::StrFormat("%.0f", j.at_raw()) : "-",
+                  compared ? absl::StrFormat("%.3f", j.combined_sigma_deg()) : "-",
+                  compared ? absl::StrFormat("%.1f", j.max_z()) : "-",
+                  compared ? absl::StrFormat("%.0f..%.0f", j.shared_raw_min(), j.shared_raw_max())
+                           : "-",
+                  j.reason()});
+  }
+  table.Print(std::cout);
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 void AddActiveCalibrationCommands(CLI::App* group, CommandContext& ctx) {
@@ -117,6 +180,23 @@ void AddActiveCalibrationCommands(CLI::App* group, CommandContext& ctx) {
   SetExample(history, "  calibctl calibration history hand-1");
   history->callback(
       [&ctx, robot] { ctx.action = [&ctx, robot] { return RunHistory(ctx, *robot); }; });
+
+  auto diff = std::make_shared<DiffFlags>();
+  CLI::App* diff_cmd = group->add_subcommand(
+      "diff",
+      "Compare two calibrations joint by joint: the largest curve difference over the raw range "
+      "both cover, against their combined 1-sigma (ROBOT/manual: the manual tables; ROBOT: the "
+      "active calibration).");
+  diff_cmd->add_option("A", diff->a, "hand-1/cal-1, hand-1/manual or hand-1")->required();
+  diff_cmd->add_option("B", diff->b, "hand-1/cal-2")->required();
+  diff_cmd->add_option("--threshold-sigma", diff->threshold_sigma,
+                       "a joint is CHANGED above this many combined sigmas")
+      ->check(CLI::Range(0.1, 100.0))
+      ->capture_default_str();
+  SetExample(diff_cmd,
+             "  calibctl calibration diff hand-1 hand-1/cal-8   # the active one against a new one\n"
+             "  calibctl calibration diff hand-1/manual hand-1/cal-8");
+  diff_cmd->callback([&ctx, diff] { ctx.action = [&ctx, diff] { return RunDiff(ctx, *diff); }; });
 }
 
 }  // namespace calib::calibctl

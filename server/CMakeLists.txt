@@ -3,10 +3,12 @@ add_library(calib_server STATIC
   active_calibration_handlers.cc
   auth.cc
   calib_service.cc
+  calibration_compare.cc
   calibration_handlers.cc
   calibration_jobs.cc
   calibration_result_proto.cc
   calibration_runner.cc
+  compare_handler.cc
   core_budget.cc
   import_handlers.cc
   import_mocap_reactor.cc
@@ -37,6 +39,7 @@ calib_test(auth_test DEPS calib_server)
 calib_test(core_budget_test DEPS calib_server)
 calib_test(resource_names_test DEPS calib_server)
 calib_test(sample_batches_test DEPS calib_server)
+calib_test(calibration_compare_test DEPS calib_server)
 calib_test(robot_validation_test DEPS calib_server)
 calib_test(calibration_jobs_test DEPS calib_server)
 calib_test(calibration_runner_test DEPS calib_server)

@@ -162,6 +162,10 @@ class CalibServiceImpl final : public CalibServiceBase {
                                  const v1::ExportCalibrationRequest* request,
                                  v1::ExportCalibrationResponse* response) override;
 
+  grpc::Status CompareCalibrations(grpc::ServerContext* context,
+                                   const v1::CompareCalibrationsRequest* request,
+                                   v1::CompareCalibrationsResponse* response) override;
+
   // The active calibration (active_calibration_handlers.cc).
   grpc::Status SetActiveCalibration(grpc::ServerContext* context,
                                     const v1::SetActiveCalibrationRequest* request,
@@ -180,6 +184,14 @@ class CalibServiceImpl final : public CalibServiceBase {
  private:
   absl::StatusOr<v1::ImportManualCalibrationResponse> DoImportManualCalibration(
       const grpc::ServerContext* context, const v1::ImportManualCalibrationRequest& r) const;
+  // One side of CompareCalibrations (compare_handler.cc): a stored result,
+  // or the robot's manual tables for ".../manual", with its resolved name.
+  struct NamedResult {
+    std::string name;
+    v1::CalibrationResult result;
+  };
+  absl::StatusOr<NamedResult> LoadComparable(const grpc::ServerContext* context,
+                                             const std::string& name, const char* field) const;
   // Replaces the id "active" in `name` by the robot's active calibration;
   // FAILED_PRECONDITION when it has none. Other ids are left alone.
   absl::Status ResolveActive(CalibrationName& name) const;

@@ -166,6 +166,36 @@ TEST_F(ActiveCalibrationE2eTest, MovesOnlyWhenAskedAndKeepsItsHistory) {
     EXPECT_THAT(c2.provenance().created_by(), HasSubstr("(admin)"));
   }
 
+  // The same sessions give the same curves; against the jig tables the
+  // simulated hand's sensors differ by degrees.
+  {
+    grpc::ClientContext context;
+    calibd_->Authorize(context);
+    v1::CompareCalibrationsRequest request;
+    request.set_a("robots/hand/calibrations/active");
+    request.set_b("robots/hand/calibrations/c2");
+    v1::CompareCalibrationsResponse same;
+    ASSERT_TRUE(stub_->CompareCalibrations(&context, request, &same).ok());
+    EXPECT_EQ(same.a(), "robots/hand/calibrations/c1");
+    EXPECT_EQ(same.joints_size(), 24);
+    EXPECT_EQ(same.changed(), 0);
+    EXPECT_EQ(same.unchanged() + same.not_comparable(), 24);
+    EXPECT_GT(same.unchanged(), 20);
+    grpc::ClientContext context2;
+    calibd_->Authorize(context2);
+    request.set_a("robots/hand/calibrations/manual");
+    v1::CompareCalibrationsResponse vs_manual;
+    ASSERT_TRUE(stub_->CompareCalibrations(&context2, request, &vs_manual).ok());
+    EXPECT_GT(vs_manual.changed(), 12) << "the simulated jig tables are degrees off";
+    grpc::ClientContext context3;
+    calibd_->Authorize(context3);
+    request.set_threshold_sigma(-1);
+    v1::CompareCalibrationsResponse refused;
+    grpc::Status bad = stub_->CompareCalibrations(&context3, request, &refused);
+    EXPECT_EQ(bad.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_THAT(bad.error_message(), HasSubstr("threshold_sigma: -1"));
+  }
+
   // Refusals name the problem and record nothing.
   const std::string reader = calibd_->CreateToken("reader");
   EXPECT_EQ(SetActive("robots/hand/calibrations/c2", "", &change, reader).error_code(),
