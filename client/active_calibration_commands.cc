@@ -1,7 +1,9 @@
-// calibctl calibration activate|history|diff: which calibration a robot's
-// driver should load (SetActiveCalibration), the record of every change, and
-// how two calibrations differ joint by joint (CompareCalibrations).
+// calibctl calibration activate|history|diff|drift: which calibration a
+// robot's driver should load (SetActiveCalibration), the record of every
+// change, how two calibrations differ joint by joint (CompareCalibrations),
+// and each joint across the robot's calibrations over time.
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <iostream>
 #include <memory>
 
@@ -155,6 +157,103 @@ absl::Status RunDiff(CommandContext& ctx, const DiffFlags& flags) {
   return absl::OkStatus();
 }
 
+absl::StatusOr<calib::v1::CompareCalibrationsResponse> Compare(CommandContext& ctx,
+                                                               client::Connection& connection,
+                                                               const std::string& a,
+                                                               const std::string& b) {
+  calib::v1::CompareCalibrationsRequest request;
+  request.set_a(a);
+  request.set_b(b);
+  grpc::ClientContext context;
+  ctx.Prepare(&context);
+  calib::v1::CompareCalibrationsResponse response;
+  absl::Status status =
+      client::ToAbslStatus(connection.calib().CompareCalibrations(&context, request, &response));
+  if (!status.ok()) return status;
+  return response;
+}
+
+// "0.12 (0.8)": max |difference| in degrees and in combined sigmas; "-" when
+// not comparable.
+std::string DriftCell(const calib::v1::JointComparison& j) {
+  if (j.verdict() == calib::v1::JointComparison::NOT_COMPARABLE) return "-";
+  return absl::StrFormat("%.2f (%.1f)%s", j.max_difference_deg(), j.max_z(),
+                         j.verdict() == calib::v1::JointComparison::CHANGED ? " *" : "");
+}
+
+// Each joint across the robot's succeeded calibrations, oldest first: the
+// change from the previous one, and from the oldest.
+absl::Status RunDrift(CommandContext& ctx, const std::string& robot_arg) {
+  absl::StatusOr<std::string> robot = client::RobotName(robot_arg);
+  if (!robot.ok()) return robot.status();
+  absl::StatusOr<client::Connection*> connection = ctx.Connect();
+  if (!connection.ok()) return connection.status();
+  std::vector<calib::v1::Calibration> history;
+  calib::v1::ListCalibrationsRequest list;
+  list.set_parent(*robot);
+  list.set_page_size(1000);
+  list.set_state(calib::v1::Calibration::SUCCEEDED);
+  do {
+    grpc::ClientContext context;
+    ctx.Prepare(&context);
+    calib::v1::ListCalibrationsResponse page;
+    absl::Status status =
+        client::ToAbslStatus((*connection)->calib().ListCalibrations(&context, list, &page));
+    if (!status.ok()) return status;
+    history.insert(history.end(), page.calibrations().begin(), page.calibrations().end());
+    list.set_page_token(page.next_page_token());
+  } while (!list.page_token().empty());
+  std::sort(history.begin(), history.end(), [](const auto& x, const auto& y) {
+    return std::make_pair(x.finish_time().seconds(), x.finish_time().nanos()) <
+           std::make_pair(y.finish_time().seconds(), y.finish_time().nanos());
+  });
+  if (history.size() < 2) {
+    std::cout << *robot << ": " << history.size()
+              << " succeeded calibration(s); drift needs at least two\n";
+    return absl::OkStatus();
+  }
+  // steps[i]: calibration i against i-1; overall: the newest against the oldest.
+  std::vector<calib::v1::CompareCalibrationsResponse> steps;
+  for (size_t i = 1; i < history.size(); ++i) {
+    absl::StatusOr<calib::v1::CompareCalibrationsResponse> step =
+        Compare(ctx, **connection, history[i - 1].name(), history[i].name());
+    if (!step.ok()) return step.status();
+    steps.push_back(*std::move(step));
+  }
+  absl::StatusOr<calib::v1::CompareCalibrationsResponse> overall =
+      Compare(ctx, **connection, history.front().name(), history.back().name());
+  if (!overall.ok()) return overall.status();
+  if (ctx.flags.json) {
+    for (const auto& step : steps) PrintJson(step);
+    PrintJson(*overall);
+    return absl::OkStatus();
+  }
+  std::cout << *robot << ": " << history.size()
+            << " succeeded calibrations, oldest first; each cell is the largest change of the "
+               "joint's curve from the previous calibration, deg (in combined sigmas; * above 3)\n";
+  std::vector<std::string> header = {"JOINT"};
+  for (size_t i = 1; i < history.size(); ++i) {
+    header.push_back(absl::StrCat(Short(history[i].name()), " ",
+                                  FormatTime(history[i].finish_time()).substr(0, 10)));
+  }
+  header.push_back(absl::StrCat("OLDEST->NEWEST"));
+  Table table(header);
+  for (int k = 0; k < overall->joints_size(); ++k) {
+    std::vector<std::string> row = {overall->joints(k).joint()};
+    for (const auto& step : steps) {
+      std::string cell = "-";
+      for (const calib::v1::JointComparison& j : step.joints()) {
+        if (j.joint() == overall->joints(k).joint()) cell = DriftCell(j);
+      }
+      row.push_back(cell);
+    }
+    row.push_back(DriftCell(overall->joints(k)));
+    table.AddRow(row);
+  }
+  table.Print(std::cout);
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 void AddActiveCalibrationCommands(CLI::App* group, CommandContext& ctx) {
@@ -197,6 +296,17 @@ void AddActiveCalibrationCommands(CLI::App* group, CommandContext& ctx) {
              "  calibctl calibration diff hand-1 hand-1/cal-8   # the active one against a new one\n"
              "  calibctl calibration diff hand-1/manual hand-1/cal-8");
   diff_cmd->callback([&ctx, diff] { ctx.action = [&ctx, diff] { return RunDiff(ctx, *diff); }; });
+
+  auto drift_robot = std::make_shared<std::string>();
+  CLI::App* drift = group->add_subcommand(
+      "drift",
+      "Each joint across the robot's succeeded calibrations, oldest first: how far its curve "
+      "moved from one calibration to the next and overall, in degrees and combined sigmas.");
+  drift->add_option("ROBOT", *drift_robot, "hand-1 or robots/hand-1")->required();
+  SetExample(drift, "  calibctl calibration drift hand-1");
+  drift->callback([&ctx, drift_robot] {
+    ctx.action = [&ctx, drift_robot] { return RunDrift(ctx, *drift_robot); };
+  });
 }
 
 }  // namespace calib::calibctl

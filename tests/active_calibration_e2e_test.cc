@@ -196,6 +196,19 @@ TEST_F(ActiveCalibrationE2eTest, MovesOnlyWhenAskedAndKeepsItsHistory) {
     EXPECT_THAT(bad.error_message(), HasSubstr("threshold_sigma: -1"));
   }
 
+  // calibctl's drift table over the two: the same curves, no change.
+  {
+    std::string out;
+    ASSERT_EQ(RunCommand({Calibctl(), "--server", "127.0.0.1:" + std::to_string(calibd_->port()),
+                          "--token", calibd_->admin_token(), "calibration", "drift", "hand"},
+                         &out),
+              0)
+        << out;
+    EXPECT_THAT(out, HasSubstr("robots/hand: 2 succeeded calibrations, oldest first"));
+    EXPECT_THAT(out, HasSubstr("OLDEST->NEWEST"));
+    EXPECT_THAT(out, ::testing::ContainsRegex("\nFFJ3 +0\\.00 \\(0\\.0\\) +0\\.00 \\(0\\.0\\)\n"));
+  }
+
   // Refusals name the problem and record nothing.
   const std::string reader = calibd_->CreateToken("reader");
   EXPECT_EQ(SetActive("robots/hand/calibrations/c2", "", &change, reader).error_code(),
