@@ -120,6 +120,77 @@ TEST_F(AuthMatrixTest, ReadersReadEverythingAndWriteNothing) {
   EXPECT_EQ(sessions.sessions_size(), 0);
 }
 
+// The calls added with imports and active calibrations follow the same rules.
+TEST_F(AuthMatrixTest, ImportAndActiveCalibrationCallsFollowTheRoles) {
+  ASSERT_TRUE(CreateSession(calibd_->admin_token(), "hand-2", "s1").ok());
+  auto import = [&](const std::string& token, const std::string& session) {
+    grpc::ClientContext context;
+    if (!token.empty()) CalibdProcess::AuthorizeWith(context, token);
+    v1::ImportMocapResponse response;
+    auto writer = stub_->ImportMocap(&context, &response);
+    v1::ImportMocapRequest header;
+    header.set_session(session);
+    header.set_format(v1::ImportMocapRequest::C3D);
+    header.set_chunk("not a c3d file");
+    writer->Write(header);
+    writer->WritesDone();
+    return writer->Finish();
+  };
+  EXPECT_EQ(import("", "robots/hand-2/sessions/s1").error_code(),
+            grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_EQ(import(reader_, "robots/hand-2/sessions/s1").error_code(),
+            grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_EQ(import(robot1_, "robots/hand-2/sessions/s1").error_code(),
+            grpc::StatusCode::PERMISSION_DENIED);
+  // The admin gets past auth to the file's own problem.
+  EXPECT_EQ(import(calibd_->admin_token(), "robots/hand-2/sessions/s1").error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+
+  auto set_active = [&](const std::string& token, const std::string& robot) {
+    grpc::ClientContext context;
+    CalibdProcess::AuthorizeWith(context, token);
+    v1::SetActiveCalibrationRequest request;
+    request.set_robot(robot);  // to none: needs no calibration to exist
+    v1::ActiveCalibrationChange change;
+    return stub_->SetActiveCalibration(&context, request, &change);
+  };
+  EXPECT_EQ(set_active(reader_, "robots/hand-1").error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_EQ(set_active(robot1_, "robots/hand-2").error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_TRUE(set_active(robot1_, "robots/hand-1").ok());
+
+  auto history = [&](const std::string& token, const std::string& robot) {
+    grpc::ClientContext context;
+    CalibdProcess::AuthorizeWith(context, token);
+    v1::ListActiveCalibrationChangesRequest request;
+    request.set_robot(robot);
+    v1::ListActiveCalibrationChangesResponse response;
+    return stub_->ListActiveCalibrationChanges(&context, request, &response);
+  };
+  EXPECT_TRUE(history(reader_, "robots/hand-2").ok());
+  EXPECT_EQ(history(robot1_, "robots/hand-2").error_code(), grpc::StatusCode::PERMISSION_DENIED);
+
+  auto compare = [&](const std::string& token, const std::string& a) {
+    grpc::ClientContext context;
+    CalibdProcess::AuthorizeWith(context, token);
+    v1::CompareCalibrationsRequest request;
+    request.set_a(a);
+    request.set_b("robots/hand-1/calibrations/manual");
+    v1::CompareCalibrationsResponse response;
+    return stub_->CompareCalibrations(&context, request, &response);
+  };
+  EXPECT_TRUE(compare(reader_, "robots/hand-2/calibrations/manual").ok());
+  EXPECT_EQ(compare(robot1_, "robots/hand-2/calibrations/manual").error_code(),
+            grpc::StatusCode::PERMISSION_DENIED);
+
+  grpc::ClientContext context;
+  v1::ImportManualCalibrationRequest tables;
+  tables.set_builtin_model("shadow_hand");
+  tables.set_content("sr_calibrations: []");
+  v1::ImportManualCalibrationResponse response;
+  EXPECT_EQ(stub_->ImportManualCalibration(&context, tables, &response).error_code(),
+            grpc::StatusCode::UNAUTHENTICATED);
+}
+
 // A token names its robot by id; deleting the robot must revoke it, or it
 // would reach whatever robot is created next under that id.
 TEST_F(AuthMatrixTest, RobotTokensDieWithTheirRobot) {
