@@ -1,6 +1,8 @@
 // SetActiveCalibration and ListActiveCalibrationChanges: which calibration a
 // robot's driver should load, and the record of every change (storage keeps
 // it as an append-only history, active_calibration_ops.cc).
+#include <google/protobuf/util/time_util.h>
+
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "server/calib_service.h"
@@ -10,20 +12,15 @@
 namespace calib::server {
 namespace {
 
-constexpr size_t kMaxReasonChars = 1000;
+using google::protobuf::util::TimeUtil;
 
-google::protobuf::Timestamp ToTimestamp(int64_t micros) {
-  google::protobuf::Timestamp t;
-  t.set_seconds(micros / 1000000);
-  t.set_nanos(static_cast<int32_t>((micros % 1000000) * 1000));
-  return t;
-}
+constexpr size_t kMaxReasonChars = 1000;
 
 v1::ActiveCalibrationChange ToProto(const storage::ActiveCalibrationChangeRow& row) {
   v1::ActiveCalibrationChange change;
   change.set_robot(RobotName(row.robot_id));
   change.set_change_id(row.change_id);
-  if (row.time_us > 0) *change.mutable_time() = ToTimestamp(row.time_us);
+  if (row.time_us > 0) *change.mutable_time() = TimeUtil::MicrosecondsToTimestamp(row.time_us);
   change.set_principal(row.principal);
   if (!row.from_id.empty()) {
     change.set_from_calibration(CalibrationResourceName(row.robot_id, row.from_id));

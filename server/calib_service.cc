@@ -109,6 +109,17 @@ absl::StatusOr<SessionName> CalibServiceImpl::AuthorizeSession(const grpc::Serve
 
 // --- Robots -----------------------------------------------------------------
 
+absl::StatusOr<Principal> CalibServiceImpl::AdmitStream(const grpc::ServerContextBase* context,
+                                                       SupervisedStream* stream) {
+  absl::StatusOr<Principal> who = Authenticate(context);
+  if (!who.ok()) return who.status();
+  if (shutting_down_.load()) {
+    return absl::UnavailableError("calibd is shutting down; retry against the restarted server");
+  }
+  if (absl::Status s = streams_.Admit(who->token_id, stream); !s.ok()) return s;
+  return who;
+}
+
 absl::StatusOr<v1::RobotConfig> CalibServiceImpl::BuiltinConfig(
     const std::string& model_name) const {
   absl::StatusOr<BuiltinModelPaths> paths = FindBuiltinModel(options_.models_dir, model_name);

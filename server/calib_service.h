@@ -216,6 +216,11 @@ class CalibServiceImpl final : public CalibServiceBase {
   absl::StatusOr<v1::Session> DoCreateSession(const Principal& who,
                                               const v1::CreateSessionRequest& r);
   absl::StatusOr<Principal> Authenticate(const grpc::ServerContextBase* context) const;
+  // A new stream: authenticates the caller and admits `stream` to the
+  // supervisor (UNAVAILABLE once shutting down; RESOURCE_EXHAUSTED past the
+  // stream limits). On success the stream must be released in OnDone.
+  absl::StatusOr<Principal> AdmitStream(const grpc::ServerContextBase* context,
+                                        SupervisedStream* stream);
   // Authenticates the caller, parses the robot or session name in request
   // field `field` and authorises `action` on it: the preamble of most calls.
   // `who`, when given, receives the authenticated caller.

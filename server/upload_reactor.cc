@@ -51,15 +51,9 @@ class UploadReactor final
  public:
   UploadReactor(CalibServiceImpl* service, grpc::CallbackServerContext* context)
       : service_(service), context_(context), last_progress_(absl::Now()) {
-    absl::StatusOr<Principal> who = service_->Authenticate(context_);
+    absl::StatusOr<Principal> who = service_->AdmitStream(context_, this);
     absl::Status admitted = who.status();
-    if (admitted.ok()) {
-      who_ = *who;
-      admitted = service_->shutting_down_.load()
-                     ? absl::UnavailableError(
-                           "calibd is shutting down; retry against the restarted server")
-                     : service_->streams_.Admit(who_.token_id, this);
-    }
+    if (admitted.ok()) who_ = *who;
     if (!admitted.ok()) {
       {
         absl::MutexLock lock(&mu_);

@@ -20,15 +20,6 @@ ActiveCalibrationChangeRow ReadChange(const Statement& stmt) {
                                     .reason = stmt.ColumnString(6)};
 }
 
-absl::Status CheckRobot(Connection& conn, const std::string& robot_id) {
-  CALIB_STORAGE_ASSIGN_OR_RETURN(Statement stmt,
-                                 conn.Prepare("SELECT 1 FROM robots WHERE id = ?1"));
-  stmt.BindText(1, robot_id);
-  CALIB_STORAGE_ASSIGN_OR_RETURN(bool found, stmt.Step());
-  if (!found) return absl::NotFoundError(absl::StrCat(RobotName(robot_id), " not found"));
-  return absl::OkStatus();
-}
-
 absl::StatusOr<std::optional<ActiveCalibrationChangeRow>> LatestChange(
     Connection& conn, const std::string& robot_id) {
   static const std::string sql =
@@ -49,7 +40,7 @@ absl::StatusOr<ActiveCalibrationChangeRow> SetActiveCalibration(Connection& conn
                                                                 const std::string& calibration_id,
                                                                 const std::string& principal,
                                                                 const std::string& reason) {
-  CALIB_STORAGE_RETURN_IF_ERROR(CheckRobot(conn, robot_id));
+  CALIB_STORAGE_RETURN_IF_ERROR(CheckRobotExists(conn, robot_id));
   if (!calibration_id.empty()) {
     CALIB_STORAGE_ASSIGN_OR_RETURN(CalibrationRow row,
                                    GetCalibration(conn, robot_id, calibration_id));
@@ -90,13 +81,13 @@ absl::StatusOr<ActiveCalibrationChangeRow> SetActiveCalibration(Connection& conn
 
 absl::StatusOr<std::optional<ActiveCalibrationChangeRow>> GetActiveCalibration(
     Connection& conn, const std::string& robot_id) {
-  CALIB_STORAGE_RETURN_IF_ERROR(CheckRobot(conn, robot_id));
+  CALIB_STORAGE_RETURN_IF_ERROR(CheckRobotExists(conn, robot_id));
   return LatestChange(conn, robot_id);
 }
 
 absl::StatusOr<std::vector<ActiveCalibrationChangeRow>> ListActiveCalibrationChanges(
     Connection& conn, const std::string& robot_id) {
-  CALIB_STORAGE_RETURN_IF_ERROR(CheckRobot(conn, robot_id));
+  CALIB_STORAGE_RETURN_IF_ERROR(CheckRobotExists(conn, robot_id));
   static const std::string sql =
       absl::StrCat("SELECT ", kChangeColumns,
                    " FROM active_calibration_changes WHERE robot_id = ?1 ORDER BY change_id");

@@ -69,14 +69,6 @@ absl::Status NotFound(absl::string_view robot_id, absl::string_view id) {
   return absl::NotFoundError(absl::StrCat(CalibrationName(robot_id, id), " not found"));
 }
 
-absl::Status CheckRobotExists(Connection& conn, const std::string& robot_id) {
-  CALIB_STORAGE_ASSIGN_OR_RETURN(Statement stmt,
-                                 conn.Prepare("SELECT 1 FROM robots WHERE id = ?1"));
-  stmt.BindText(1, robot_id);
-  CALIB_STORAGE_ASSIGN_OR_RETURN(bool found, stmt.Step());
-  if (!found) return absl::NotFoundError(absl::StrCat(RobotName(robot_id), " not found"));
-  return absl::OkStatus();
-}
 
 absl::StatusOr<std::optional<CalibrationRow>> FindCalibration(Connection& conn,
                                                               const std::string& robot_id,
@@ -159,6 +151,15 @@ absl::StatusOr<std::vector<CalibrationRow>> Collect(Statement& stmt) {
 }
 
 }  // namespace
+
+absl::Status CheckRobotExists(Connection& conn, const std::string& robot_id) {
+  CALIB_STORAGE_ASSIGN_OR_RETURN(Statement stmt,
+                                 conn.Prepare("SELECT 1 FROM robots WHERE id = ?1"));
+  stmt.BindText(1, robot_id);
+  CALIB_STORAGE_ASSIGN_OR_RETURN(bool found, stmt.Step());
+  if (!found) return absl::NotFoundError(absl::StrCat(RobotName(robot_id), " not found"));
+  return absl::OkStatus();
+}
 
 std::string CalibrationName(absl::string_view robot_id, absl::string_view id) {
   return absl::StrCat("calibration \"robots/", robot_id, "/calibrations/", id, "\"");

@@ -26,6 +26,9 @@ std::string TokenName(absl::string_view id);
 // `calibration "robots/hand-1/calibrations/c1"`.
 std::string CalibrationName(absl::string_view robot_id, absl::string_view id);
 
+// NOT_FOUND naming the robot unless it exists (calibration_ops.cc).
+absl::Status CheckRobotExists(Connection& conn, const std::string& robot_id);
+
 // Wall-clock time for create/seal timestamps.
 int64_t NowMicros();
 

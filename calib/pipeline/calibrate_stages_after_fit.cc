@@ -188,9 +188,15 @@ absl::Status CalibrationRun::Validation() {
                        " skipped: ", (before.ok() ? after.status() : before.status()).message()));
       continue;
     }
-    // Same session and options: the same frames, so one time axis serves both.
-    CALIB_CHECK(before->series_time_s == after->series_time_s)
-        << "loop test of " << s.id << ": the two runs evaluated different frames";
+    // Same session and options: the same frames, so one time axis serves
+    // both. Should the two runs ever keep different frames, the comparison
+    // is not like for like: skipped with a warning rather than trusted.
+    if (before->series_time_s != after->series_time_s) {
+      result.warnings.push_back(absl::StrCat("loop test of session ", s.id,
+                                             " skipped: the manual and the new tables were "
+                                             "evaluated on different frames"));
+      continue;
+    }
     LoopValidation v{s.id, *std::move(before), *std::move(after), std::nullopt};
     LoopConsistencyOptions co;
     co.clock_offset_s = result.clock_offset_s;
